@@ -1,0 +1,1 @@
+"""Drake simulations of the iiwa, its touchpad and what touches it."""

@@ -1,0 +1,1 @@
+"""Data package: DigiTact's Drake model files (``package://digitact_models/...``)."""

@@ -1,0 +1,1 @@
+"""Estimation and recognition service of DigiTact."""

@@ -1,0 +1,1 @@
+"""Joint-torque based estimation: momentum observer, pad wrench, touch point, contact isolation."""
