@@ -24,9 +24,9 @@ PARAMETERS_FILE = MODELS_DIR / "iiwa14_parameters.yaml"
 # Collision/visual capsule radius per link [m]: rough outer radius of the KUKA
 # housings, enough for a simulated hand to tap the arm. No meshes needed.
 LINK_RADIUS = {0: 0.09, 1: 0.07, 2: 0.07, 3: 0.065, 4: 0.065, 5: 0.06, 6: 0.06, 7: 0.045}
-# How far each capsule stops short of the next joint [m]: keeps the wrist
-# capsule clear of the touchpad so that nothing touches at rest.
-LINK_SHORTEN = {6: 0.05}
+# How far each capsule stops short of the next joint [m]: keeps the elbow and wrist
+# capsules clear of their non-adjacent neighbours and of the pad in working poses.
+LINK_SHORTEN = {3: 0.03, 5: 0.06, 6: 0.05}
 
 # Touchpad assembly (paper: 120 x 120 x 10 mm plexiglass plate in a printed frame).
 PAD_PLATE_SIZE = (0.120, 0.120, 0.010)  # m
