@@ -7,9 +7,10 @@ import numpy as np
 from digitact.service.estimation.isolation import ContactIsolationConfig, isolate_contact
 from digitact.service.estimation.observer import MomentumObserver, MomentumObserverConfig
 from digitact.service.estimation.wrench import PadWrenchConfig, PadWrenchSolver, touch_point_from_wrench
+from digitact.service.logs import RobotLog
 from digitact.service.models import RobotModel
 
-__all__ = ["ESTIMATOR_MODES", "ContactEstimate", "ContactEstimator", "EstimatorConfig"]
+__all__ = ["ESTIMATOR_MODES", "ContactEstimate", "ContactEstimator", "EstimatorConfig", "estimate_log"]
 
 ESTIMATOR_MODES = ("observer", "passthrough")
 
@@ -92,3 +93,40 @@ class ContactEstimator:
         point = touch_point_from_wrench(wrench, config.wrench.touch_force_threshold_n)
         link = isolate_contact(tau_ext, wrench, residual, config.isolation, self._joint_threshold)
         return ContactEstimate(t, tau_ext, wrench, point, residual, link)
+
+
+def estimate_log(estimator: ContactEstimator, log: RobotLog) -> dict[str, np.ndarray]:
+    """Runs ``estimator`` over every sample of ``log`` (from a fresh start).
+
+    Returns ``t`` (N,), ``tau_ext`` (N, 7), ``wrench`` (N, 6), ``contact_point``
+    (N, 2) (NaN when no contact), ``residual`` (N,), ``contact_link`` (N,) int.
+    """
+    estimator.reset()
+    n = log.num_samples
+    tau_ext = np.empty((n, 7))
+    wrench = np.empty((n, 6))
+    point = np.empty((n, 2))
+    residual = np.empty(n)
+    link = np.empty(n, dtype=np.int64)
+    v, tau_measured, robot_tau_ext = log.v, log.tau_measured, log.tau_ext
+    for k in range(n):
+        estimate = estimator.step(
+            float(log.t[k]),
+            log.q[k],
+            None if v is None else v[k],
+            None if tau_measured is None else tau_measured[k],
+            None if robot_tau_ext is None else robot_tau_ext[k],
+        )
+        tau_ext[k] = estimate.tau_ext
+        wrench[k] = estimate.wrench
+        point[k] = estimate.contact_point
+        residual[k] = estimate.residual
+        link[k] = estimate.contact_link
+    return {
+        "t": log.t.copy(),
+        "tau_ext": tau_ext,
+        "wrench": wrench,
+        "contact_point": point,
+        "residual": residual,
+        "contact_link": link,
+    }

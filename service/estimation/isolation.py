@@ -29,8 +29,14 @@ PAD_CONTACT = NUM_JOINTS + 1
 class ContactIsolationConfig:
     """Thresholds that tell no contact, a pad touch and an arm contact apart."""
 
-    joint_threshold_nm: list[float] = field(default_factory=lambda: [0.25, 0.25, 0.2, 0.2, 0.1, 0.1, 0.05])
-    """|τ_ext| per joint above which that joint feels a contact [N·m]."""
+    joint_threshold_nm: list[float] = field(default_factory=lambda: [0.3, 0.3, 0.25, 0.25, 0.15, 0.15, 0.15])
+    """|τ_ext| per joint above which that joint feels a contact [N·m].
+
+    About 6σ of the observer's output for sensor noise of 0.05 N·m per joint
+    (the observer passes ~half of it at its default gain); a 1 N press on the
+    pad gives 0.3–0.8 N·m on joints 2 and 4 in the home pose. Offsets and
+    drift of real sensors are the baseline correction's job, upstream of this.
+    """
     press_threshold_n: float = 0.5
     """A pad touch presses with at least this normal force (−Fz) [N]."""
     pad_half_size_m: float = 0.06

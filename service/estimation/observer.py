@@ -18,27 +18,49 @@ import numpy as np
 from digitact.service.models import NUM_JOINTS, RobotModel
 
 __all__ = [
-    "FilteredVelocity",
+    "QUADRATURES",
+    "FirstOrderFilter",
     "MomentumObserver",
     "MomentumObserverConfig",
     "momentum_innovation",
     "smoothing_factor",
 ]
 
+QUADRATURES = ("hold", "trapezoid")
+
 
 @dataclass
 class MomentumObserverConfig:
     """Settings of the momentum observer."""
 
-    gain: float = 300.0
+    gain: float = 500.0
     """Observer gain K [1/s]: τ̂_ext follows τ_ext as a first-order lag of time constant 1/K.
 
-    300 s⁻¹ (3.3 ms) keeps the lag error of a 2 s digit stroke near 1 %; the
-    observer does not differentiate the torque signal, so a high gain adds
-    little sensor noise (it passes it with the bandwidth K/2π ≈ 48 Hz).
+    500 s⁻¹ (2 ms) keeps the lag error over a 2 s digit stroke, lift-off
+    included, below 2 % (``benchmarks/estimator_accuracy.py``; 300 s⁻¹ gives
+    2.6 %). The observer does not differentiate the torque signal, so a high
+    gain passes sensor noise with bandwidth K/2π ≈ 80 Hz but does not amplify it.
+    """
+    quadrature: str = "hold"
+    """How the known forces act between two samples.
+
+    ``hold``: each sample's torque acts until the next one (zero-order hold),
+    as a torque-controlled drive applies its command over a control cycle and
+    as Drake's discrete plant integrates; exact for our simulation.
+    ``trapezoid``: samples are instantaneous readings of smooth signals; the
+    mean of both ends acts. On a stream of the other kind either rule costs a
+    delay of about half a sample.
     """
     velocity_cutoff_hz: float = 40.0
     """Cut-off of the filtered derivative of q used when a stream carries no v [Hz]."""
+
+    def __post_init__(self) -> None:
+        if self.quadrature not in QUADRATURES:
+            raise ValueError(f"quadrature must be one of {', '.join(QUADRATURES)}; got {self.quadrature!r}")
+        if not self.gain > 0:
+            raise ValueError(f"gain must be positive, got {self.gain}")
+        if not self.velocity_cutoff_hz > 0:
+            raise ValueError(f"velocity_cutoff_hz must be positive, got {self.velocity_cutoff_hz}")
 
 
 def smoothing_factor(rate: float, dt: float) -> float:
@@ -58,49 +80,47 @@ def momentum_innovation(
     h: np.ndarray,
     h_prev: np.ndarray,
     dt: float,
+    quadrature: str = "hold",
 ) -> np.ndarray:
     """The external torque implied by the momentum balance over one sample interval [N·m].
 
     M, M_prev: (7, 7) mass matrices at this and the previous sample [kg m²];
     v, v_prev: (7,) joint velocities [rad/s]; h = C(q, v)v − τ − τ_g at each
-    sample, (7,) [N·m]; dt: the interval [s].
+    sample, (7,) [N·m]; dt: the interval [s]; quadrature: see
+    MomentumObserverConfig.
 
     The observer integrates ṗ = τ + τ_g + Cᵀ(q, v)v + τ_ext with p = M v.
     Drake has no Cᵀv, but Ṁ = C + Cᵀ gives Cᵀv = Ṁv − C(q, v)v, where
-    C(q, v)v is ``CalcBiasTerm``. Over the interval we take Ṁ ≈ (M − M_prev)/dt
-    with the mean velocity v̄, reusing the previous sample's M instead of an
-    extra evaluation; then Δp/dt − Ṁv̄ = M̄ Δv/dt exactly, and the trapezoidal
-    balance Δp/dt − (τ + τ_g + Cᵀv)‾ collapses to M̄ Δv/dt + h̄, which is what
-    is computed here. No joint acceleration is measured or differentiated.
+    C(q, v)v is ``CalcBiasTerm``. Over a sample interval the Ṁv part of the
+    balance cancels against the change of M in Δp, so
+    Δp/dt − (Ṁv + τ + τ_g − C v) = M Δv/dt + h: the inertial term with M taken
+    where the quadrature takes the forces (start of the interval for ``hold``,
+    the mean for ``trapezoid``), reusing the previous sample's M instead of an
+    extra evaluation. No joint acceleration is measured.
     """
+    if quadrature == "hold":
+        return M_prev @ ((v - v_prev) / dt) + h_prev
     return 0.5 * ((M + M_prev) @ ((v - v_prev) / dt) + h + h_prev)
 
 
-class FilteredVelocity:
-    """Joint velocity estimated from positions, for streams without v (e.g. KUKA FRI).
-
-    A backward difference (q_k − q_{k−1})/dt smoothed by a first-order filter
-    of cut-off ``cutoff_hz``: encoder quantization makes the raw difference
-    noisy. The estimate lags the true velocity by about 1/(2π·cutoff_hz).
-    """
+class FirstOrderFilter:
+    """A vector first-order low-pass, exact for any (non-uniform) step; starts at its first input."""
 
     def __init__(self, cutoff_hz: float) -> None:
-        if not cutoff_hz > 0:
-            raise ValueError(f"velocity_cutoff_hz must be positive, got {cutoff_hz}")
         self._rate = 2.0 * math.pi * cutoff_hz
-        self.reset()
+        self.value: np.ndarray | None = None
 
     def reset(self) -> None:
-        """Forgets the history; the next sample starts at rest."""
-        self._q_prev: np.ndarray | None = None
-        self._v = np.zeros(NUM_JOINTS)
+        """Forgets the history; the next input becomes the output."""
+        self.value = None
 
-    def step(self, dt: float, q: np.ndarray) -> np.ndarray:
-        """The velocity estimate [rad/s] after position sample ``q`` taken ``dt`` s after the last."""
-        if self._q_prev is not None:
-            self._v = self._v + smoothing_factor(self._rate, dt) * ((q - self._q_prev) / dt - self._v)
-        self._q_prev = q
-        return self._v
+    def step(self, dt: float, x: np.ndarray) -> np.ndarray:
+        """The filtered value after input ``x`` arrived ``dt`` s after the previous one."""
+        if self.value is None:
+            self.value = np.array(x, dtype=float)
+        else:
+            self.value = self.value + smoothing_factor(self._rate, dt) * (x - self.value)
+        return self.value
 
 
 class MomentumObserver:
@@ -109,16 +129,22 @@ class MomentumObserver:
     ``step`` takes one sample and returns τ̂_ext, a first-order filtered copy
     of the true external torque: r_k = r_{k−1} + α_k (innovation_k − r_{k−1}),
     α_k = 1 − exp(−K·dt_k), with dt_k from the stream's own timestamps.
+
+    Streams without v (KUKA FRI sends none): v is the backward difference of q
+    through a first-order filter (``velocity_cutoff_hz``), and h = Cv − τ − τ_g
+    goes through the same filter. Filtering both alike keeps the balance
+    M Δv/dt + h consistent (the filter commutes with it while M changes
+    slowly), so a moving arm shows no false external torque; τ̂_ext then lags
+    by a further 1/(2π·cutoff) (4 ms at 40 Hz).
     """
 
     def __init__(self, model: RobotModel, config: MomentumObserverConfig | None = None) -> None:
         self.config = config or MomentumObserverConfig()
-        if not self.config.gain > 0:
-            raise ValueError(f"gain must be positive, got {self.config.gain}")
         self.model = model
         self._plant = model.plant
         self._context = model.create_context()
-        self._velocity = FilteredVelocity(self.config.velocity_cutoff_hz)
+        self._velocity = FirstOrderFilter(self.config.velocity_cutoff_hz)
+        self._bias = FirstOrderFilter(self.config.velocity_cutoff_hz)
         self.reset()
 
     @property
@@ -130,11 +156,13 @@ class MomentumObserver:
     def reset(self) -> None:
         """Forgets the history (e.g. after a gap in the stream); the next sample restarts at τ̂ = 0."""
         self._t_prev: float | None = None
+        self._q_prev: np.ndarray | None = None
         self._v_prev = np.zeros(NUM_JOINTS)
         self._M_prev = np.zeros((NUM_JOINTS, NUM_JOINTS))
         self._h_prev = np.zeros(NUM_JOINTS)
         self._r = np.zeros(NUM_JOINTS)
         self._velocity.reset()
+        self._bias.reset()
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
         """τ̂_ext [N·m], (7,), after the sample at time ``t`` [s].
@@ -144,20 +172,27 @@ class MomentumObserver:
         arrays are kept until the next step: pass fresh ones, do not modify them.
         Raises ValueError when ``t`` does not increase.
         """
-        dt = None
+        dt = 0.0
         if self._t_prev is not None:
             dt = t - self._t_prev
             if not dt > 0:
                 raise ValueError(f"t must increase: {t!r} after {self._t_prev!r}")
-        if v is None:
-            v = self._velocity.step(dt or 1.0, q)  # the first sample has no interval; dt is unused
+        estimate_velocity = v is None
+        if estimate_velocity:
+            difference = np.zeros(NUM_JOINTS) if self._q_prev is None else (q - self._q_prev) / dt
+            v = self._velocity.step(dt, difference)
+            self._q_prev = q
         plant, context = self._plant, self._context
         plant.SetPositions(context, q)
         plant.SetVelocities(context, v)
         M = plant.CalcMassMatrix(context)
         h = plant.CalcBiasTerm(context) - tau_measured - plant.CalcGravityGeneralizedForces(context)
-        if dt is not None:
-            innovation = momentum_innovation(M, self._M_prev, v, self._v_prev, h, self._h_prev, dt)
+        if estimate_velocity:
+            h = self._bias.step(dt, h)
+        if self._t_prev is not None:
+            innovation = momentum_innovation(
+                M, self._M_prev, v, self._v_prev, h, self._h_prev, dt, self.config.quadrature
+            )
             self._r = self._r + smoothing_factor(self.config.gain, dt) * (innovation - self._r)
         self._t_prev, self._v_prev, self._M_prev, self._h_prev = t, v, M, h
         return self._r

@@ -5,6 +5,7 @@ to the pad and its moment [N·m] about the origin of ``touchpad_surface``,
 both expressed in that frame (z = outward normal, so a press has Fz < 0).
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,29 +32,33 @@ class PadWrenchConfig:
     """Below this smallest weighted singular value of the Jacobian the fit is damped [m]."""
     max_damping_m: float = 0.02
     """Damping λ reached at an exact singularity [m]."""
-    jacobian_refresh_rad: float = 1e-4
-    """Recompute the fit's pseudo-inverse when any joint has moved more than this [rad].
+    jacobian_refresh_rad: float = 2e-3
+    """Recompute the fit's pseudo-inverse when the joints have moved more than this (Euclidean norm) [rad].
 
-    The arm holds still while a person writes, so the Jacobian is reused
-    between samples; 1e-4 rad changes it by ~1e-4 relative, far below the
-    sensors' noise.
+    The pad Jacobian changes smoothly with q (relative change ~|Δq|), so a
+    pseudo-inverse up to 2e-3 rad old errs by a few tenths of a percent of
+    the wrench while the arm moves, and is reused for free while it holds
+    still, as it does while a person writes (tests/test_wrench_fit.py measures this).
     """
     touch_force_threshold_n: float = 0.5
     """|Fz| above which a touch point is reported [N]."""
 
 
 def damped_pseudo_inverse(A: np.ndarray, *, threshold: float, max_damping: float) -> np.ndarray:
-    """(A Aᵀ + λ² I)⁻¹ A for a (6, 7) ``A``, with λ growing only near singularities.
+    """(A Aᵀ + λ² I)⁻¹ A for a wide ``A`` (6, 7), with λ growing only near singularities.
 
     λ² = max_damping² · (1 − (σ_min/threshold)²) when the smallest singular
     value σ_min of A is below ``threshold``, else 0 (Maciejewski & Klein's
     damping schedule): exact least squares wherever the pad frame is well
-    conditioned, bounded gains near singular poses.
+    conditioned, bounded gains near singular poses. Computed from the
+    eigen-decomposition of the 6×6 Gram matrix A Aᵀ (eigenvalues σ²), which
+    costs less than an SVD of A.
     """
-    U, s, Vt = np.linalg.svd(A, full_matrices=False)
-    s_min = s[-1]
-    damping2 = max_damping**2 * (1.0 - (s_min / threshold) ** 2) if s_min < threshold else 0.0
-    return (U * (s / (s * s + damping2))) @ Vt
+    eigenvalues, V = np.linalg.eigh(A @ A.T)
+    s_min2 = max(float(eigenvalues[0]), 0.0)
+    threshold2 = threshold * threshold
+    damping2 = max_damping * max_damping * (1.0 - s_min2 / threshold2) if s_min2 < threshold2 else 0.0
+    return ((V / (eigenvalues + damping2)) @ V.T) @ A
 
 
 def touch_point_from_wrench(wrench: np.ndarray, force_threshold: float) -> tuple[float, float]:
@@ -83,9 +88,10 @@ class PadWrenchSolver:
         # Rows of Drake's spatial Jacobian are [ω; v]; we order wrenches [F; M].
         self._row_order = np.r_[3:6, 0:3]
         self._weights = np.r_[np.ones(3), np.full(3, 1.0 / self.config.moment_length_m)]
+        # Refresh when |q − q_cached| exceeds the tolerance (Euclidean, cheaper than max-abs per sample).
+        self._refresh_tolerance2 = self.config.jacobian_refresh_rad**2
         self._q_cached: np.ndarray | None = None
-        self._A = np.zeros((6, 7))
-        self._pinv = np.zeros((6, 7))
+        self._fit = np.zeros((13, 7))
 
     def jacobian(self, context: Context) -> np.ndarray:
         """(6, 7) A with τ = Aᵀ F_P for F_P = [F; M] at the pad surface origin, expressed in the pad frame."""
@@ -102,8 +108,10 @@ class PadWrenchSolver:
         pinv_w = damped_pseudo_inverse(
             Aw, threshold=self.config.singular_value_threshold_m, max_damping=self.config.max_damping_m
         )
-        self._A = A
-        self._pinv = pinv_w / self._weights[:, None]
+        pinv = pinv_w / self._weights[:, None]
+        # One matrix gives the wrench (rows 0-5) and the unexplained torque
+        # τ − Aᵀ F = (I − Aᵀ A⁺) τ (rows 6-12) in a single product per sample.
+        self._fit = np.vstack([pinv, np.eye(A.shape[1]) - A.T @ pinv])
         self._q_cached = q.copy()
 
     def solve(self, q: np.ndarray, tau_ext: np.ndarray, context: Context) -> tuple[np.ndarray, float]:
@@ -113,8 +121,12 @@ class PadWrenchSolver:
         the part of τ_ext that no pad wrench explains (a touch elsewhere on the arm).
         """
         cached = self._q_cached
-        if cached is None or np.abs(q - cached).max() > self.config.jacobian_refresh_rad:
+        if cached is None:
             self._refresh(q, context)
-        wrench = self._pinv @ tau_ext
-        residual = float(np.linalg.norm(tau_ext - self._A.T @ wrench))
-        return wrench, residual
+        else:
+            moved = q - cached
+            if moved @ moved > self._refresh_tolerance2:
+                self._refresh(q, context)
+        out = self._fit @ tau_ext
+        unexplained = out[6:]
+        return out[:6], math.sqrt(unexplained @ unexplained)

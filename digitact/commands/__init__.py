@@ -1,0 +1,1 @@
+"""Subcommands of the ``digitact`` command line; each module has ``register(subparsers)``."""

@@ -1,0 +1,25 @@
+"""What the subcommands share: the error they raise for bad input, and loading configs."""
+
+from pathlib import Path
+
+from digitact.service.models import RobotModel, RobotModelConfig
+
+__all__ = ["CommandError", "load_robot_model"]
+
+
+class CommandError(Exception):
+    """Bad input to a command: printed as one line, exit code 2, no traceback."""
+
+
+def load_robot_model(config_path: str | None) -> RobotModel:
+    """Our robot model, from a RobotModelConfig YAML file or the defaults."""
+    if config_path is None:
+        return RobotModel()
+    path = Path(config_path)
+    if not path.is_file():
+        raise CommandError(f"--robot-config: {path}: no such file")
+    try:
+        config = RobotModelConfig.from_yaml(path)
+        return RobotModel(config)
+    except (RuntimeError, ValueError) as error:  # Drake's YAML and parser errors are RuntimeError
+        raise CommandError(f"--robot-config: {path}: {error}") from error

@@ -1,0 +1,71 @@
+"""``digitact estimate``: external torques, pad wrench, touch point and contact link over a robot log."""
+
+import argparse
+import time
+
+import numpy as np
+
+from digitact.commands.common import CommandError, load_robot_model
+from digitact.service.estimation.estimator import ESTIMATOR_MODES, ContactEstimator, EstimatorConfig, estimate_log
+from digitact.service.estimation.isolation import PAD_CONTACT
+from digitact.service.estimation.observer import MomentumObserverConfig
+from digitact.service.logs import RobotLogError, load_robot_log, save_npz_atomic
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers) -> None:
+    """Adds the ``estimate`` subcommand."""
+    parser = subparsers.add_parser("estimate", help="estimate the pad contact over a robot log", description=__doc__)
+    parser.add_argument("log", metavar="LOG.npz", help="robot log (t, q, [v], tau_measured, [tau_ext])")
+    parser.add_argument("-o", "--output", metavar="OUT.npz", required=True, help="where to write the estimate")
+    parser.add_argument(
+        "--mode",
+        choices=ESTIMATOR_MODES,
+        default="observer",
+        help="observer: our momentum observer on tau_measured; passthrough: the log's own tau_ext",
+    )
+    parser.add_argument("--gain", type=float, default=MomentumObserverConfig.gain, help="observer gain [1/s]")
+    parser.add_argument("--robot-config", metavar="FILE", help="robot model config (YAML); default: iiwa14 + pad")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Runs the command; raises CommandError for bad input."""
+    if not args.gain > 0:
+        raise CommandError(f"--gain must be positive, got {args.gain}")
+    try:
+        log = load_robot_log(args.log, require_tau_measured=args.mode == "observer")
+    except RobotLogError as error:
+        raise CommandError(f"{args.log}: {error}") from error
+    if args.mode == "passthrough" and log.tau_ext is None:
+        raise CommandError(f"{args.log}: key 'tau_ext': missing, and --mode passthrough needs it")
+    model = load_robot_model(args.robot_config)
+    estimator = ContactEstimator(
+        model, EstimatorConfig(mode=args.mode, observer=MomentumObserverConfig(gain=args.gain))
+    )
+    started = time.perf_counter()
+    result = estimate_log(estimator, log)
+    elapsed = time.perf_counter() - started
+    save_npz_atomic(args.output, result)
+    on_pad = result["contact_link"] == PAD_CONTACT
+    rate = (log.num_samples - 1) / (log.t[-1] - log.t[0])
+    print(
+        f"estimated {log.num_samples} samples ({rate:.0f} Hz, {log.t[-1] - log.t[0]:.2f} s) in {elapsed:.2f} s "
+        f"({elapsed / log.num_samples * 1e6:.1f} us/sample), mode {args.mode}"
+        f"{'' if log.v is not None else ', v estimated from q'}"
+    )
+    if on_pad.any():
+        force = np.linalg.norm(result["wrench"][on_pad, :3], axis=1)
+        print(
+            f"pad contact in {int(on_pad.sum())} samples, t = {result['t'][on_pad][0]:.3f}..{result['t'][on_pad][-1]:.3f} s, "
+            f"peak |F| {force.max():.2f} N"
+        )
+    else:
+        print("no pad contact")
+    arm = (result["contact_link"] >= 1) & (result["contact_link"] < PAD_CONTACT)
+    if arm.any():
+        links = sorted(set(result["contact_link"][arm].tolist()))
+        print(f"arm contact in {int(arm.sum())} samples, on link(s) {', '.join(map(str, links))}")
+    print(f"wrote {args.output}")
+    return 0

@@ -1,0 +1,158 @@
+"""The robot-log file format (``.npz``): load with validation, save atomically.
+
+A robot log holds one robot's samples:
+
+- ``t`` (N,) seconds, strictly increasing (non-uniform steps allowed);
+- ``q`` (N, 7) joint positions [rad];
+- ``v`` (N, 7) joint velocities [rad/s], optional (estimated from q when absent);
+- ``tau_measured`` (N, 7) joint torques [N·m] in the sign of Drake's actuation
+  input: at rest, τ_measured = −τ_g(q) − Jᵀ F_ext;
+- ``tau_ext`` (N, 7) the robot's own external-torque estimate [N·m], optional.
+
+Other keys (a simulator's ground truth, labels) are kept as they are.
+"""
+
+import os
+import tempfile
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from digitact.service.models import NUM_JOINTS
+
+__all__ = ["JOINT_KEYS", "RobotLog", "RobotLogError", "load_robot_log", "save_npz_atomic", "validate_robot_log"]
+
+JOINT_KEYS = ("q", "v", "tau_measured", "tau_ext")
+OPTIONAL_KEYS = ("v", "tau_ext")
+
+
+class RobotLogError(ValueError):
+    """A robot log that cannot be used; ``key`` names the offending entry (None: the file itself)."""
+
+    def __init__(self, key: str | None, problem: str) -> None:
+        self.key = key
+        self.problem = problem
+        super().__init__(f"key '{key}': {problem}" if key else problem)
+
+
+@dataclass(frozen=True)
+class RobotLog:
+    """A validated robot log (see the module docstring for the keys)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    tau_measured: np.ndarray | None
+    v: np.ndarray | None = None
+    tau_ext: np.ndarray | None = None
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def num_samples(self) -> int:
+        """N, the number of samples."""
+        return int(self.t.shape[0])
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every entry as a dict, ready for ``save_npz_atomic``."""
+        out = {"t": self.t, "q": self.q}
+        for key in ("tau_measured", "v", "tau_ext"):
+            value = getattr(self, key)
+            if value is not None:
+                out[key] = value
+        out.update(self.extras)
+        return out
+
+
+def _check_finite(key: str, array: np.ndarray) -> None:
+    bad = ~np.isfinite(array)
+    if bad.any():
+        index = np.argwhere(bad)[0]
+        where = f"sample {index[0]}" + (f", joint {index[1] + 1}" if array.ndim == 2 else "")
+        raise RobotLogError(key, f"holds {int(bad.sum())} NaN/Inf value(s), the first at {where}")
+
+
+def _as_float_array(key: str, value) -> np.ndarray:
+    array = np.asarray(value)
+    if array.dtype.kind not in "fiu":
+        raise RobotLogError(key, f"must hold numbers, got dtype {array.dtype}")
+    return array.astype(float, copy=False)
+
+
+def validate_robot_log(arrays: Mapping[str, np.ndarray], *, require_tau_measured: bool = True) -> RobotLog:
+    """A RobotLog from raw arrays, or RobotLogError naming the first bad key and its problem.
+
+    ``require_tau_measured=False`` accepts logs carrying only the robot's own
+    ``tau_ext`` (for passthrough estimation).
+    """
+    if "t" not in arrays:
+        raise RobotLogError("t", "missing (sample times in seconds)")
+    t = _as_float_array("t", arrays["t"])
+    if t.ndim != 1:
+        raise RobotLogError("t", f"expected shape (N,), got {t.shape}")
+    if t.shape[0] < 2:
+        raise RobotLogError("t", f"needs at least 2 samples, got {t.shape[0]}")
+    _check_finite("t", t)
+    steps = np.diff(t)
+    if (steps <= 0).any():
+        k = int(np.argmax(steps <= 0)) + 1
+        raise RobotLogError("t", f"must be strictly increasing; sample {k} ({t[k]!r} s) follows {t[k - 1]!r} s")
+    n = t.shape[0]
+    required = ["q", "tau_measured"] if require_tau_measured else ["q"]
+    joint_arrays: dict[str, np.ndarray | None] = {}
+    for key in JOINT_KEYS:
+        if key not in arrays:
+            if key in required:
+                raise RobotLogError(key, f"missing (expected shape (N, {NUM_JOINTS}))")
+            joint_arrays[key] = None
+            continue
+        array = _as_float_array(key, arrays[key])
+        if array.ndim != 2 or array.shape[0] != n:
+            raise RobotLogError(key, f"expected shape ({n}, {NUM_JOINTS}) to match t, got {array.shape}")
+        if array.shape[1] != NUM_JOINTS:
+            raise RobotLogError(key, f"has {array.shape[1]} joints, expected {NUM_JOINTS}")
+        _check_finite(key, array)
+        joint_arrays[key] = array
+    if not require_tau_measured and joint_arrays["tau_measured"] is None and joint_arrays["tau_ext"] is None:
+        raise RobotLogError("tau_ext", "missing, and so is tau_measured: one of them is needed")
+    extras = {key: np.asarray(value) for key, value in arrays.items() if key != "t" and key not in JOINT_KEYS}
+    return RobotLog(
+        t=t,
+        q=joint_arrays["q"],
+        tau_measured=joint_arrays["tau_measured"],
+        v=joint_arrays["v"],
+        tau_ext=joint_arrays["tau_ext"],
+        extras=extras,
+    )
+
+
+def load_robot_log(path: str | os.PathLike, *, require_tau_measured: bool = True) -> RobotLog:
+    """Reads and validates a robot log; RobotLogError on a missing, unreadable or malformed file."""
+    path = Path(path)
+    if not path.is_file():
+        raise RobotLogError(None, f"{path}: no such file")
+    try:
+        # allow_pickle=False: a log is data; it must never run code.
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {key: data[key] for key in data.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
+        raise RobotLogError(None, f"{path}: not a readable .npz file ({error})") from error
+    return validate_robot_log(arrays, require_tau_measured=require_tau_measured)
+
+
+def save_npz_atomic(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> Path:
+    """Writes ``arrays`` to ``path`` (.npz) so that readers see the old file or the whole new one, never a part."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            np.savez(handle, **{key: np.asarray(value) for key, value in arrays.items()})
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp_name, path)
+    except BaseException:
+        Path(tmp_name).unlink(missing_ok=True)
+        raise
+    return path
