@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import (
     LoadModelDirectives,
@@ -21,6 +20,8 @@ from pydrake.multibody.tree import (
     UnitInertia,
 )
 from pydrake.systems.framework import Context
+
+from digitact.service.config_files import load_config_file
 
 __all__ = [
     "DEFAULT_DIRECTIVES",
@@ -92,8 +93,8 @@ class RobotModelConfig:
 
     @staticmethod
     def from_yaml(path: str | Path) -> "RobotModelConfig":
-        """Loads a config from a YAML file, over the code defaults."""
-        return yaml_load_typed(schema=RobotModelConfig, filename=str(path), defaults=RobotModelConfig())
+        """Loads a config from a YAML file, over the code defaults; ConfigFileError names a bad field."""
+        return load_config_file(RobotModelConfig, path)
 
 
 @dataclass(frozen=True)

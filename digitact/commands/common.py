@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+from digitact.service.config_files import ConfigFileError
 from digitact.service.models import RobotModel, RobotModelConfig
 
 __all__ = ["CommandError", "load_robot_model"]
@@ -20,6 +21,9 @@ def load_robot_model(config_path: str | None) -> RobotModel:
         raise CommandError(f"--robot-config: {path}: no such file")
     try:
         config = RobotModelConfig.from_yaml(path)
+    except ConfigFileError as error:
+        raise CommandError(f"--robot-config: {error}") from error
+    try:
         return RobotModel(config)
-    except (RuntimeError, ValueError) as error:  # Drake's YAML and parser errors are RuntimeError
+    except (RuntimeError, ValueError) as error:  # Drake's parser raises RuntimeError
         raise CommandError(f"--robot-config: {path}: {error}") from error
