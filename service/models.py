@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
+from digitact.service.config_files import load_config_file
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import (
     LoadModelDirectives,
@@ -21,15 +22,13 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import Context
 
-from digitact.service.config_files import load_config_file
-
 __all__ = [
     "DEFAULT_DIRECTIVES",
     "NUM_JOINTS",
     "PACKAGE_NAME",
     "PAD_SURFACE_FRAME",
-    "ApplyRobotModelParameters",
     "AddRobotModel",
+    "ApplyRobotModelParameters",
     "ConfigureParser",
     "PayloadConfig",
     "RobotModel",
@@ -178,4 +177,3 @@ class RobotModel:
     def with_config(self, **changes) -> "RobotModel":
         """A new model whose config differs by ``changes`` (e.g. ``payload=...``)."""
         return RobotModel(dataclasses.replace(self.config, **changes))
-

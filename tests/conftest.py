@@ -4,12 +4,11 @@ import os
 
 import numpy as np
 import pytest
-from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.tree import MultibodyForces
-
 from digitact.clients.simulation.pad_force import StrokeForceProfile
 from digitact.clients.simulation.scenarios import home_pose, simulate_free_motion, simulate_pad_stroke
 from digitact.service.models import RobotModel
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.tree import MultibodyForces
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -52,6 +51,7 @@ def drake_generalized_force(model: RobotModel, q, body_name: str, p_BoBq_B, f, *
     # AddInForce wants the point's offset from the body origin expressed in the force's frame (world).
     R_WB = body.EvalPoseInWorld(context).rotation()
     f_W = R_WB @ np.asarray(f, float) if in_body_frame else np.asarray(f, float)
-    body.AddInForce(context, R_WB @ np.asarray(p_BoBq_B, float), SpatialForce(np.zeros(3), f_W),
-                    plant.world_frame(), forces)
+    body.AddInForce(
+        context, R_WB @ np.asarray(p_BoBq_B, float), SpatialForce(np.zeros(3), f_W), plant.world_frame(), forces
+    )
     return plant.CalcGeneralizedForces(context, forces)

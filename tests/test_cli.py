@@ -7,13 +7,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from digitact.cli import main
 from digitact.service.estimation.isolation import PAD_CONTACT
 from digitact.service.logs import save_npz_atomic
 
-OUTPUT_KEYS = {"t": (None,), "tau_ext": (None, 7), "wrench": (None, 6), "contact_point": (None, 2),
-               "residual": (None,), "contact_link": (None,)}
+from digitact.cli import main
+
+OUTPUT_KEYS = {
+    "t": (None,),
+    "tau_ext": (None, 7),
+    "wrench": (None, 6),
+    "contact_point": (None, 2),
+    "residual": (None,),
+    "contact_link": (None,),
+}
 
 
 @pytest.fixture(scope="module")
@@ -104,8 +110,12 @@ def test_console_script_is_installed_and_reports_errors_without_traceback(tmp_pa
     # The script lives beside the interpreter running the tests (the project's venv).
     exe = shutil.which("digitact", path=str(Path(sys.executable).parent))
     assert exe, "the digitact console script is not installed beside this Python"
-    result = subprocess.run([exe, "estimate", bad(tmp_path, q=np.zeros((10, 6))), "-o", str(tmp_path / "o.npz")],
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [exe, "estimate", bad(tmp_path, q=np.zeros((10, 6))), "-o", str(tmp_path / "o.npz")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert "key 'q': has 6 joints" in result.stderr

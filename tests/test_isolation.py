@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from conftest import drake_generalized_force
 from digitact.service.estimation.isolation import (
     NO_CONTACT,

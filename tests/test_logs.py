@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from digitact.service.logs import RobotLogError, load_robot_log, save_npz_atomic, validate_robot_log
 
 N = 20
@@ -87,7 +86,7 @@ def test_v_and_tau_ext_are_optional_and_passthrough_needs_no_tau_measured():
 def test_unreadable_files_are_reported_not_raised(tmp_path, content):
     path = tmp_path / "bad.npz"
     path.write_bytes(content)
-    with pytest.raises(RobotLogError, match="not a readable .npz"):
+    with pytest.raises(RobotLogError, match=r"not a readable \.npz"):
         load_robot_log(path)
 
 

@@ -8,10 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
-from pydrake.systems.framework import DiagramBuilder
-
 from digitact.service.models import (
     PACKAGE_NAME,
     AddRobotModel,
@@ -21,6 +17,9 @@ from digitact.service.models import (
     RobotModelConfig,
     models_dir,
 )
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.framework import DiagramBuilder
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((models_dir() / "iiwa14_parameters.yaml").read_text())
@@ -57,8 +56,9 @@ def test_directives_load_robot_and_pad():
 
 
 def test_generated_model_files_are_up_to_date():
-    result = subprocess.run([sys.executable, str(REPO / "tools" / "make_model_files.py"), "--check"],
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, str(REPO / "tools" / "make_model_files.py"), "--check"], capture_output=True, text=True
+    )
     assert result.returncode == 0, result.stderr
 
 
@@ -68,8 +68,9 @@ def test_models_load_with_the_network_cut(tmp_path):
     if probe.returncode != 0:
         pytest.skip("cannot create a network namespace here (unshare --net)")
     code = "from digitact.service.models import RobotModel; print(RobotModel().plant.num_positions())"
-    result = subprocess.run(["unshare", "--net", sys.executable, "-c", code], capture_output=True, text=True,
-                            timeout=120)
+    result = subprocess.run(
+        ["unshare", "--net", sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+    )
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "7"
 
@@ -124,8 +125,13 @@ def test_joints_drives_and_limits_match_the_table(model):
 
 
 def test_reflected_inertia_is_in_the_mass_matrix_and_can_be_left_out(model):
-    reflected = np.array([PARAMS["drives"][f"iiwa_joint_{i}"]["rotor_inertia"]
-                          * PARAMS["drives"][f"iiwa_joint_{i}"]["gear_ratio"] ** 2 for i in range(1, 8)])
+    reflected = np.array(
+        [
+            PARAMS["drives"][f"iiwa_joint_{i}"]["rotor_inertia"]
+            * PARAMS["drives"][f"iiwa_joint_{i}"]["gear_ratio"] ** 2
+            for i in range(1, 8)
+        ]
+    )
     link_side = RobotModel(RobotModelConfig(reflected_inertia=False))
     q = np.array([0.3, 0.5, -0.2, -1.2, 0.4, 0.8, 0.1])
     M = []
@@ -151,7 +157,7 @@ def test_pad_mass_and_payload_come_from_configuration():
     assert abs(gravity[1][1] - gravity[0][1]) > 1.0  # 1.35 kg at ~0.8 m from joint 2
     with pytest.raises(ValueError, match="pad_mass_kg"):
         RobotModel(RobotModelConfig(pad_mass_kg=0.0)).create_context()
-    with pytest.raises(ValueError, match="payload.mass_kg"):
+    with pytest.raises(ValueError, match=r"payload\.mass_kg"):
         RobotModel(RobotModelConfig(payload=PayloadConfig(mass_kg=-1.0)))
 
 

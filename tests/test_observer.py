@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import drake_generalized_force
 from digitact.service.estimation.observer import (
     FirstOrderFilter,
@@ -38,10 +37,13 @@ def test_innovation_reduces_to_inertia_times_acceleration_plus_h():
     M, M_prev = rng.normal(size=(7, 7)), rng.normal(size=(7, 7))
     v, v_prev, h, h_prev = (rng.normal(size=7) for _ in range(4))
     dt = 0.002
-    np.testing.assert_allclose(momentum_innovation(M, M_prev, v, v_prev, h, h_prev, dt, "hold"),
-                               M_prev @ (v - v_prev) / dt + h_prev)
-    np.testing.assert_allclose(momentum_innovation(M, M_prev, v, v_prev, h, h_prev, dt, "trapezoid"),
-                               0.5 * (M + M_prev) @ (v - v_prev) / dt + 0.5 * (h + h_prev))
+    np.testing.assert_allclose(
+        momentum_innovation(M, M_prev, v, v_prev, h, h_prev, dt, "hold"), M_prev @ (v - v_prev) / dt + h_prev
+    )
+    np.testing.assert_allclose(
+        momentum_innovation(M, M_prev, v, v_prev, h, h_prev, dt, "trapezoid"),
+        0.5 * (M + M_prev) @ (v - v_prev) / dt + 0.5 * (h + h_prev),
+    )
 
 
 def test_config_rejects_nonsense():

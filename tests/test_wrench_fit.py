@@ -2,8 +2,6 @@
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
-
 from conftest import drake_generalized_force
 from digitact.service.estimation.wrench import (
     PadWrenchConfig,
@@ -11,6 +9,7 @@ from digitact.service.estimation.wrench import (
     damped_pseudo_inverse,
     touch_point_from_wrench,
 )
+from pydrake.math import RigidTransform
 
 Q = np.array([0.2, 0.5, -0.2, -1.5, 0.2, 0.7, 0.9])
 
@@ -55,8 +54,9 @@ def test_a_touch_on_the_arm_leaves_a_residual(model):
 def test_damped_pseudo_inverse_is_exact_when_well_conditioned_and_bounded_at_a_singularity():
     rng = np.random.default_rng(0)
     A = rng.normal(size=(6, 7))
-    np.testing.assert_allclose(damped_pseudo_inverse(A, threshold=0.02, max_damping=0.02), np.linalg.pinv(A.T),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        damped_pseudo_inverse(A, threshold=0.02, max_damping=0.02), np.linalg.pinv(A.T), atol=1e-12
+    )
     A[5] = A[4]  # rank 5
     P = damped_pseudo_inverse(A, threshold=0.02, max_damping=0.02)
     assert np.isfinite(P).all()

@@ -7,17 +7,31 @@ returns a robot log (the project's format) with the applied ground truth.
 from dataclasses import dataclass, field
 
 import numpy as np
+from digitact.clients.simulation.controllers import DEFAULT_STIFFNESS, JointImpedanceController
+from digitact.clients.simulation.pad_force import PadForceProfile, PadForceSource
+from digitact.service.models import (
+    NUM_JOINTS,
+    AddRobotModel,
+    ApplyRobotModelParameters,
+    RobotModel,
+    RobotModelConfig,
+)
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource, VectorLogSink
 from pydrake.trajectories import PiecewisePolynomial
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 
-from digitact.clients.simulation.controllers import DEFAULT_STIFFNESS, JointImpedanceController
-from digitact.clients.simulation.pad_force import PadForceProfile, PadForceSource
-from digitact.service.models import NUM_JOINTS, AddRobotModel, ApplyRobotModelParameters, RobotModel, RobotModelConfig
-
-__all__ = ["ArmDiagram", "ArmSimulationConfig", "MakeArmDiagram", "hold_trajectory", "simulate_arm"]
+__all__ = [
+    "AddArm",
+    "ArmDiagram",
+    "ArmSimulationConfig",
+    "ArmSystems",
+    "MakeArmDiagram",
+    "PrepareArmContext",
+    "hold_trajectory",
+    "simulate_arm",
+]
 
 
 @dataclass
@@ -53,16 +67,25 @@ def hold_trajectory(q: np.ndarray) -> PiecewisePolynomial:
     return PiecewisePolynomial(np.asarray(q, float).reshape(-1, 1))
 
 
-def MakeArmDiagram(
+@dataclass
+class ArmSystems:
+    """The systems AddArm added."""
+
+    plant: MultibodyPlant
+    controller: JointImpedanceController
+    pad_force: PadForceSource | None
+
+
+def AddArm(
+    builder: DiagramBuilder,
     *,
     desired: PiecewisePolynomial,
     force_profile: PadForceProfile | None = None,
     config: ArmSimulationConfig | None = None,
-) -> ArmDiagram:
-    """Builds plant + impedance controller tracking ``desired`` (positions; velocities are its derivative),
-    + an optional PadForceSource, + loggers at the sample rate."""
+) -> ArmSystems:
+    """Adds plant + impedance controller tracking ``desired`` (positions; velocities are its derivative)
+    + an optional PadForceSource to ``builder``, all connected."""
     config = config or ArmSimulationConfig()
-    builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=config.time_step_s, discrete_contact_approximation="lagged"), builder
     )
@@ -85,21 +108,47 @@ def MakeArmDiagram(
     builder.Connect(reference.get_output_port(), controller.desired_state_input)
     builder.Connect(plant.get_state_output_port(), controller.estimated_state_input)
     builder.Connect(controller.actuation_output, plant.get_actuation_input_port())
-
-    period = 1.0 / config.sample_rate_hz
-    state_log = LogVectorOutput(plant.get_state_output_port(), builder, period)
-    # The torque the drives apply is what the robot's sensors would report.
-    torque_log = LogVectorOutput(controller.actuation_output, builder, period)
-    wrench_log = touch_point_log = None
+    source = None
     if force_profile is not None:
         source = builder.AddNamedSystem("pad_force", PadForceSource(plant, force_profile))
         builder.Connect(plant.get_body_poses_output_port(), source.body_poses_input)
         builder.Connect(source.spatial_force_output, plant.get_applied_spatial_force_input_port())
-        wrench_log = LogVectorOutput(source.wrench_output, builder, period)
-        touch_point_log = LogVectorOutput(source.touch_point_output, builder, period)
+    return ArmSystems(plant, controller, source)
+
+
+def MakeArmDiagram(
+    *,
+    desired: PiecewisePolynomial,
+    force_profile: PadForceProfile | None = None,
+    config: ArmSimulationConfig | None = None,
+) -> ArmDiagram:
+    """The arm of AddArm with loggers at the sample rate, built into a diagram."""
+    config = config or ArmSimulationConfig()
+    builder = DiagramBuilder()
+    arm = AddArm(builder, desired=desired, force_profile=force_profile, config=config)
+    period = 1.0 / config.sample_rate_hz
+    state_log = LogVectorOutput(arm.plant.get_state_output_port(), builder, period)
+    # The torque the drives apply is what the robot's sensors would report.
+    torque_log = LogVectorOutput(arm.controller.actuation_output, builder, period)
+    wrench_log = touch_point_log = None
+    if arm.pad_force is not None:
+        wrench_log = LogVectorOutput(arm.pad_force.wrench_output, builder, period)
+        touch_point_log = LogVectorOutput(arm.pad_force.touch_point_output, builder, period)
     diagram = builder.Build()
     diagram.set_name("arm")
-    return ArmDiagram(diagram, plant, state_log, torque_log, wrench_log, touch_point_log)
+    return ArmDiagram(diagram, arm.plant, state_log, torque_log, wrench_log, touch_point_log)
+
+
+def PrepareArmContext(
+    arm_plant: MultibodyPlant, root_context, *, desired: PiecewisePolynomial, config: ArmSimulationConfig | None = None
+) -> None:
+    """Sets the model's mass parameters and starts the arm at rest at the desired start."""
+    config = config or ArmSimulationConfig()
+    plant_context = arm_plant.GetMyMutableContextFromRoot(root_context)
+    ApplyRobotModelParameters(arm_plant, plant_context, config=config.model)
+    start = desired.start_time()
+    arm_plant.SetPositions(plant_context, desired.value(start).ravel())
+    arm_plant.SetVelocities(plant_context, desired.derivative(1).value(start).ravel())
 
 
 def simulate_arm(
@@ -119,11 +168,7 @@ def simulate_arm(
     arm = MakeArmDiagram(desired=desired, force_profile=force_profile, config=config)
     simulator = Simulator(arm.diagram)
     context = simulator.get_mutable_context()
-    plant_context = arm.plant.GetMyMutableContextFromRoot(context)
-    ApplyRobotModelParameters(arm.plant, plant_context, config=(config or ArmSimulationConfig()).model)
-    q0 = desired.value(desired.start_time()).ravel()
-    arm.plant.SetPositions(plant_context, q0)
-    arm.plant.SetVelocities(plant_context, desired.derivative(1).value(desired.start_time()).ravel())
+    PrepareArmContext(arm.plant, context, desired=desired, config=config)
     simulator.AdvanceTo(duration_s)
 
     state = arm.state_log.FindLog(context)

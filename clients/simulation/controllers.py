@@ -1,9 +1,8 @@
 """Joint impedance control with gravity compensation: what holds or moves the simulated arm."""
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
-
 from digitact.service.models import NUM_JOINTS, RobotModel
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 __all__ = ["JointImpedanceController"]
 

@@ -9,13 +9,12 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from pydrake.math import RigidTransform
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
-from pydrake.multibody.math import SpatialForce
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
-
 from digitact.service.models import PAD_SURFACE_FRAME
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 __all__ = ["PadForceProfile", "PadForceSource", "StrokeForceProfile"]
 
@@ -97,9 +96,7 @@ class PadForceSource(LeafSystem):
         surface = plant.GetFrameByName(PAD_SURFACE_FRAME)
         self._body = surface.body()
         self._X_BS: RigidTransform = surface.GetFixedPoseInBodyFrame()
-        self.body_poses_input = self.DeclareAbstractInputPort(
-            "body_poses", AbstractValue.Make([RigidTransform()])
-        )
+        self.body_poses_input = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.spatial_force_output = self.DeclareAbstractOutputPort(
             "applied_spatial_force",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),

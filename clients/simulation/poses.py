@@ -3,20 +3,25 @@
 from dataclasses import dataclass
 
 import numpy as np
+from digitact.service.models import RobotModel
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import Solve
 
-from digitact.service.models import RobotModel
-
-__all__ = ["HOME_FLANGE_ABC_DEG", "HOME_FLANGE_XYZ_M", "PoseNotReachable", "flange_pose_from_kuka", "solve_flange_pose"]
+__all__ = [
+    "HOME_FLANGE_ABC_DEG",
+    "HOME_FLANGE_XYZ_M",
+    "UnreachablePoseError",
+    "flange_pose_from_kuka",
+    "solve_flange_pose",
+]
 
 # The paper's home pose for data collection (robot base frame).
 HOME_FLANGE_XYZ_M = (0.450, 0.0, 0.300)
 HOME_FLANGE_ABC_DEG = (120.0, 0.0, -180.0)
 
 
-class PoseNotReachable(RuntimeError):
+class UnreachablePoseError(RuntimeError):
     """Inverse kinematics found no joint configuration for a flange pose."""
 
 
@@ -44,7 +49,7 @@ def solve_flange_pose(
     """Joint positions (7,) [rad] that put ``iiwa_flange`` at ``X_WF``, nearest ``q_preferred`` (default 0).
 
     Tries several random starts and keeps the solution closest to the
-    preferred posture (the arm is redundant). Raises PoseNotReachable.
+    preferred posture (the arm is redundant). Raises UnreachablePoseError.
     """
     plant = model.plant
     flange = plant.GetFrameByName("iiwa_flange")
@@ -70,5 +75,5 @@ def solve_flange_pose(
         if best is None or np.linalg.norm(q - q_preferred) < np.linalg.norm(best - q_preferred):
             best = q
     if best is None:
-        raise PoseNotReachable(f"no joint configuration reaches flange pose {X_WF}")
+        raise UnreachablePoseError(f"no joint configuration reaches flange pose {X_WF}")
     return best

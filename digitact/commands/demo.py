@@ -33,10 +33,7 @@ def register(subparsers) -> None:
 def _row(label: str, t: float, wrench: np.ndarray, point: np.ndarray) -> str:
     f, m = wrench[:3], wrench[3:]
     p = "   --     --  " if np.isnan(point).any() else f"{point[0] * 1e3:6.1f} {point[1] * 1e3:6.1f}"
-    return (
-        f"{t:6.2f}  {label:9s} {f[0]:6.2f} {f[1]:6.2f} {f[2]:6.2f}   "
-        f"{m[0]:7.4f} {m[1]:7.4f} {m[2]:7.4f}   {p}"
-    )
+    return f"{t:6.2f}  {label:9s} {f[0]:6.2f} {f[1]:6.2f} {f[2]:6.2f}   {m[0]:7.4f} {m[1]:7.4f} {m[2]:7.4f}   {p}"
 
 
 def run(args: argparse.Namespace) -> int:

@@ -6,7 +6,12 @@ import time
 import numpy as np
 
 from digitact.commands.common import CommandError, load_robot_model
-from digitact.service.estimation.estimator import ESTIMATOR_MODES, ContactEstimator, EstimatorConfig, estimate_log
+from digitact.service.estimation.estimator import (
+    ESTIMATOR_MODES,
+    ContactEstimator,
+    EstimatorConfig,
+    estimate_log,
+)
 from digitact.service.estimation.isolation import PAD_CONTACT
 from digitact.service.estimation.observer import MomentumObserverConfig
 from digitact.service.logs import RobotLogError, load_robot_log, save_npz_atomic

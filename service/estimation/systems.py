@@ -8,13 +8,12 @@ discrete state, so a context can be cloned, saved and restored as usual.
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, DiscreteValues, LeafSystem
-
 from digitact.service.estimation.estimator import EstimatorConfig
 from digitact.service.estimation.isolation import isolate_contact
 from digitact.service.estimation.observer import MomentumObserverConfig, momentum_innovation, smoothing_factor
 from digitact.service.estimation.wrench import PadWrenchSolver, touch_point_from_wrench
 from digitact.service.models import NUM_JOINTS, RobotModel
+from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, DiscreteValues, LeafSystem
 
 __all__ = ["AddContactEstimator", "MomentumObserverSystem", "PadWrenchSystem"]
 
@@ -58,7 +57,7 @@ class MomentumObserverSystem(LeafSystem):
         state = self.DeclareDiscreteState(_STATE_SIZE)
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         self.tau_external_output = self.DeclareVectorOutputPort(
-            "tau_external", N, self._calc_tau_external, prerequisites_of_calc={self.xd_ticket(state)}
+            "tau_external", N, self._calc_tau_external, prerequisites_of_calc={self.discrete_state_ticket(state)}
         )
         self._state_index = state
 
