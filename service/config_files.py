@@ -1,4 +1,4 @@
-"""Typed configuration files: YAML over dataclass defaults (Drake's yaml_load_typed), with errors that name the field."""
+"""Typed configuration files: YAML over dataclass defaults (Drake's yaml_load_typed); errors name the field."""
 
 from dataclasses import fields, is_dataclass
 from pathlib import Path

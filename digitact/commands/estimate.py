@@ -62,8 +62,9 @@ def run(args: argparse.Namespace) -> int:
     )
     if on_pad.any():
         force = np.linalg.norm(result["wrench"][on_pad, :3], axis=1)
+        touched = result["t"][on_pad]
         print(
-            f"pad contact in {int(on_pad.sum())} samples, t = {result['t'][on_pad][0]:.3f}..{result['t'][on_pad][-1]:.3f} s, "
+            f"pad contact in {int(on_pad.sum())} samples, t = {touched[0]:.3f}..{touched[-1]:.3f} s, "
             f"peak |F| {force.max():.2f} N"
         )
     else:
