@@ -14,10 +14,11 @@ import json
 import time
 
 import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+
 from digitact.clients.simulation.scenarios import home_pose, simulate_free_motion, simulate_pad_stroke
 from digitact.service.estimation.estimator import ContactEstimator
 from digitact.service.models import RobotModel
-from pydrake.multibody.tree import JacobianWrtVariable
 
 
 def _median_per_sample_us(run, samples: int, repeats: int) -> float:

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 from digitact.service.models import NUM_JOINTS
 
 __all__ = ["JOINT_KEYS", "RobotLog", "RobotLogError", "load_robot_log", "save_npz_atomic", "validate_robot_log"]

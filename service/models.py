@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-from digitact.service.config_files import load_config_file
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import (
     LoadModelDirectives,
@@ -21,6 +20,8 @@ from pydrake.multibody.tree import (
     UnitInertia,
 )
 from pydrake.systems.framework import Context
+
+from digitact.service.config_files import load_config_file
 
 __all__ = [
     "DEFAULT_DIRECTIVES",

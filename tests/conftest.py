@@ -4,11 +4,12 @@ import os
 
 import numpy as np
 import pytest
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.tree import MultibodyForces
+
 from digitact.clients.simulation.pad_force import StrokeForceProfile
 from digitact.clients.simulation.scenarios import home_pose, simulate_free_motion, simulate_pad_stroke
 from digitact.service.models import RobotModel
-from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.tree import MultibodyForces
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 

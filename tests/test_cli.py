@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from digitact.service.estimation.isolation import PAD_CONTACT
-from digitact.service.logs import save_npz_atomic
 
 from digitact.cli import main
+from digitact.service.estimation.isolation import PAD_CONTACT
+from digitact.service.logs import save_npz_atomic
 
 OUTPUT_KEYS = {
     "t": (None,),

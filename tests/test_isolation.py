@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 from conftest import drake_generalized_force
+from test_wrench_fit import pad_press
+
 from digitact.service.estimation.isolation import (
     NO_CONTACT,
     PAD_CONTACT,
@@ -10,7 +12,6 @@ from digitact.service.estimation.isolation import (
     isolate_contact,
 )
 from digitact.service.estimation.wrench import PadWrenchSolver
-from test_wrench_fit import pad_press
 
 CONFIG = ContactIsolationConfig()
 

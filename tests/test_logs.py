@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from digitact.service.logs import RobotLogError, load_robot_log, save_npz_atomic, validate_robot_log
 
 N = 20

@@ -8,6 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.framework import DiagramBuilder
+
 from digitact.service.models import (
     PACKAGE_NAME,
     AddRobotModel,
@@ -17,9 +21,6 @@ from digitact.service.models import (
     RobotModelConfig,
     models_dir,
 )
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
-from pydrake.systems.framework import DiagramBuilder
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((models_dir() / "iiwa14_parameters.yaml").read_text())

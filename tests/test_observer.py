@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 from conftest import drake_generalized_force
+
 from digitact.service.estimation.observer import (
     FirstOrderFilter,
     MomentumObserver,

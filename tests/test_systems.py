@@ -2,15 +2,16 @@
 
 import numpy as np
 from conftest import drake_generalized_force
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
+from test_wrench_fit import pad_press
+
 from digitact.clients.simulation.arm import AddArm, PrepareArmContext, hold_trajectory
 from digitact.clients.simulation.scenarios import contact_window
 from digitact.service.estimation.accuracy import wrench_accuracy
 from digitact.service.estimation.isolation import PAD_CONTACT
 from digitact.service.estimation.systems import AddContactEstimator, MomentumObserverSystem, PadWrenchSystem
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
-from test_wrench_fit import pad_press
 
 Q = np.array([0.2, 0.5, -0.2, -1.5, 0.2, 0.7, 0.9])
 

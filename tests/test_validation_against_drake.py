@@ -10,6 +10,7 @@ b. The arm moves with nothing touching it: |τ_ext| < 0.1 N·m, no contact.
 import numpy as np
 import pytest
 from conftest import drake_generalized_force
+
 from digitact.clients.simulation.scenarios import contact_window, offset_pose, simulate_pad_stroke
 from digitact.service.estimation.accuracy import wrench_accuracy
 from digitact.service.estimation.estimator import ContactEstimator, EstimatorConfig, estimate_log

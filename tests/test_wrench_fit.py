@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 from conftest import drake_generalized_force
+from pydrake.math import RigidTransform
+
 from digitact.service.estimation.wrench import (
     PadWrenchConfig,
     PadWrenchSolver,
     damped_pseudo_inverse,
     touch_point_from_wrench,
 )
-from pydrake.math import RigidTransform
 
 Q = np.array([0.2, 0.5, -0.2, -1.5, 0.2, 0.7, 0.9])
 

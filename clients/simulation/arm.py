@@ -7,6 +7,12 @@ returns a robot log (the project's format) with the applied ground truth.
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource, VectorLogSink
+from pydrake.trajectories import PiecewisePolynomial
+
 from digitact.clients.simulation.controllers import DEFAULT_STIFFNESS, JointImpedanceController
 from digitact.clients.simulation.pad_force import PadForceProfile, PadForceSource
 from digitact.service.models import (
@@ -16,11 +22,6 @@ from digitact.service.models import (
     RobotModel,
     RobotModelConfig,
 )
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, TrajectorySource, VectorLogSink
-from pydrake.trajectories import PiecewisePolynomial
 
 __all__ = [
     "AddArm",

@@ -1,8 +1,9 @@
 """Joint impedance control with gravity compensation: what holds or moves the simulated arm."""
 
 import numpy as np
-from digitact.service.models import NUM_JOINTS, RobotModel
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from digitact.service.models import NUM_JOINTS, RobotModel
 
 __all__ = ["JointImpedanceController"]
 

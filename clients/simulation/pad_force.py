@@ -9,12 +9,13 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from digitact.service.models import PAD_SURFACE_FRAME
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from digitact.service.models import PAD_SURFACE_FRAME
 
 __all__ = ["PadForceProfile", "PadForceSource", "StrokeForceProfile"]
 

@@ -3,10 +3,11 @@
 from dataclasses import dataclass
 
 import numpy as np
-from digitact.service.models import RobotModel
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import Solve
+
+from digitact.service.models import RobotModel
 
 __all__ = [
     "HOME_FLANGE_ABC_DEG",

@@ -1,6 +1,9 @@
 """Ready-made simulated scenes: a finger-like stroke on the pad, the arm moving freely."""
 
 import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.trajectories import PiecewisePolynomial
+
 from digitact.clients.simulation.arm import ArmSimulationConfig, hold_trajectory, simulate_arm
 from digitact.clients.simulation.pad_force import StrokeForceProfile
 from digitact.clients.simulation.poses import (
@@ -10,8 +13,6 @@ from digitact.clients.simulation.poses import (
     solve_flange_pose,
 )
 from digitact.service.models import RobotModel
-from pydrake.math import RigidTransform
-from pydrake.trajectories import PiecewisePolynomial
 
 __all__ = ["contact_window", "home_pose", "offset_pose", "simulate_free_motion", "simulate_pad_stroke"]
 

@@ -3,6 +3,7 @@
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from digitact.service.estimation.isolation import ContactIsolationConfig, isolate_contact
 from digitact.service.estimation.observer import MomentumObserver, MomentumObserverConfig
 from digitact.service.estimation.wrench import PadWrenchConfig, PadWrenchSolver, touch_point_from_wrench

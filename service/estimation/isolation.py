@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from digitact.service.estimation.wrench import touch_point_from_wrench
 from digitact.service.models import NUM_JOINTS
 

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from digitact.service.models import NUM_JOINTS, RobotModel
 
 __all__ = [

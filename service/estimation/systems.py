@@ -8,12 +8,13 @@ discrete state, so a context can be cloned, saved and restored as usual.
 import dataclasses
 
 import numpy as np
+from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, DiscreteValues, LeafSystem
+
 from digitact.service.estimation.estimator import EstimatorConfig
 from digitact.service.estimation.isolation import isolate_contact
 from digitact.service.estimation.observer import MomentumObserverConfig, momentum_innovation, smoothing_factor
 from digitact.service.estimation.wrench import PadWrenchSolver, touch_point_from_wrench
 from digitact.service.models import NUM_JOINTS, RobotModel
-from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, DiscreteValues, LeafSystem
 
 __all__ = ["AddContactEstimator", "MomentumObserverSystem", "PadWrenchSystem"]
 

@@ -9,9 +9,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from digitact.service.models import RobotModel
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Context
+
+from digitact.service.models import RobotModel
 
 __all__ = [
     "PadWrenchConfig",

@@ -1,0 +1,38 @@
+# The two commands of the README, and a few more for developers.
+#   make demo   create .venv, install everything, run the demo
+#   make test   run the whole test suite (installs first if needed)
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint benchmarks models clean
+
+demo: $(STAMP)
+	$(BIN)/digitact demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/python tools/make_model_files.py --check
+
+benchmarks: $(STAMP)
+	$(BIN)/python benchmarks/estimator.py
+	$(BIN)/python benchmarks/estimator_accuracy.py
+
+# Regenerate drake_models/*.sdf after editing the parameter table or tools/make_model_files.py.
+models: $(STAMP)
+	$(BIN)/python tools/make_model_files.py
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	# torch==2.13.0 (pinned in pyproject.toml) is the CPU build; an unpinned torch pulls CUDA.
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
+	touch $(STAMP)
+
+clean:
+	rm -rf $(VENV) out .pytest_cache .ruff_cache *.egg-info
