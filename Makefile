@@ -28,9 +28,9 @@ benchmarks: $(STAMP)
 models: $(STAMP)
 	$(BIN)/python tools/make_model_files.py
 
+# torch==2.13.0 (pinned in pyproject.toml) is the CPU build; an unpinned torch pulls CUDA.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	# torch==2.13.0 (pinned in pyproject.toml) is the CPU build; an unpinned torch pulls CUDA.
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
 	touch $(STAMP)
 

@@ -1,8 +1,10 @@
 """How well the pad wrench is recovered under model error and sensor noise (issue 2, 5c).
 
-The simulated arm carries a 1.0 kg payload on its flange and holds the
-paper's home pose while a known stroke (1–4 N, friction drag, moving point)
-acts on the pad. The estimator runs with the exact model, or believing the
+First the exact model in the paper's home pose and in a pose offset by
+(+150, −200, +100) mm. Then the simulated arm carries a 1.0 kg payload on
+its flange and holds the home pose while the same known stroke (1–4 N,
+friction drag, moving point) acts on the pad; the estimator runs with the
+exact model, or believing the
 payload 10 % lighter or heavier, on clean torques or with 0.05 N·m white
 noise per joint. Each case is judged three ways:
 
@@ -29,7 +31,7 @@ import numpy as np
 
 from digitact.clients.simulation.arm import ArmSimulationConfig
 from digitact.clients.simulation.pad_force import StrokeForceProfile
-from digitact.clients.simulation.scenarios import contact_window, home_pose, simulate_pad_stroke
+from digitact.clients.simulation.scenarios import contact_window, home_pose, offset_pose, simulate_pad_stroke
 from digitact.service.estimation.accuracy import wrench_accuracy
 from digitact.service.estimation.estimator import ContactEstimator, estimate_log
 from digitact.service.logs import validate_robot_log
@@ -39,6 +41,7 @@ PAYLOAD = PayloadConfig(mass_kg=1.0, com_m=[0.0, 0.03, 0.07], inertia_diag_kg_m2
 NOISE_NM = 0.05
 BASELINE_S = 0.2
 SMOOTH_S = 0.02
+OFFSET_M = (0.15, -0.2, 0.1)  # one of the paper's random-pose corners that our model reaches
 
 
 def _smooth(x: np.ndarray, samples: int) -> np.ndarray:
@@ -92,6 +95,12 @@ def main() -> None:
     noisy = dict(log, tau_measured=log["tau_measured"] + rng.normal(0.0, NOISE_NM, log["tau_measured"].shape))
 
     cases = {}
+    # Case a of the issue: the exact model, no payload, in two poses.
+    bare = RobotModel()
+    for pose_name, pose in (("home", home_pose(bare)), ("offset", offset_pose(bare, OFFSET_M))):
+        bare_log = simulate_pad_stroke(pose, profile)
+        result = estimate_log(ContactEstimator(bare), validate_robot_log(bare_log))
+        cases[f"{pose_name} pose, no payload, clean"] = {"raw": judge(result, bare_log, profile, 1000.0)["raw"]}
     for payload_error in (0.0, -0.10, +0.10):
         believed = dataclasses.replace(PAYLOAD, mass_kg=PAYLOAD.mass_kg * (1.0 + payload_error))
         model = RobotModel(RobotModelConfig(payload=believed))
