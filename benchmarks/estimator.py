@@ -4,9 +4,11 @@ Runs over a simulated stroke on the pad (the arm holds its pose, as while a
 person writes) and over the arm moving freely (the Jacobian changes every
 sample), and times in the same run the Drake calls the estimator needs:
 SetPositions, SetVelocities, mass matrix, bias term, gravity and the pad
-Jacobian. Prints a table, then one JSON object on the last line.
+Jacobian. Every sample is timed on its own; figures are medians over all
+samples of all passes (≥ 18 000 per case). Prints a table, then one JSON
+object on the last line.
 
-    python benchmarks/estimator.py [--samples N] [--repeats R]
+    python benchmarks/estimator.py [--repeats R]
 """
 
 import argparse
@@ -21,52 +23,55 @@ from digitact.service.estimation.estimator import ContactEstimator
 from digitact.service.models import RobotModel
 
 
-def _median_per_sample_us(run, samples: int, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        run()
-        times.append((time.perf_counter() - started) / samples * 1e6)
-    return float(np.median(times))
+def _per_sample_us(step, samples: int, repeats: int) -> np.ndarray:
+    """Durations [µs] of ``step(k)`` for every sample k, over ``repeats`` passes (timer overhead included,
+    the same for every case timed this way)."""
+    clock = time.perf_counter_ns
+    durations = np.empty((repeats, samples))
+    for r in range(repeats):
+        row = durations[r]
+        for k in range(samples):
+            started = clock()
+            step(k)
+            row[k] = clock() - started
+    return durations.ravel() / 1e3
 
 
-def time_estimator(model: RobotModel, log: dict, repeats: int) -> float:
-    """Median over repeats of the per-sample time [µs] of ContactEstimator.step over ``log``."""
+def time_estimator(model: RobotModel, log: dict, repeats: int) -> np.ndarray:
+    """Per-sample durations [µs] of ContactEstimator.step over ``log``, ``repeats`` times."""
     t, q, v, tau = log["t"], log["q"], log["v"], log["tau_measured"]
-    n = len(t)
     estimator = ContactEstimator(model)
+    estimator_step = estimator.step
 
-    def run() -> None:
-        estimator.reset()
-        step = estimator.step
-        for k in range(n):
-            step(t[k], q[k], v[k], tau[k])
+    def step(k: int) -> None:
+        if k == 0:
+            estimator.reset()
+        estimator_step(t[k], q[k], v[k], tau[k])
 
-    return _median_per_sample_us(run, n, repeats)
+    return _per_sample_us(step, len(t), repeats)
 
 
-def time_bare_drake(model: RobotModel, log: dict, repeats: int) -> float:
-    """Median per-sample time [µs] of only the Drake calls the estimator makes."""
+def time_bare_drake(model: RobotModel, log: dict, repeats: int) -> np.ndarray:
+    """Per-sample durations [µs] of only the Drake calls the estimator makes."""
     q, v = log["q"], log["v"]
-    n = len(q)
     plant, context, frame, world = model.plant, model.create_context(), model.pad_surface_frame, model.world_frame
     origin = np.zeros(3)
+    kv = JacobianWrtVariable.kV
 
-    def run() -> None:
-        for k in range(n):
-            plant.SetPositions(context, q[k])
-            plant.SetVelocities(context, v[k])
-            plant.CalcMassMatrix(context)
-            plant.CalcBiasTerm(context)
-            plant.CalcGravityGeneralizedForces(context)
-            plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame, origin, world, frame)
+    def step(k: int) -> None:
+        plant.SetPositions(context, q[k])
+        plant.SetVelocities(context, v[k])
+        plant.CalcMassMatrix(context)
+        plant.CalcBiasTerm(context)
+        plant.CalcGravityGeneralizedForces(context)
+        plant.CalcJacobianSpatialVelocity(context, kv, frame, origin, world, frame)
 
-    return _median_per_sample_us(run, n, repeats)
+    return _per_sample_us(step, len(q), repeats)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=7, help="timed passes over each log (median reported)")
+    parser.add_argument("--repeats", type=int, default=7, help="timed passes over each log")
     args = parser.parse_args()
     model = RobotModel()
     q = home_pose(model)
@@ -74,18 +79,21 @@ def main() -> None:
     figures = {}
     for name, log in logs.items():
         time_estimator(model, log, 1)  # warm-up
-        # Interleave so that both figures see the same machine state.
         estimator_us = time_estimator(model, log, args.repeats)
         bare_us = time_bare_drake(model, log, args.repeats)
         figures[name] = {
-            "samples": len(log["t"]),
-            "per_sample_us": round(estimator_us, 2),
-            "bare_drake_us": round(bare_us, 2),
-            "ratio": round(estimator_us / bare_us, 3),
+            "samples": estimator_us.size,
+            "per_sample_us": round(float(np.median(estimator_us)), 2),
+            "bare_drake_us": round(float(np.median(bare_us)), 2),
+            "ratio": round(float(np.median(estimator_us) / np.median(bare_us)), 3),
+            "p99_us": round(float(np.percentile(estimator_us, 99)), 2),
         }
-    print(f"{'case':34s} {'samples':>8s} {'estimator us':>13s} {'bare Drake us':>14s} {'ratio':>6s}")
+    print(f"{'case':34s} {'samples':>8s} {'estimator us':>13s} {'p99 us':>7s} {'bare Drake us':>14s} {'ratio':>6s}")
     for name, f in figures.items():
-        print(f"{name:34s} {f['samples']:8d} {f['per_sample_us']:13.2f} {f['bare_drake_us']:14.2f} {f['ratio']:6.2f}")
+        print(
+            f"{name:34s} {f['samples']:8d} {f['per_sample_us']:13.2f} {f['p99_us']:7.2f} "
+            f"{f['bare_drake_us']:14.2f} {f['ratio']:6.2f}"
+        )
     holding, moving = figures["holding pose, stroke on the pad"], figures["arm moving freely"]
     print(
         json.dumps(
@@ -96,7 +104,9 @@ def main() -> None:
                 "moving_per_sample_us": moving["per_sample_us"],
                 "moving_bare_drake_us": moving["bare_drake_us"],
                 "moving_ratio": moving["ratio"],
-                "samples_per_case": holding["samples"] * args.repeats,
+                "p99_us": holding["p99_us"],
+                "moving_p99_us": moving["p99_us"],
+                "samples_per_case": holding["samples"],
             }
         )
     )
