@@ -1,6 +1,5 @@
 """The robot model: registers ``package://digitact_models`` and builds the iiwa + touchpad plant."""
 
-import dataclasses
 from dataclasses import dataclass, field
 from importlib.resources import files
 from pathlib import Path
@@ -174,7 +173,3 @@ class RobotModel:
         context = self.plant.CreateDefaultContext()
         ApplyRobotModelParameters(self.plant, context, config=self.config)
         return context
-
-    def with_config(self, **changes) -> "RobotModel":
-        """A new model whose config differs by ``changes`` (e.g. ``payload=...``)."""
-        return RobotModel(dataclasses.replace(self.config, **changes))
