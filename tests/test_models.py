@@ -182,3 +182,22 @@ def test_no_part_of_the_robot_touches_another_in_working_poses(pose, q_home):
     query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
     assert query.ComputePointPairPenetration() == []
     assert query.inspector().num_geometries() >= 9  # a capsule per link + the plate
+
+
+def test_nothing_of_the_robot_pokes_through_the_touch_surface(q_home):
+    """Points 1 mm above the plate must be outside every collision shape of the robot and pad."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
+    AddRobotModel(plant, config=RobotModelConfig())
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, q_home)
+    X_WS = plant.CalcRelativeTransform(plant_context, plant.world_frame(), plant.GetFrameByName("touchpad_surface"))
+    query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+    for x in np.linspace(-0.055, 0.055, 7):
+        for y in np.linspace(-0.055, 0.055, 7):
+            p_W = X_WS @ np.array([x, y, 0.001])
+            distances = [d.distance for d in query.ComputeSignedDistanceToPoint(p_W)]
+            assert min(distances) == pytest.approx(0.001, abs=1e-6), (x, y)

@@ -1,19 +1,26 @@
-"""The simulated arm: iiwa + touchpad under joint impedance control, with an optional known pad force.
+"""The simulated world: iiwa + touchpad under joint impedance control, and what touches it.
 
-``MakeArmDiagram`` assembles the Drake diagram; ``simulate_arm`` runs it and
-returns a robot log (the project's format) with the applied ground truth.
+Optional parts: a known force on the pad (``force_profile``, for validating
+the estimator), a finger writing with real contact (``finger``), a hand
+touching the arm (``arm_touches``). ``MakeArmDiagram`` assembles the Drake
+diagram with loggers; ``simulate_arm`` runs it and returns a robot log (the
+project's format) with the ground truth beside it.
 """
 
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.geometry import Meshcat, SceneGraph
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource, VectorLogSink
 from pydrake.trajectories import PiecewisePolynomial
 
+from digitact.clients.simulation.arm_touch import ArmTouch, ArmTouchSource, ConcatenateSpatialForces
+from digitact.clients.simulation.contact_truth import PadContactMonitor
 from digitact.clients.simulation.controllers import DEFAULT_STIFFNESS, JointImpedanceController
+from digitact.clients.simulation.finger import AddFinger, FingerConfig, FingerController, FingerHandles, FingerScript
 from digitact.clients.simulation.pad_force import PadForceProfile, PadForceSource
 from digitact.service.models import (
     NUM_JOINTS,
@@ -28,6 +35,7 @@ __all__ = [
     "ArmDiagram",
     "ArmSimulationConfig",
     "ArmSystems",
+    "FingerSetup",
     "MakeArmDiagram",
     "PrepareArmContext",
     "hold_trajectory",
@@ -42,7 +50,7 @@ class ArmSimulationConfig:
     time_step_s: float = 1e-3
     """Discrete time step of the plant [s]."""
     sample_rate_hz: float = 1000.0
-    """Rate at which the robot's state and torques are recorded [Hz]."""
+    """Rate at which the robot's state and torques are recorded [Hz] (the sensor model resamples later)."""
     stiffness_nm_per_rad: list[float] = field(default_factory=lambda: list(DEFAULT_STIFFNESS))
     """Joint impedance stiffness [N·m/rad]."""
     damping_ratio: float = 1.0
@@ -52,20 +60,11 @@ class ArmSimulationConfig:
 
 
 @dataclass
-class ArmDiagram:
-    """A built arm diagram and the handles to read it."""
+class FingerSetup:
+    """A finger to add: what it draws and how it is built."""
 
-    diagram: Diagram
-    plant: MultibodyPlant
-    state_log: VectorLogSink
-    torque_log: VectorLogSink
-    wrench_log: VectorLogSink | None
-    touch_point_log: VectorLogSink | None
-
-
-def hold_trajectory(q: np.ndarray) -> PiecewisePolynomial:
-    """A desired-position trajectory that holds ``q`` forever."""
-    return PiecewisePolynomial(np.asarray(q, float).reshape(-1, 1))
+    script: FingerScript
+    config: FingerConfig = field(default_factory=FingerConfig)
 
 
 @dataclass
@@ -73,8 +72,18 @@ class ArmSystems:
     """The systems AddArm added."""
 
     plant: MultibodyPlant
+    scene_graph: SceneGraph
     controller: JointImpedanceController
-    pad_force: PadForceSource | None
+    pad_force: PadForceSource | None = None
+    finger: FingerHandles | None = None
+    finger_controller: FingerController | None = None
+    contact_monitor: PadContactMonitor | None = None
+    arm_touch: ArmTouchSource | None = None
+
+
+def hold_trajectory(q: np.ndarray) -> PiecewisePolynomial:
+    """A desired-position trajectory that holds ``q`` forever."""
+    return PiecewisePolynomial(np.asarray(q, float).reshape(-1, 1))
 
 
 def AddArm(
@@ -82,74 +91,152 @@ def AddArm(
     *,
     desired: PiecewisePolynomial,
     force_profile: PadForceProfile | None = None,
+    finger: FingerSetup | None = None,
+    arm_touches: list[ArmTouch] | None = None,
     config: ArmSimulationConfig | None = None,
 ) -> ArmSystems:
-    """Adds plant + impedance controller tracking ``desired`` (positions; velocities are its derivative)
-    + an optional PadForceSource to ``builder``, all connected."""
+    """Adds the plant, the impedance controller tracking ``desired`` (positions; velocities are its
+    derivative) and the optional touching parts to ``builder``, all connected.
+
+    The finger's base is welded where the pad surface is at the start of ``desired``.
+    """
     config = config or ArmSimulationConfig()
-    plant, _ = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=config.time_step_s, discrete_contact_approximation="lagged"), builder
+    if force_profile is not None and finger is not None:
+        raise ValueError("give either a known pad force or a finger, not both: each is the pad's ground truth")
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(
+            time_step=config.time_step_s, discrete_contact_approximation="lagged", contact_model="point"
+        ),
+        builder,
     )
     plant.set_name("plant")
-    AddRobotModel(plant, config=config.model)
+    instances = AddRobotModel(plant, config=config.model)
+    controller_model = RobotModel(config.model)
+    q_start = desired.value(desired.start_time()).ravel()
+    finger_handles = None
+    if finger is not None:
+        context = controller_model.create_context()
+        controller_model.plant.SetPositions(context, q_start)
+        X_WS = controller_model.plant.CalcRelativeTransform(
+            context, controller_model.world_frame, controller_model.pad_surface_frame
+        )
+        finger_handles = AddFinger(plant, X_WS, config=finger.config)
     plant.Finalize()
 
-    controller_model = RobotModel(config.model)
-    q_nominal = desired.value(desired.start_time()).ravel()
     controller = builder.AddNamedSystem(
         "controller",
         JointImpedanceController(
             controller_model,
-            q_nominal=q_nominal,
+            q_nominal=q_start,
             stiffness=tuple(config.stiffness_nm_per_rad),
             damping_ratio=config.damping_ratio,
         ),
     )
     reference = builder.AddNamedSystem("reference", TrajectorySource(desired, output_derivative_order=1))
     builder.Connect(reference.get_output_port(), controller.desired_state_input)
-    builder.Connect(plant.get_state_output_port(), controller.estimated_state_input)
-    builder.Connect(controller.actuation_output, plant.get_actuation_input_port())
-    source = None
+    builder.Connect(plant.get_state_output_port(instances.iiwa), controller.estimated_state_input)
+    builder.Connect(controller.actuation_output, plant.get_actuation_input_port(instances.iiwa))
+    systems = ArmSystems(plant=plant, scene_graph=scene_graph, controller=controller, finger=finger_handles)
+
+    force_ports = []
     if force_profile is not None:
-        source = builder.AddNamedSystem("pad_force", PadForceSource(plant, force_profile))
-        builder.Connect(plant.get_body_poses_output_port(), source.body_poses_input)
-        builder.Connect(source.spatial_force_output, plant.get_applied_spatial_force_input_port())
-    return ArmSystems(plant, controller, source)
+        systems.pad_force = builder.AddNamedSystem("pad_force", PadForceSource(plant, force_profile))
+        builder.Connect(plant.get_body_poses_output_port(), systems.pad_force.body_poses_input)
+        force_ports.append(systems.pad_force.spatial_force_output)
+    if arm_touches:
+        systems.arm_touch = builder.AddNamedSystem("arm_touch", ArmTouchSource(plant, arm_touches))
+        builder.Connect(plant.get_body_poses_output_port(), systems.arm_touch.body_poses_input)
+        force_ports.append(systems.arm_touch.spatial_force_output)
+    if len(force_ports) == 1:
+        builder.Connect(force_ports[0], plant.get_applied_spatial_force_input_port())
+    elif force_ports:
+        join = builder.AddNamedSystem("applied_forces", ConcatenateSpatialForces(len(force_ports)))
+        for i, port in enumerate(force_ports):
+            builder.Connect(port, join.get_input_port(i))
+        builder.Connect(join.get_output_port(), plant.get_applied_spatial_force_input_port())
+    if finger is not None:
+        systems.finger_controller = builder.AddNamedSystem(
+            "finger_controller", FingerController(plant, finger_handles, finger.script, config=finger.config)
+        )
+        builder.Connect(
+            plant.get_state_output_port(finger_handles.instance), systems.finger_controller.finger_state_input
+        )
+        builder.Connect(
+            systems.finger_controller.actuation_output, plant.get_actuation_input_port(finger_handles.instance)
+        )
+        systems.contact_monitor = builder.AddNamedSystem("pad_contact", PadContactMonitor(plant))
+        builder.Connect(plant.get_contact_results_output_port(), systems.contact_monitor.contact_results_input)
+        builder.Connect(plant.get_body_poses_output_port(), systems.contact_monitor.body_poses_input)
+    return systems
+
+
+@dataclass
+class ArmDiagram:
+    """A built arm diagram, its systems, and the loggers by log key."""
+
+    diagram: Diagram
+    systems: ArmSystems
+    loggers: dict[str, VectorLogSink]
+
+    @property
+    def plant(self) -> MultibodyPlant:
+        return self.systems.plant
 
 
 def MakeArmDiagram(
     *,
     desired: PiecewisePolynomial,
     force_profile: PadForceProfile | None = None,
+    finger: FingerSetup | None = None,
+    arm_touches: list[ArmTouch] | None = None,
     config: ArmSimulationConfig | None = None,
+    meshcat: Meshcat | None = None,
 ) -> ArmDiagram:
-    """The arm of AddArm with loggers at the sample rate, built into a diagram."""
+    """The world of AddArm with loggers at the sample rate (and a Meshcat view if given), built."""
     config = config or ArmSimulationConfig()
     builder = DiagramBuilder()
-    arm = AddArm(builder, desired=desired, force_profile=force_profile, config=config)
+    systems = AddArm(
+        builder, desired=desired, force_profile=force_profile, finger=finger, arm_touches=arm_touches, config=config
+    )
     period = 1.0 / config.sample_rate_hz
-    state_log = LogVectorOutput(arm.plant.get_state_output_port(), builder, period)
-    # The torque the drives apply is what the robot's sensors would report.
-    torque_log = LogVectorOutput(arm.controller.actuation_output, builder, period)
-    wrench_log = touch_point_log = None
-    if arm.pad_force is not None:
-        wrench_log = LogVectorOutput(arm.pad_force.wrench_output, builder, period)
-        touch_point_log = LogVectorOutput(arm.pad_force.touch_point_output, builder, period)
+    plant = systems.plant
+    iiwa = plant.GetModelInstanceByName("iiwa")
+    loggers = {
+        "state": LogVectorOutput(plant.get_state_output_port(iiwa), builder, period),
+        # The torque the drives apply is what the robot's sensors would report.
+        "tau_measured": LogVectorOutput(systems.controller.actuation_output, builder, period),
+    }
+    truth = systems.pad_force or systems.contact_monitor
+    if truth is not None:
+        loggers["wrench_true"] = LogVectorOutput(truth.wrench_output, builder, period)
+        loggers["contact_point_true"] = LogVectorOutput(truth.touch_point_output, builder, period)
+    if systems.finger_controller is not None:
+        loggers["pressing"] = LogVectorOutput(systems.finger_controller.pressing_output, builder, period)
+    if systems.arm_touch is not None:
+        loggers["arm_touch_true"] = LogVectorOutput(systems.arm_touch.touch_output, builder, period)
+    if meshcat is not None:
+        from digitact.clients.simulation.view import AddTouchView  # only when a view is asked for
+
+        AddTouchView(builder, systems, meshcat)
     diagram = builder.Build()
     diagram.set_name("arm")
-    return ArmDiagram(diagram, arm.plant, state_log, torque_log, wrench_log, touch_point_log)
+    return ArmDiagram(diagram, systems, loggers)
 
 
 def PrepareArmContext(
     arm_plant: MultibodyPlant, root_context, *, desired: PiecewisePolynomial, config: ArmSimulationConfig | None = None
 ) -> None:
-    """Sets the model's mass parameters and starts the arm at rest at the desired start."""
+    """Sets the model's mass parameters and starts the arm at rest at the desired start (finger hovering)."""
     config = config or ArmSimulationConfig()
     plant_context = arm_plant.GetMyMutableContextFromRoot(root_context)
     ApplyRobotModelParameters(arm_plant, plant_context, config=config.model)
+    iiwa = arm_plant.GetModelInstanceByName("iiwa")
     start = desired.start_time()
-    arm_plant.SetPositions(plant_context, desired.value(start).ravel())
-    arm_plant.SetVelocities(plant_context, desired.derivative(1).value(start).ravel())
+    arm_plant.SetPositions(plant_context, iiwa, desired.value(start).ravel())
+    arm_plant.SetVelocities(plant_context, iiwa, desired.derivative(1).value(start).ravel())
+    if arm_plant.HasModelInstanceNamed("finger"):
+        finger = arm_plant.GetModelInstanceByName("finger")
+        arm_plant.SetPositions(plant_context, finger, [0.0, 0.0, FingerConfig().park_height_m])
 
 
 def simulate_arm(
@@ -157,30 +244,45 @@ def simulate_arm(
     *,
     desired: PiecewisePolynomial,
     force_profile: PadForceProfile | None = None,
+    finger: FingerSetup | None = None,
+    arm_touches: list[ArmTouch] | None = None,
     config: ArmSimulationConfig | None = None,
+    meshcat: Meshcat | None = None,
+    realtime_rate: float = 0.0,
 ) -> dict[str, np.ndarray]:
-    """Runs the arm for ``duration_s`` from rest at the desired start and returns a robot log.
+    """Runs the world for ``duration_s`` and returns a robot log at the sample rate.
 
     Keys: ``t`` (N,), ``q``, ``v``, ``tau_measured`` (N, 7) as the log format
-    defines them, and when a force is applied ``wrench_true`` (N, 6) and
-    ``contact_point_true`` (N, 2): what Drake applied over the step that
-    starts at each sample.
+    defines them; with a pad force or a finger ``wrench_true`` (N, 6) and
+    ``contact_point_true`` (N, 2) (for a known force: what is applied over the
+    step starting at each sample; for the finger: Drake's contact results of
+    the step ending there); with a finger ``pressing`` (N,); with arm touches
+    ``arm_touch_true`` (N, 2) [link, force N].
     """
-    arm = MakeArmDiagram(desired=desired, force_profile=force_profile, config=config)
+    arm = MakeArmDiagram(
+        desired=desired,
+        force_profile=force_profile,
+        finger=finger,
+        arm_touches=arm_touches,
+        config=config,
+        meshcat=meshcat,
+    )
     simulator = Simulator(arm.diagram)
+    simulator.set_target_realtime_rate(realtime_rate)
     context = simulator.get_mutable_context()
     PrepareArmContext(arm.plant, context, desired=desired, config=config)
+    if meshcat is not None:
+        arm.diagram.ForcedPublish(context)
     simulator.AdvanceTo(duration_s)
 
-    state = arm.state_log.FindLog(context)
-    torque = arm.torque_log.FindLog(context)
-    log = {
+    logs = {key: logger.FindLog(context) for key, logger in arm.loggers.items()}
+    state = logs.pop("state")
+    out = {
         "t": state.sample_times().copy(),
         "q": state.data()[:NUM_JOINTS].T.copy(),
         "v": state.data()[NUM_JOINTS:].T.copy(),
-        "tau_measured": torque.data().T.copy(),
     }
-    if arm.wrench_log is not None and arm.touch_point_log is not None:
-        log["wrench_true"] = arm.wrench_log.FindLog(context).data().T.copy()
-        log["contact_point_true"] = arm.touch_point_log.FindLog(context).data().T.copy()
-    return log
+    for key, log in logs.items():
+        data = log.data().T.copy()
+        out[key] = data[:, 0] if data.shape[1] == 1 else data
+    return out
