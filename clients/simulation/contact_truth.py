@@ -40,8 +40,18 @@ class PadContactMonitor(LeafSystem):
         self.body_poses_input = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.wrench_output = self.DeclareVectorOutputPort("wrench_P", 6, self._calc_wrench)
         self.touch_point_output = self.DeclareVectorOutputPort("touch_point_P", 2, self._calc_touch_point)
+        self._memo = None
 
     def _pad_contacts(self, context: Context) -> tuple[np.ndarray, np.ndarray | None]:
+        # Both outputs are read at the same instant; compute once per (context, time).
+        key = (id(context), context.get_time())
+        if self._memo is not None and self._memo[0] == key:
+            return self._memo[1]
+        result = self._sum_pad_contacts(context)
+        self._memo = (key, result)
+        return result
+
+    def _sum_pad_contacts(self, context: Context) -> tuple[np.ndarray, np.ndarray | None]:
         results = self.contact_results_input.Eval(context)
         X_WS = self.body_poses_input.Eval(context)[int(self._pad_index)] @ self._X_BS
         X_SW = X_WS.inverse()
@@ -58,7 +68,11 @@ class PadContactMonitor(LeafSystem):
             f_S = X_SW.rotation() @ f_W
             p_S = X_SW @ info.contact_point()
             wrench[:3] += f_S
-            wrench[3:] += np.cross(p_S, f_S)
+            wrench[3:] += (  # p_S × f_S, written out (np.cross costs tens of µs)
+                p_S[1] * f_S[2] - p_S[2] * f_S[1],
+                p_S[2] * f_S[0] - p_S[0] * f_S[2],
+                p_S[0] * f_S[1] - p_S[1] * f_S[0],
+            )
             weighted_point += abs(f_S[2]) * p_S[:2]
             total_normal += abs(f_S[2])
         point = weighted_point / total_normal if total_normal > 0 else None

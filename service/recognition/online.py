@@ -1,0 +1,134 @@
+"""One robot's online chain: estimate → baseline → segment, sample by sample; the same offline and live.
+
+Each sample goes through the ContactEstimator; the 13 channels
+[τ_ext (7), F_P (6)] are baseline-corrected; the segmenter watches the
+corrected Fz and τ₂; when a touch ends, its corrected channels come out as
+a ``Touch`` with where it was (pad or arm link, by isolating the corrected
+signals) and whether it is long enough to be a digit.
+"""
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from digitact.service.estimation.estimator import ContactEstimate, ContactEstimator, EstimatorConfig
+from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT, isolate_contact
+from digitact.service.logs import RobotLog
+from digitact.service.models import NUM_JOINTS, RobotModel
+from digitact.service.recognition.baseline import BaselineConfig, SlidingBaseline
+from digitact.service.recognition.segmentation import Segment, Segmenter, SegmenterConfig
+
+__all__ = ["CHANNEL_NAMES", "OnlinePipeline", "PipelineConfig", "Touch", "touches_in_log"]
+
+CHANNEL_NAMES = tuple(f"tau{j}" for j in range(1, NUM_JOINTS + 1)) + ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+FZ, TAU2 = NUM_JOINTS + 2, 1
+
+
+@dataclass
+class PipelineConfig:
+    """Settings of the online chain up to segmentation."""
+
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)
+    segmenter: SegmenterConfig = field(default_factory=SegmenterConfig)
+
+
+@dataclass(frozen=True)
+class Touch:
+    """A finished touch and its baseline-corrected signals."""
+
+    segment: Segment
+    t: np.ndarray
+    """(m,) sample times [s]."""
+    channels: np.ndarray
+    """(m, 13) corrected [τ1..τ7 (N·m), Fx, Fy, Fz (N), Mx, My, Mz (N·m)]."""
+    contact_link: int
+    """Where most of it was: PAD_CONTACT (8), an arm link 1..7, or NO_CONTACT."""
+    is_digit: bool
+    """On the pad and long enough to be a digit."""
+
+
+class OnlinePipeline:
+    """Feeds samples through estimation, baseline and segmentation; returns touches as they end."""
+
+    def __init__(self, model: RobotModel, config: PipelineConfig | None = None) -> None:
+        self.config = config or PipelineConfig()
+        self.estimator = ContactEstimator(model, self.config.estimator)
+        self.baseline = SlidingBaseline(len(CHANNEL_NAMES), self.config.baseline)
+        self.segmenter = Segmenter(self.config.segmenter)
+        self._joint_threshold = np.asarray(self.config.estimator.isolation.joint_threshold_nm, float)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets the stream (e.g. a new robot connection)."""
+        self.estimator.reset()
+        self.baseline.reset()
+        self.segmenter.reset()
+        self._k = -1
+        self._touch_t: list[float] = []
+        self._touch_x: list[np.ndarray] = []
+        self._touch_links: Counter = Counter()
+
+    def step(
+        self,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray | None = None,
+        tau_measured: np.ndarray | None = None,
+        tau_ext: np.ndarray | None = None,
+    ) -> tuple[ContactEstimate, Touch | None]:
+        """The sample's estimate, and the touch that ended with it (or None)."""
+        self._k += 1
+        estimate = self.estimator.step(t, q, v, tau_measured, tau_ext)
+        raw = np.concatenate([estimate.tau_ext, estimate.wrench])
+        was_touching = self.segmenter.in_contact
+        corrected = self.baseline.step(t, raw, frozen=was_touching)
+        if not self.baseline.ready:
+            # Nothing to compare against yet (stream start): no touch can be told from an offset.
+            return estimate, None
+        ended = self.segmenter.step(t, corrected[FZ], corrected[TAU2])
+        if self.segmenter.in_contact or ended is not None:
+            if not was_touching:
+                self._touch_t, self._touch_x, self._touch_links = [], [], Counter()
+            self._touch_t.append(t)
+            self._touch_x.append(corrected)
+            self._touch_links[self._isolate(q, corrected)] += 1
+        if ended is not None and ended.cut:
+            # Too long for a touch: more likely the signal's level moved (a payload, a drift).
+            # Start a new baseline from here rather than stay frozen on the old one.
+            self.baseline.reset()
+        return estimate, (self._finish(ended) if ended is not None else None)
+
+    def _isolate(self, q: np.ndarray, corrected: np.ndarray) -> int:
+        tau = corrected[:NUM_JOINTS]
+        wrench, residual = self.estimator.wrench_solver.solve(q, tau, self.estimator.observer.context)
+        return isolate_contact(tau, wrench, residual, self.config.estimator.isolation, self._joint_threshold)
+
+    def _finish(self, segment: Segment) -> Touch:
+        t = np.asarray(self._touch_t)
+        x = np.asarray(self._touch_x)
+        # The touch ends at its last sample above the release threshold; drop the merge-gap tail.
+        keep = t <= segment.t_end
+        links = {link: n for link, n in self._touch_links.items() if link != NO_CONTACT}
+        link = max(links, key=links.get) if links else NO_CONTACT
+        is_digit = link == PAD_CONTACT and segment.duration >= self.config.segmenter.min_duration_s
+        return Touch(segment=segment, t=t[keep], channels=x[keep], contact_link=link, is_digit=is_digit)
+
+
+def touches_in_log(model: RobotModel, log: RobotLog, config: PipelineConfig | None = None) -> list[Touch]:
+    """Every touch the online chain finds in a robot log, in order."""
+    pipeline = OnlinePipeline(model, config)
+    touches = []
+    v, tau, tau_ext = log.v, log.tau_measured, log.tau_ext
+    for k in range(log.num_samples):
+        _, touch = pipeline.step(
+            float(log.t[k]),
+            log.q[k],
+            None if v is None else v[k],
+            None if tau is None else tau[k],
+            None if tau_ext is None else tau_ext[k],
+        )
+        if touch is not None:
+            touches.append(touch)
+    return touches

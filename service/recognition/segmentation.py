@@ -1,0 +1,151 @@
+"""Threshold segmentation of touches, as the paper's rule with hysteresis and timing guards.
+
+A touch starts when the baseline-corrected |τ₂| or |Fz| exceeds its
+threshold, and ends when both stay below a lower one (hysteresis) for longer
+than a short gap (so a finger that lightens for an instant does not split a
+digit). Touches shorter than a minimum are not digits (taps); a touch is cut
+at a maximum duration. Thresholds are k·σ of the idle noise, learnt while
+nothing touches, and never below a floor; each can be overridden.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Segment", "Segmenter", "SegmenterConfig"]
+
+
+@dataclass
+class SegmenterConfig:
+    """Settings of the segmenter."""
+
+    k_sigma: float = 6.0
+    """Start threshold in multiples of the idle noise's standard deviation."""
+    fz_floor_n: float = 0.3
+    """The |Fz| start threshold is never below this [N]."""
+    tau2_floor_nm: float = 0.15
+    """The |τ₂| start threshold is never below this [N·m]."""
+    fz_threshold_n: float | None = None
+    """Fixed |Fz| start threshold [N], instead of the learnt one."""
+    tau2_threshold_nm: float | None = None
+    """Fixed |τ₂| start threshold [N·m], instead of the learnt one."""
+    release_fraction: float = 0.5
+    """A touch ends below this fraction of the start threshold (hysteresis)."""
+    merge_gap_s: float = 0.15
+    """Drops below the end threshold shorter than this do not end a touch [s]."""
+    min_duration_s: float = 0.3
+    """Shorter touches are reported as taps, not digits [s]."""
+    max_duration_s: float = 6.0
+    """A touch is cut here [s]."""
+    noise_time_constant_s: float = 2.0
+    """Memory of the idle-noise estimate [s]."""
+    smoothing_hz: float = 15.0
+    """Cut-off of the first-order filter on the detection signals [Hz]: a digit's force changes over
+    tenths of a second, sensor noise over milliseconds, so this cuts the noise ~3× (sharper touch
+    boundaries, lower thresholds) for ~10 ms of delay."""
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One touch: sample indices [start, end] (inclusive) and times, on the stream's clock."""
+
+    start: int
+    end: int
+    t_start: float
+    t_end: float
+    cut: bool = False
+    """Ended by the maximum duration, not by a release."""
+
+    @property
+    def duration(self) -> float:
+        return self.t_end - self.t_start
+
+
+class Segmenter:
+    """Per-sample touch detection on the corrected Fz and τ₂. ``step`` returns a Segment when one ends."""
+
+    def __init__(self, config: SegmenterConfig | None = None) -> None:
+        self.config = config or SegmenterConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self._k = -1
+        self._t_prev: float | None = None
+        self._variance = np.array([np.nan, np.nan])  # idle variance of (Fz, τ₂)
+        self._active = False
+        self._start: tuple[int, float] | None = None
+        self._last_above: tuple[int, float] | None = None
+        self._smoothed: np.ndarray | None = None
+
+    @property
+    def in_contact(self) -> bool:
+        """Whether a touch is in progress (including a gap that may still merge)."""
+        return self._active
+
+    def thresholds(self) -> tuple[float, float]:
+        """Current (|Fz| [N], |τ₂| [N·m]) start thresholds."""
+        config = self.config
+        sigma = np.sqrt(np.nan_to_num(self._variance, nan=0.0))
+        fz = (
+            config.fz_threshold_n
+            if config.fz_threshold_n is not None
+            else max(config.k_sigma * sigma[0], config.fz_floor_n)
+        )
+        tau2 = (
+            config.tau2_threshold_nm
+            if config.tau2_threshold_nm is not None
+            else max(config.k_sigma * sigma[1], config.tau2_floor_nm)
+        )
+        return fz, tau2
+
+    def step(self, t: float, fz: float, tau2: float) -> Segment | None:
+        """Feeds one sample of corrected Fz [N] and τ₂ [N·m]; returns the touch that just ended, if any.
+
+        The signals are smoothed (``smoothing_hz``) before the thresholds and the noise estimate."""
+        config = self.config
+        self._k += 1
+        k = self._k
+        dt = 0.0 if self._t_prev is None else t - self._t_prev
+        self._t_prev = t
+        if self._smoothed is None:
+            self._smoothed = np.array([fz, tau2])
+        else:
+            self._smoothed += (1.0 - math.exp(-2.0 * math.pi * config.smoothing_hz * dt)) * (
+                np.array([fz, tau2]) - self._smoothed
+            )
+        fz, tau2 = float(self._smoothed[0]), float(self._smoothed[1])
+        fz_on, tau2_on = self.thresholds()
+        above_start = abs(fz) > fz_on or abs(tau2) > tau2_on
+        above_release = abs(fz) > config.release_fraction * fz_on or abs(tau2) > config.release_fraction * tau2_on
+        if not self._active:
+            if above_start:
+                self._active = True
+                self._start = (k, t)
+                self._last_above = (k, t)
+                return None
+            self._learn_noise(dt, fz, tau2)
+            return None
+        if above_release:
+            self._last_above = (k, t)
+        assert self._start is not None and self._last_above is not None
+        if t - self._start[1] >= config.max_duration_s:
+            return self._finish((k, t), cut=True)
+        if t - self._last_above[1] > config.merge_gap_s:
+            return self._finish(self._last_above)
+        return None
+
+    def _finish(self, end: tuple[int, float], *, cut: bool = False) -> Segment:
+        assert self._start is not None
+        segment = Segment(start=self._start[0], end=end[0], t_start=self._start[1], t_end=end[1], cut=cut)
+        self._active = False
+        self._start = self._last_above = None
+        return segment
+
+    def _learn_noise(self, dt: float, fz: float, tau2: float) -> None:
+        sample = np.array([fz * fz, tau2 * tau2])
+        if np.isnan(self._variance).any():
+            self._variance = sample
+            return
+        weight = min(dt / self.config.noise_time_constant_s, 1.0)
+        self._variance = self._variance + weight * (sample - self._variance)
