@@ -5,12 +5,12 @@ import sys
 from collections.abc import Sequence
 
 from digitact import __version__
-from digitact.commands import demo, estimate
+from digitact.commands import demo, estimate, simulate
 from digitact.commands.common import CommandError
 
 __all__ = ["main"]
 
-COMMANDS = (estimate, demo)
+COMMANDS = (demo, estimate, simulate)
 
 
 def build_parser() -> argparse.ArgumentParser:

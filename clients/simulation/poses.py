@@ -5,9 +5,11 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.solvers import Solve
+from pydrake.systems.framework import DiagramBuilder
 
-from digitact.service.models import RobotModel
+from digitact.service.models import AddRobotModel, RobotModel, RobotModelConfig
 
 __all__ = [
     "HOME_FLANGE_ABC_DEG",
@@ -59,7 +61,9 @@ def solve_flange_pose(
     rng = np.random.default_rng(seed)
     lower, upper = model.position_lower, model.position_upper
     best: np.ndarray | None = None
-    for _ in range(attempts):
+    # The first start is the preferred posture itself: the nearest solution is usually found from there.
+    starts = [q_preferred] + [rng.uniform(lower, upper) * 0.5 for _ in range(attempts - 1)]
+    for start in starts:
         ik = InverseKinematics(plant, model.create_context())
         p = X_WF.translation()
         ik.AddPositionConstraint(
@@ -69,7 +73,7 @@ def solve_flange_pose(
             plant.world_frame(), X_WF.rotation(), flange, RotationMatrix(), tolerance.orientation_rad
         )
         ik.get_mutable_prog().AddQuadraticErrorCost(np.eye(len(q_preferred)), q_preferred, ik.q())
-        result = Solve(ik.prog(), rng.uniform(lower, upper) * 0.5)
+        result = Solve(ik.prog(), start)
         if not result.is_success():
             continue
         q = result.GetSolution(ik.q())
@@ -78,3 +82,23 @@ def solve_flange_pose(
     if best is None:
         raise UnreachablePoseError(f"no joint configuration reaches flange pose {X_WF}")
     return best
+
+
+class PoseClearance:
+    """Smallest distance between the robot's own collision shapes at a configuration (self-collision check)."""
+
+    def __init__(self, config: RobotModelConfig | None = None) -> None:
+        builder = DiagramBuilder()
+        self._plant, self._scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
+        AddRobotModel(self._plant, config=config or RobotModelConfig())
+        self._plant.Finalize()
+        self._diagram = builder.Build()
+        self._context = self._diagram.CreateDefaultContext()
+
+    def __call__(self, q: np.ndarray) -> float:
+        """Minimum signed distance [m] between any two robot shapes that may collide (negative: penetration)."""
+        plant_context = self._plant.GetMyMutableContextFromRoot(self._context)
+        self._plant.SetPositions(plant_context, q)
+        query = self._scene_graph.get_query_output_port().Eval(self._scene_graph.GetMyContextFromRoot(self._context))
+        distances = [pair.distance for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.1)]
+        return min(distances, default=0.1)

@@ -206,8 +206,19 @@ def simulate_session(
     )
     if "arm_touch_true" not in log:
         log["arm_touch_true"] = np.zeros((log["t"].size, 2))
-    log["tau_ext_true"] = _external_torque(RobotModel(arm_config.model), log)
+    log["tau_ext_true"] = _external_torque(_model_for(arm_config.model), log)
     return log
+
+
+_MODELS: dict[str, RobotModel] = {}
+
+
+def _model_for(config) -> RobotModel:
+    """One RobotModel per distinct config (parsing the model costs ~40 ms; sessions reuse it)."""
+    key = repr(config)
+    if key not in _MODELS:
+        _MODELS[key] = RobotModel(config)
+    return _MODELS[key]
 
 
 def _external_torque(
@@ -268,7 +279,7 @@ def _quasi_static_session(
     plan: SessionPlan, desired: PiecewisePolynomial, arm_config: ArmSimulationConfig, finger: FingerConfig
 ) -> dict[str, np.ndarray]:
     """The fast path: the finger's intended force applied exactly, the arm exactly where it is told."""
-    model = RobotModel(arm_config.model)
+    model = _model_for(arm_config.model)
     plant, context = model.plant, model.create_context()
     rate = arm_config.sample_rate_hz
     t = np.arange(0.0, plan.duration_s, 1.0 / rate)
@@ -337,3 +348,25 @@ def _quasi_static_session(
     log["tau_measured"] = tau - tau_ext
     log["tau_ext_true"] = tau_ext
     return log
+
+
+def session_labels(plan: SessionPlan) -> dict[str, np.ndarray]:
+    """The plan's labels as plain arrays (strings as unicode arrays: no pickles in log files)."""
+    digits, touches, motions = plan.digits, plan.touches, plan.motions
+    return {
+        "label_digit": np.array([d.digit for d in digits], dtype=np.int64),
+        "label_t_start": np.array([d.start_s for d in digits], dtype=float),
+        "label_t_end": np.array([d.end_s for d in digits], dtype=float),
+        "label_variant": np.array([d.variant.name for d in digits], dtype=str),
+        "label_reversed": np.array([d.variant.reversed_ for d in digits], dtype=bool),
+        "label_angle_deg": np.array([d.variant.angle_deg for d in digits], dtype=float),
+        "label_user": np.array([d.writer for d in digits], dtype=str),
+        "touch_kind": np.array([x.kind for x in touches], dtype=str),
+        "touch_link": np.array([x.link for x in touches], dtype=np.int64),
+        "touch_t_start": np.array([x.start_s for x in touches], dtype=float),
+        "touch_t_end": np.array([x.end_s for x in touches], dtype=float),
+        "motion_t_start": np.array([m.start_s for m in motions], dtype=float),
+        "motion_t_end": np.array([m.end_s for m in motions], dtype=float),
+        "pose_name": np.array(plan.pose_name),
+        "pose_q": np.asarray(plan.q_pose, float),
+    }

@@ -21,7 +21,7 @@ from digitact.service.recognition.segmentation import Segment, Segmenter, Segmen
 
 __all__ = ["CHANNEL_NAMES", "OnlinePipeline", "PipelineConfig", "Touch", "touches_in_log"]
 
-CHANNEL_NAMES = tuple(f"tau{j}" for j in range(1, NUM_JOINTS + 1)) + ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+CHANNEL_NAMES = (*(f"tau{j}" for j in range(1, NUM_JOINTS + 1)), "Fx", "Fy", "Fz", "Mx", "My", "Mz")
 FZ, TAU2 = NUM_JOINTS + 2, 1
 
 

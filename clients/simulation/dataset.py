@@ -1,0 +1,233 @@
+"""Simulated datasets: session logs of several writers, and the segmented digits ready for training.
+
+``DatasetSpec`` says who writes what, how and where; ``generate_dataset``
+plans the sessions, simulates them (full Drake world or fast path), passes
+each through the sensor model, writes every session as a robot log with its
+labels and ground truth, runs the online chain (the same the service uses)
+over it, matches the touches it finds to the labels and writes the
+segmented dataset: ``X`` (n_cases, 100, 13) with labels and metadata.
+"""
+
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from digitact.clients.simulation.arm import ArmSimulationConfig
+from digitact.clients.simulation.finger import FingerConfig
+from digitact.clients.simulation.poses import (
+    HOME_FLANGE_ABC_DEG,
+    HOME_FLANGE_XYZ_M,
+    PoseClearance,
+    UnreachablePoseError,
+    flange_pose_from_kuka,
+    solve_flange_pose,
+)
+from digitact.clients.simulation.sensors import SensorConfig, SensorModel
+from digitact.clients.simulation.sessions import SessionConfig, plan_session, session_labels, simulate_session
+from digitact.clients.simulation.writers import Variant, Writer
+from digitact.service.logs import save_npz_atomic, validate_robot_log
+from digitact.service.models import RobotModel
+from digitact.service.recognition.online import CHANNEL_NAMES, PipelineConfig, Touch, touches_in_log
+from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
+
+__all__ = ["DatasetSpec", "generate_dataset", "match_touches", "pose_set"]
+
+POSE_RANGE_M = (0.150, 0.200, 0.100)  # the paper's random test poses: ± these around home
+
+
+@dataclass
+class DatasetSpec:
+    """What to simulate."""
+
+    users: int = 3
+    per_digit: int = 10
+    """Repetitions of each digit, per user and variant."""
+    variants: list[Variant] = field(default_factory=lambda: [Variant()])
+    poses: str = "home"
+    """``home`` or ``random:N`` (N poses within the paper's ranges around home)."""
+    seed: int = 0
+    physics: str = "full"
+    """``full`` (Drake world, finger with real contact) or ``fast`` (quasi-static)."""
+    digits_per_session: int = 20
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    session: SessionConfig = field(default_factory=SessionConfig)
+    finger: FingerConfig = field(default_factory=FingerConfig)
+
+    def __post_init__(self) -> None:
+        if self.physics not in ("full", "fast"):
+            raise ValueError(f"physics must be full or fast, got {self.physics!r}")
+        if self.users < 1 or self.per_digit < 1 or self.digits_per_session < 1:
+            raise ValueError("users, per_digit and digits_per_session must be at least 1")
+        pose_set_size(self.poses)
+
+
+def pose_set_size(poses: str) -> int:
+    """How many poses a ``--poses`` value names; ValueError if it names none."""
+    if poses == "home":
+        return 1
+    if poses.startswith("random:"):
+        try:
+            n = int(poses.split(":", 1)[1])
+        except ValueError:
+            n = 0
+        if n >= 1:
+            return n
+    raise ValueError(f"poses must be 'home' or 'random:N' with N >= 1, got {poses!r}")
+
+
+def pose_set(model: RobotModel, poses: str, rng: np.random.Generator) -> list[tuple[str, np.ndarray]]:
+    """(name, q) of each pose: the home pose, or random flange offsets within the paper's ranges.
+
+    Offsets our model cannot reach with the home orientation, or only with the arm touching itself or
+    a joint within 0.1 rad of its limit, are drawn again.
+    """
+    X_home = flange_pose_from_kuka(HOME_FLANGE_XYZ_M, HOME_FLANGE_ABC_DEG)
+    q_home = solve_flange_pose(model, X_home)
+    if poses == "home":
+        return [("home", q_home)]
+    out = []
+    clearance = PoseClearance(model.config)
+    margin = 0.1  # rad from the joint limits: the impedance controller needs room
+    while len(out) < pose_set_size(poses):
+        offset = rng.uniform(-1.0, 1.0, size=3) * np.asarray(POSE_RANGE_M)
+        X = RigidTransform(X_home.rotation(), X_home.translation() + offset)
+        try:
+            q = solve_flange_pose(model, X, q_preferred=q_home, attempts=4)
+        except UnreachablePoseError:
+            continue
+        near_limit = np.any(q < model.position_lower + margin) or np.any(q > model.position_upper - margin)
+        if near_limit or clearance(q) < 0.01:
+            continue
+        name = "offset({:+.0f},{:+.0f},{:+.0f})mm".format(*(offset * 1e3))
+        out.append((name, q))
+    return out
+
+
+def match_touches(touches: list[Touch], t_start: np.ndarray, t_end: np.ndarray) -> list[int | None]:
+    """For each labelled digit, the index of the detected digit touch overlapping it most (≥ half), or None."""
+    matches: list[int | None] = []
+    taken: set[int] = set()
+    for start, end in zip(t_start, t_end, strict=True):
+        best, best_overlap = None, 0.0
+        for i, touch in enumerate(touches):
+            if not touch.is_digit or i in taken:
+                continue
+            overlap = min(end, touch.segment.t_end) - max(start, touch.segment.t_start)
+            if overlap > best_overlap:
+                best, best_overlap = i, overlap
+        if best is not None and best_overlap >= 0.5 * (end - start):
+            taken.add(best)
+            matches.append(best)
+        else:
+            matches.append(None)
+    return matches
+
+
+def _sessions(spec: DatasetSpec, poses, rng: np.random.Generator):
+    """(writer, pose name, q, [(digit, variant)]) for every session."""
+    writers = [Writer.random(f"user{u + 1}", rng) for u in range(spec.users)]
+    for writer in writers:
+        items = [(d, v) for v in spec.variants for d in range(10) for _ in range(spec.per_digit)]
+        order = rng.permutation(len(items))
+        items = [items[i] for i in order]
+        # Spread the writer's digits over the poses, then cut into sessions.
+        for p, (pose_name, q) in enumerate(poses):
+            mine = items[p :: len(poses)]
+            for s in range(0, len(mine), spec.digits_per_session):
+                yield writer, pose_name, q, mine[s : s + spec.digits_per_session]
+
+
+def generate_dataset(
+    spec: DatasetSpec, out_dir: str | Path, *, progress: Callable[[int, int], None] | None = None
+) -> dict:
+    """Writes ``out_dir/sessions/session_NNNN.npz`` and ``out_dir/dataset.npz``; returns a summary.
+
+    ``progress(done, total)`` is called after each session (digits done / total).
+    """
+    out = Path(out_dir)
+    rng = np.random.default_rng(spec.seed)
+    model = RobotModel()
+    poses = pose_set(model, spec.poses, rng)
+    sessions = list(_sessions(spec, poses, rng))
+    total = sum(len(items) for *_, items in sessions)
+    cases: dict[str, list] = {
+        k: [] for k in ("X", "digit", "variant", "reversed", "angle", "user", "pose", "session", "t_start", "t_end")
+    }
+    missed, spurious, done = 0, 0, 0
+    arm_config = ArmSimulationConfig()
+    for index, (writer, pose_name, q, items) in enumerate(sessions):
+        plan = plan_session(writer, items, q, rng, pose_name=pose_name, config=spec.session)
+        clean = simulate_session(
+            plan, fast=spec.physics == "fast", config=spec.session, arm_config=arm_config, finger_config=spec.finger
+        )
+        touch_starts = np.array([d.start_s for d in plan.digits] + [x.start_s for x in plan.touches])
+        sensor = SensorModel(spec.sensor, seed=int(rng.integers(2**31)))
+        log = sensor.apply(clean, touch_starts_s=touch_starts, tau_ext_true=clean["tau_ext_true"])
+        labels = session_labels(plan)
+        save_npz_atomic(out / "sessions" / f"session_{index:04d}.npz", {**log, **labels})
+
+        touches = touches_in_log(model, validate_robot_log(log), PipelineConfig())
+        matches = match_touches(touches, labels["label_t_start"], labels["label_t_end"])
+        used = {m for m in matches if m is not None}
+        spurious += sum(1 for i, touch in enumerate(touches) if touch.is_digit and i not in used)
+        for j, match in enumerate(matches):
+            if match is None:
+                missed += 1
+                continue
+            touch = touches[match]
+            cases["X"].append(resample_segment(touch.t, touch.channels, SEGMENT_LENGTH).astype(np.float32))
+            cases["digit"].append(int(labels["label_digit"][j]))
+            cases["variant"].append(str(labels["label_variant"][j]))
+            cases["reversed"].append(bool(labels["label_reversed"][j]))
+            cases["angle"].append(float(labels["label_angle_deg"][j]))
+            cases["user"].append(writer.name)
+            cases["pose"].append(pose_name)
+            cases["session"].append(index)
+            cases["t_start"].append(touch.segment.t_start)
+            cases["t_end"].append(touch.segment.t_end)
+        done += len(items)
+        if progress is not None:
+            progress(done, total)
+
+    summary = {
+        "cases": len(cases["X"]),
+        "digits_drawn": total,
+        "missed": missed,
+        "spurious": spurious,
+        "sessions": len(sessions),
+        "poses": [name for name, _ in poses],
+        "spec": _jsonable(asdict(spec)),
+    }
+    X = np.stack(cases["X"]) if cases["X"] else np.zeros((0, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32)
+    save_npz_atomic(
+        out / "dataset.npz",
+        {
+            "X": X,
+            "digit": np.array(cases["digit"], dtype=np.int64),
+            "variant": np.array(cases["variant"], dtype=str),
+            "reversed": np.array(cases["reversed"], dtype=bool),
+            "angle_deg": np.array(cases["angle"], dtype=float),
+            "user": np.array(cases["user"], dtype=str),
+            "pose": np.array(cases["pose"], dtype=str),
+            "session": np.array(cases["session"], dtype=np.int64),
+            "t_start": np.array(cases["t_start"], dtype=float),
+            "t_end": np.array(cases["t_end"], dtype=float),
+            "channels": np.array(CHANNEL_NAMES, dtype=str),
+            "metadata": np.array(json.dumps(summary)),
+        },
+    )
+    return summary
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return value

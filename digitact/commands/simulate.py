@@ -1,0 +1,80 @@
+"""``digitact simulate``: simulated writers drawing digits on the pad; session logs and a segmented dataset.
+
+Each writer draws every digit ``--per-digit`` times per variant, spread over
+the poses, in sessions with idle gaps, taps on the arm and arm motion. The
+full physics (default) is Drake with a fingertip in real contact; ``--physics
+fast`` is the quasi-static path for bulk data. Writes DIR/sessions/*.npz
+(robot logs with labels and ground truth) and DIR/dataset.npz
+(``X`` (n, 100, 13): τ1..τ7, Fx, Fy, Fz, Mx, My, Mz after the online chain).
+"""
+
+import argparse
+import json
+import time
+
+from tqdm import tqdm
+
+from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
+from digitact.clients.simulation.sensors import SensorConfig
+from digitact.clients.simulation.writers import parse_variant
+from digitact.commands.common import CommandError
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers) -> None:
+    """Adds the ``simulate`` subcommand."""
+    parser = subparsers.add_parser("simulate", help="simulate writers and build a dataset", description=__doc__)
+    parser.add_argument("--users", type=int, default=3, help="number of simulated writers")
+    parser.add_argument("--per-digit", type=int, default=10, help="repetitions of each digit per user and variant")
+    parser.add_argument(
+        "--variants",
+        default="standard",
+        help="comma-separated: standard, reversed, rot+90, rot-90, rot:θ (degrees), reversed+rot:θ",
+    )
+    parser.add_argument("--poses", default="home", help="home, or random:N poses around it (the paper's ranges)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of everything random")
+    parser.add_argument("--physics", choices=("full", "fast"), default="full", help="Drake contact or quasi-static")
+    parser.add_argument("--rate", type=float, default=SensorConfig.rate_hz, help="sensor sample rate [Hz], 100..1000")
+    parser.add_argument("--no-velocity", action="store_true", help="stream no v (like KUKA FRI)")
+    parser.add_argument("--vendor-tau-ext", action="store_true", help="add the controller's own tau_ext channel")
+    parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Runs the command; raises CommandError for bad input."""
+    try:
+        variants = [parse_variant(text) for text in args.variants.split(",") if text.strip()]
+        if not variants:
+            raise ValueError("--variants: give at least one")
+        if not 100.0 <= args.rate <= 1000.0:
+            raise ValueError(f"--rate must be within 100..1000 Hz, got {args.rate:g}")
+        spec = DatasetSpec(
+            users=args.users,
+            per_digit=args.per_digit,
+            variants=variants,
+            poses=args.poses,
+            seed=args.seed,
+            physics=args.physics,
+            sensor=SensorConfig(rate_hz=args.rate, velocity=not args.no_velocity, vendor_tau_ext=args.vendor_tau_ext),
+        )
+    except ValueError as error:
+        raise CommandError(str(error)) from error
+    total = spec.users * spec.per_digit * 10 * len(variants)
+    print(
+        f"{spec.users} writers x 10 digits x {spec.per_digit} x {len(variants)} variant(s) "
+        f"({', '.join(v.name for v in variants)}) = {total} digits, poses {spec.poses}, physics {spec.physics}"
+    )
+    started = time.perf_counter()
+    with tqdm(total=total, unit="digit", dynamic_ncols=True) as bar:
+        summary = generate_dataset(spec, args.output, progress=lambda done, _: bar.update(done - bar.n))
+    elapsed = time.perf_counter() - started
+    print(
+        f"{summary['cases']} digits segmented of {summary['digits_drawn']} drawn "
+        f"({summary['missed']} missed, {summary['spurious']} spurious), {summary['sessions']} sessions, "
+        f"{elapsed:.1f} s ({summary['digits_drawn'] / elapsed:.1f} digits/s)"
+    )
+    print(f"wrote {args.output}/dataset.npz and {summary['sessions']} logs in {args.output}/sessions/")
+    print(json.dumps({k: v for k, v in summary.items() if k != "spec"}))
+    return 0
