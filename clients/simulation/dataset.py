@@ -164,9 +164,9 @@ def generate_dataset(
         clean = simulate_session(
             plan, fast=spec.physics == "fast", config=spec.session, arm_config=arm_config, finger_config=spec.finger
         )
-        touch_starts = np.array([d.start_s for d in plan.digits] + [x.start_s for x in plan.touches])
+        touches_s = np.array([(d.start_s, d.end_s) for d in plan.digits] + [(x.start_s, x.end_s) for x in plan.touches])
         sensor = SensorModel(spec.sensor, seed=int(rng.integers(2**31)))
-        log = sensor.apply(clean, touch_starts_s=touch_starts, tau_ext_true=clean["tau_ext_true"])
+        log = sensor.apply(clean, touches_s=touches_s.reshape(-1, 2), tau_ext_true=clean["tau_ext_true"])
         labels = session_labels(plan)
         save_npz_atomic(out / "sessions" / f"session_{index:04d}.npz", {**log, **labels})
 

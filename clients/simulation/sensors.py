@@ -63,12 +63,12 @@ class SensorModel:
         self._rng = np.random.default_rng(seed)
 
     def apply(
-        self, clean: dict[str, np.ndarray], *, touch_starts_s: np.ndarray | None = None, tau_ext_true=None
+        self, clean: dict[str, np.ndarray], *, touches_s: np.ndarray | None = None, tau_ext_true=None
     ) -> dict[str, np.ndarray]:
         """The streamed log from a clean one (``t`` and (N, …) arrays at the physics rate).
 
-        ``touch_starts_s``: times at which the offset steps (between touches);
-        ``tau_ext_true`` (N, 7): the true external torque, for the vendor channel.
+        ``touches_s`` (m, 2): [start, end] of each touch; the offset moves in the pause between
+        two touches. ``tau_ext_true`` (N, 7): the true external torque, for the vendor channel.
         """
         config, rng = self.config, self._rng
         t_clean = clean["t"]
@@ -89,7 +89,7 @@ class SensorModel:
                 out[key] = np.stack([np.interp(t, t_clean, value[:, j]) for j in range(value.shape[1])], axis=1)
             else:
                 out[key] = value[index]
-        offset = self._offset(t, touch_starts_s)
+        offset = self._offset(t, touches_s)
         noise = rng.normal(0.0, config.torque_noise_nm, size=(t.size, NUM_JOINTS))
         out["tau_measured"] = _quantize(out["tau_measured"] + offset + noise, config.torque_quantum_nm)
         out["q"] = _quantize(out["q"], config.position_quantum_rad)
@@ -106,14 +106,19 @@ class SensorModel:
         out["sensor_offset_true"] = offset
         return out
 
-    def _offset(self, t: np.ndarray, touch_starts_s: np.ndarray | None) -> np.ndarray:
-        """Per-joint torque offset over time: a pose offset, steps between touches, a slow drift."""
+    def _offset(self, t: np.ndarray, touches_s: np.ndarray | None) -> np.ndarray:
+        """Per-joint torque offset over time: a pose offset, a change between touches, a slow drift."""
         config, rng = self.config, self._rng
         offset = np.tile(rng.normal(0.0, config.offset_pose_nm, size=NUM_JOINTS), (t.size, 1))
-        if touch_starts_s is not None:
-            for start in np.sort(np.asarray(touch_starts_s, float)):
-                # The step happens while nothing touches: settle over 0.3 s ending 0.2 s before the touch.
-                ramp = np.clip((t - (start - 0.5)) / 0.3, 0.0, 1.0)
+        if touches_s is not None and len(touches_s) > 1:
+            touches = np.asarray(touches_s, float)
+            touches = touches[np.argsort(touches[:, 0])]
+            for (_, end), (start, _) in zip(touches[:-1], touches[1:], strict=True):
+                # The offset settles to its new value over the middle half of the pause.
+                middle, length = 0.5 * (end + start), 0.5 * max(start - end, 0.0)
+                if length <= 0.0:
+                    continue
+                ramp = np.clip((t - (middle - 0.5 * length)) / length, 0.0, 1.0)
                 offset += ramp[:, None] * rng.normal(0.0, config.offset_touch_nm, size=NUM_JOINTS)
         phase = rng.uniform(0.0, 2 * np.pi, size=NUM_JOINTS)
         offset += config.drift_nm * np.sin(2 * np.pi * t[:, None] / config.drift_period_s + phase)

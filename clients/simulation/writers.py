@@ -170,9 +170,11 @@ class Writer:
         duration = self.duration_s * rng.uniform(0.9, 1.1)
         path = resample_by_arc_length(shape, 1000)
         step = np.linalg.norm(np.diff(path, axis=0), axis=1)
-        curvature = _curvature(path)
+        # Curvature smoothed over ~3 % of the path: people slow down into a curve, not at one point.
+        curvature = np.convolve(_curvature(path), np.ones(31) / 31, mode="same")
         s_mid = (np.arange(len(step)) + 0.5) / len(step)
-        speed = (0.25 + np.sin(np.pi * s_mid) ** self.speed_shape) / (1.0 + self.corner_slowing * curvature[1:])
+        slowing = np.clip(1.0 / (1.0 + self.corner_slowing * curvature[1:]), 0.35, 1.0)
+        speed = (0.25 + np.sin(np.pi * s_mid) ** self.speed_shape) * slowing
         time_per_step = step / speed
         t_path = np.r_[0.0, np.cumsum(time_per_step)]
         t_path *= duration / t_path[-1]

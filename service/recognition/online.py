@@ -87,7 +87,8 @@ class OnlinePipeline:
         if not self.baseline.ready:
             # Nothing to compare against yet (stream start): no touch can be told from an offset.
             return estimate, None
-        ended = self.segmenter.step(t, corrected[FZ], corrected[TAU2])
+        arm_level = float(np.max(np.abs(corrected[:NUM_JOINTS]) / self._joint_threshold))
+        ended = self.segmenter.step(t, corrected[FZ], corrected[TAU2], arm_level)
         if self.segmenter.in_contact or ended is not None:
             if not was_touching:
                 self._touch_t, self._touch_x, self._touch_links = [], [], Counter()

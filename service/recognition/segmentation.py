@@ -32,8 +32,9 @@ class SegmenterConfig:
     """Fixed |τ₂| start threshold [N·m], instead of the learnt one."""
     release_fraction: float = 0.5
     """A touch ends below this fraction of the start threshold (hysteresis)."""
-    merge_gap_s: float = 0.15
-    """Drops below the end threshold shorter than this do not end a touch [s]."""
+    merge_gap_s: float = 0.1
+    """Drops below the end threshold shorter than this do not end a touch [s] (shorter than the
+    pause between the two taps of a double tap)."""
     min_duration_s: float = 0.3
     """Shorter touches are reported as taps, not digits [s]."""
     max_duration_s: float = 6.0
@@ -99,25 +100,28 @@ class Segmenter:
         )
         return fz, tau2
 
-    def step(self, t: float, fz: float, tau2: float) -> Segment | None:
+    def step(self, t: float, fz: float, tau2: float, arm_level: float = 0.0) -> Segment | None:
         """Feeds one sample of corrected Fz [N] and τ₂ [N·m]; returns the touch that just ended, if any.
 
-        The signals are smoothed (``smoothing_hz``) before the thresholds and the noise estimate."""
+        ``arm_level``: the largest corrected |τ_j| over the joints in units of each joint's
+        contact threshold (≥ 1: some joint feels a contact), so that touches the paper's rule
+        cannot see (a tap on link 1 moves no τ₂ and no Fz) are still segmented. The signals are
+        smoothed (``smoothing_hz``) before the thresholds and the noise estimate."""
         config = self.config
         self._k += 1
         k = self._k
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         self._t_prev = t
+        raw = np.array([fz, tau2, arm_level])
         if self._smoothed is None:
-            self._smoothed = np.array([fz, tau2])
+            self._smoothed = raw
         else:
-            self._smoothed += (1.0 - math.exp(-2.0 * math.pi * config.smoothing_hz * dt)) * (
-                np.array([fz, tau2]) - self._smoothed
-            )
-        fz, tau2 = float(self._smoothed[0]), float(self._smoothed[1])
+            self._smoothed += (1.0 - math.exp(-2.0 * math.pi * config.smoothing_hz * dt)) * (raw - self._smoothed)
+        fz, tau2, arm_level = (float(x) for x in self._smoothed)
         fz_on, tau2_on = self.thresholds()
-        above_start = abs(fz) > fz_on or abs(tau2) > tau2_on
-        above_release = abs(fz) > config.release_fraction * fz_on or abs(tau2) > config.release_fraction * tau2_on
+        release = config.release_fraction
+        above_start = abs(fz) > fz_on or abs(tau2) > tau2_on or arm_level > 1.0
+        above_release = abs(fz) > release * fz_on or abs(tau2) > release * tau2_on or arm_level > release
         if not self._active:
             if above_start:
                 self._active = True

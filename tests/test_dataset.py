@@ -1,0 +1,123 @@
+"""Dataset generation end to end (fast physics to keep CI short) and the simulate command."""
+
+import json
+
+import numpy as np
+import pytest
+
+from digitact.cli import main
+from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset, match_touches
+from digitact.clients.simulation.writers import Variant
+from digitact.service.logs import load_robot_log
+from digitact.service.recognition.online import CHANNEL_NAMES, Touch
+from digitact.service.recognition.segmentation import Segment
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dataset")
+    spec = DatasetSpec(
+        users=2,
+        per_digit=1,
+        variants=[Variant(), Variant(reversed_=True, angle_deg=90)],
+        physics="fast",
+        seed=4,
+        digits_per_session=20,
+    )
+    summary = generate_dataset(spec, out)
+    return out, summary
+
+
+def test_every_drawn_digit_is_segmented_and_labelled(dataset):
+    out, summary = dataset
+    assert summary["digits_drawn"] == 40 and summary["cases"] == 40
+    assert summary["missed"] == 0 and summary["spurious"] == 0
+    with np.load(out / "dataset.npz") as data:
+        assert data["X"].shape == (40, 100, 13)
+        assert data["X"].dtype == np.float32
+        assert list(data["channels"]) == list(CHANNEL_NAMES)
+        assert sorted(np.unique(data["digit"])) == list(range(10))
+        assert set(data["variant"]) == {"standard", "reversed+rot+90"}
+        assert set(data["user"]) == {"user1", "user2"}
+        assert (data["t_end"] > data["t_start"]).all()
+        assert json.loads(str(data["metadata"]))["cases"] == 40
+        # A press shows in Fz (negative: into the pad) for every case.
+        assert (data["X"][:, 20:80, 9].mean(axis=1) < -0.3).all()
+
+
+def test_session_logs_are_robot_logs_with_labels_and_truth(dataset):
+    out, summary = dataset
+    logs = sorted((out / "sessions").glob("session_*.npz"))
+    assert len(logs) == summary["sessions"] == 2
+    log = load_robot_log(logs[0])
+    for key in (
+        "label_digit",
+        "label_t_start",
+        "label_variant",
+        "label_user",
+        "wrench_true",
+        "touch_link",
+        "motion_t_start",
+        "pose_q",
+        "sensor_offset_true",
+    ):
+        assert key in log.extras, key
+    assert 450 < 1 / np.median(np.diff(log.t)) < 550  # the sensor's 500 Hz
+
+
+def test_same_seed_same_dataset(tmp_path):
+    spec = DatasetSpec(users=1, per_digit=1, physics="fast", seed=9)
+    generate_dataset(spec, tmp_path / "a")
+    generate_dataset(spec, tmp_path / "b")
+    with np.load(tmp_path / "a" / "dataset.npz") as a, np.load(tmp_path / "b" / "dataset.npz") as b:
+        np.testing.assert_array_equal(a["X"], b["X"])
+
+
+def test_matching_needs_half_the_digit(dataset):
+    def touch(start, end, digit=True):
+        return Touch(Segment(0, 1, start, end), np.zeros(2), np.zeros((2, 13)), 8, digit)
+
+    touches = [touch(1.0, 3.0), touch(5.0, 5.5), touch(7.0, 9.0, digit=False)]
+    assert match_touches(touches, np.array([1.1, 5.0, 7.0]), np.array([3.1, 7.0, 9.0])) == [0, None, None]
+
+
+def test_simulate_command(tmp_path, capsys):
+    out = tmp_path / "sim"
+    assert (
+        main(
+            [
+                "simulate",
+                "--users",
+                "1",
+                "--per-digit",
+                "1",
+                "--physics",
+                "fast",
+                "--rate",
+                "250",
+                "--no-velocity",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    printed = capsys.readouterr().out
+    assert "10 digits segmented of 10 drawn" in printed
+    log = load_robot_log(next((out / "sessions").glob("*.npz")))
+    assert log.v is None
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--variants", "mirror"], "variant 'mirror'"),
+        (["--poses", "random:zero"], "poses must be"),
+        (["--rate", "5000"], "--rate must be within"),
+        (["--users", "0"], "at least 1"),
+    ],
+)
+def test_simulate_rejects_bad_arguments(tmp_path, capsys, args, message):
+    assert main(["simulate", *args, "-o", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
