@@ -9,6 +9,7 @@ Ground-truth keys ride along, sampled at the same instants.
 """
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -113,7 +114,7 @@ class SensorModel:
         if touches_s is not None and len(touches_s) > 1:
             touches = np.asarray(touches_s, float)
             touches = touches[np.argsort(touches[:, 0])]
-            for (_, end), (start, _) in zip(touches[:-1], touches[1:], strict=True):
+            for (_, end), (start, _) in pairwise(touches):
                 # The offset settles to its new value over the middle half of the pause.
                 middle, length = 0.5 * (end + start), 0.5 * max(start - end, 0.0)
                 if length <= 0.0:
