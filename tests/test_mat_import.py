@@ -1,0 +1,113 @@
+"""The .mat importer on files written here in several plausible layouts (v5 and v7.3)."""
+
+import h5py
+import numpy as np
+import pytest
+import scipy.io
+
+from digitact.cli import main
+from digitact.service.recognition.mat_import import MatImportError, import_mat
+
+N = 30
+RNG = np.random.default_rng(0)
+LABELS = np.arange(N) % 10
+SERIES = RNG.normal(size=(N, 100, 13))
+
+
+def cell(items):
+    out = np.empty((1, len(items)), dtype=object)
+    for i, item in enumerate(items):
+        out[0, i] = item
+    return out
+
+
+V5_LAYOUTS = {
+    "cases x time x channels, labels 0-9": {"X": SERIES, "Y": LABELS[:, None].astype(float)},
+    "channels x time x cases, labels 1-10": {"data": SERIES.transpose(2, 1, 0), "labels": (LABELS + 9) % 10 + 1},
+    "cell of time x channels, string labels": {"series": cell(list(SERIES)), "digit": cell([str(d) for d in LABELS])},
+    "cell of channels x time": {"XTrain": cell([s.T for s in SERIES]), "YTrain": LABELS.astype(np.uint8)},
+    "wrench only, variable lengths": {
+        "wrench": cell([RNG.normal(size=(80 + 7 * i, 6)) for i in range(N)]),
+        "class": LABELS.astype(float),
+    },
+    "struct with fields": {"dataset": {"X": SERIES, "Y": LABELS}},
+}
+
+
+@pytest.mark.parametrize("layout", list(V5_LAYOUTS))
+def test_v5_layouts(tmp_path, layout):
+    path = tmp_path / "MultipleUsers.mat"
+    scipy.io.savemat(path, V5_LAYOUTS[layout])
+    data = import_mat(path)
+    assert data.X.shape[:2] == (N, 100)
+    assert data.X.shape[2] == (6 if "wrench" in layout else 13)
+    np.testing.assert_array_equal(data.digit, LABELS)
+    if "time x channels" in layout and "wrench" not in layout:
+        np.testing.assert_allclose(data.X, SERIES, atol=1e-6)
+
+
+def test_one_variable_per_digit(tmp_path):
+    path = tmp_path / "per_digit.mat"
+    scipy.io.savemat(path, {f"digit{d}": SERIES[LABELS == d] for d in range(10)})
+    data = import_mat(path)
+    assert data.X.shape == (N, 100, 13)
+    assert sorted(np.bincount(data.digit)) == [3] * 10
+
+
+def write_v73(path, arrays: dict, cells: dict | None = None):
+    """An HDF5 file laid out as MATLAB v7.3 writes one (column-major, cells as references)."""
+    with h5py.File(path, "w", userblock_size=512) as handle:
+        for name, value in arrays.items():
+            handle.create_dataset(name, data=np.asarray(value).T).attrs["MATLAB_class"] = np.bytes_("double")
+        refs = handle.create_group("#refs#")
+        for name, items in (cells or {}).items():
+            references = []
+            for i, item in enumerate(items):
+                refs.create_dataset(f"{name}_{i}", data=np.asarray(item).T)
+                references.append(refs[f"{name}_{i}"].ref)
+            handle.create_dataset(name, data=np.array(references, dtype=h5py.ref_dtype).reshape(-1, 1))
+    with open(path, "r+b") as handle:  # MATLAB's text header in the user block
+        handle.write(b"MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: Fri Dec 11 2026 HDF5 schema 1.00 .")
+
+
+def test_v73_hdf5_arrays_and_cells(tmp_path):
+    path = tmp_path / "MultipleUsers_Reversed.mat"
+    write_v73(path, {"X": SERIES, "Y": LABELS.astype(float)})
+    data = import_mat(path)
+    np.testing.assert_allclose(data.X, SERIES, atol=1e-6)
+    np.testing.assert_array_equal(data.digit, LABELS)
+    assert data.variant == "reversed"
+    path = tmp_path / "rotated_cells.mat"
+    write_v73(path, {"labels": LABELS.astype(float) + 1}, cells={"series": list(SERIES)})
+    data = import_mat(path)
+    np.testing.assert_allclose(data.X, SERIES, atol=1e-6)
+    np.testing.assert_array_equal(data.digit, (LABELS + 1) % 10)
+
+
+def test_an_unknown_layout_lists_what_the_file_contains(tmp_path):
+    path = tmp_path / "odd.mat"
+    scipy.io.savemat(path, {"signals": RNG.normal(size=(N, 100, 5)), "who": "nobody"})
+    with pytest.raises(MatImportError) as error:
+        import_mat(path)
+    message = str(error.value)
+    assert "signals: float64 array (30, 100, 5)" in message and "who:" in message
+
+
+def test_series_without_matching_labels(tmp_path):
+    path = tmp_path / "nolabels.mat"
+    scipy.io.savemat(path, {"X": SERIES, "Y": np.arange(N + 1)})
+    with pytest.raises(MatImportError, match="series in X"):
+        import_mat(path)
+
+
+def test_import_mat_command(tmp_path, capsys):
+    path = tmp_path / "SingleUser.mat"
+    scipy.io.savemat(path, V5_LAYOUTS["cases x time x channels, labels 0-9"])
+    assert main(["import-mat", str(path), "-o", str(tmp_path / "out")]) == 0
+    assert "30 series (13 channels)" in capsys.readouterr().out
+    with np.load(tmp_path / "out" / "dataset.npz") as data:
+        assert data["X"].shape == (30, 100, 13)
+    (tmp_path / "garbage.mat").write_bytes(b"not matlab")
+    assert main(["import-mat", str(tmp_path / "garbage.mat"), "-o", str(tmp_path / "g.npz")]) == 2
+    err = capsys.readouterr().err
+    assert "not a readable MATLAB file" in err and err.count("\n") == 1
