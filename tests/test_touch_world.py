@@ -119,3 +119,16 @@ def test_a_single_tap_is_short_and_sharp():
     touch = tap(4, 1.0)[0]
     assert touch.magnitude(1.04) == pytest.approx(10.0)
     assert touch.magnitude(0.99) == 0 == touch.magnitude(1.09)
+
+
+def test_meshcat_view_draws_the_touch_path(q_home):
+    from pydrake.geometry import Meshcat
+
+    rng = np.random.default_rng(2)
+    plan = Writer.random("w", rng).plan(7, Variant(), rng)
+    meshcat = Meshcat()  # served on localhost only
+    simulate_arm(
+        0.5 + 0.6, desired=hold_trajectory(q_home), finger=FingerSetup(FingerScript([(0.5, plan)])), meshcat=meshcat
+    )
+    assert meshcat.HasPath("/touch_path")
+    assert meshcat.HasPath("/drake/illustration")

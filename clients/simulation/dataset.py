@@ -142,11 +142,16 @@ def _sessions(spec: DatasetSpec, poses, rng: np.random.Generator):
 
 
 def generate_dataset(
-    spec: DatasetSpec, out_dir: str | Path, *, progress: Callable[[int, int], None] | None = None
+    spec: DatasetSpec,
+    out_dir: str | Path,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    meshcat=None,
 ) -> dict:
     """Writes ``out_dir/sessions/session_NNNN.npz`` and ``out_dir/dataset.npz``; returns a summary.
 
-    ``progress(done, total)`` is called after each session (digits done / total).
+    ``progress(done, total)`` is called after each session (digits done / total). With a
+    ``meshcat``, the full simulation is shown there in real time.
     """
     out = Path(out_dir)
     rng = np.random.default_rng(spec.seed)
@@ -162,7 +167,13 @@ def generate_dataset(
     for index, (writer, pose_name, q, items) in enumerate(sessions):
         plan = plan_session(writer, items, q, rng, pose_name=pose_name, config=spec.session)
         clean = simulate_session(
-            plan, fast=spec.physics == "fast", config=spec.session, arm_config=arm_config, finger_config=spec.finger
+            plan,
+            fast=spec.physics == "fast",
+            config=spec.session,
+            arm_config=arm_config,
+            finger_config=spec.finger,
+            meshcat=meshcat,
+            realtime_rate=1.0 if meshcat is not None else 0.0,
         )
         touches_s = np.array([(d.start_s, d.end_s) for d in plan.digits] + [(x.start_s, x.end_s) for x in plan.touches])
         sensor = SensorModel(spec.sensor, seed=int(rng.integers(2**31)))

@@ -23,8 +23,13 @@ def register(subparsers) -> None:
     """Adds the ``import-mat`` subcommand."""
     parser = subparsers.add_parser("import-mat", help="import a pHRI-DIGI-TACT .mat file", description=__doc__)
     parser.add_argument("mat", metavar="FILE.mat", help="one of the published .mat files")
-    parser.add_argument("-o", "--output", required=True, metavar="DATASET",
-                        help="output .npz file, or a folder (then DATASET/dataset.npz)")
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="DATASET",
+        help="output .npz file, or a folder (then DATASET/dataset.npz)",
+    )
     parser.set_defaults(run=run)
 
 
@@ -38,23 +43,33 @@ def run(args: argparse.Namespace) -> int:
     if out.suffix != ".npz":
         out = out / "dataset.npz"
     n = data.X.shape[0]
-    metadata = {"source": str(args.mat), "series_variable": data.series_variable,
-                "label_variable": data.label_variable, "cases": n, "variant": data.variant}
-    save_npz_atomic(out, {
-        "X": data.X,
-        "digit": data.digit,
-        "variant": np.full(n, data.variant),
-        "reversed": np.full(n, data.variant == "reversed"),
-        "angle_deg": np.full(n, np.nan if data.variant == "rotated" else 0.0),
-        "user": np.full(n, "unknown"),
-        "pose": np.full(n, "unknown"),
-        "session": np.full(n, -1, dtype=np.int64),
-        "channels": np.array(data.channels),
-        "metadata": np.array(json.dumps(metadata)),
-    })
+    metadata = {
+        "source": str(args.mat),
+        "series_variable": data.series_variable,
+        "label_variable": data.label_variable,
+        "cases": n,
+        "variant": data.variant,
+    }
+    save_npz_atomic(
+        out,
+        {
+            "X": data.X,
+            "digit": data.digit,
+            "variant": np.full(n, data.variant),
+            "reversed": np.full(n, data.variant == "reversed"),
+            "angle_deg": np.full(n, np.nan if data.variant == "rotated" else 0.0),
+            "user": np.full(n, "unknown"),
+            "pose": np.full(n, "unknown"),
+            "session": np.full(n, -1, dtype=np.int64),
+            "channels": np.array(data.channels),
+            "metadata": np.array(json.dumps(metadata)),
+        },
+    )
     counts = np.bincount(data.digit, minlength=10)
-    print(f"{args.mat}: {n} series ({data.X.shape[2]} channels) from '{data.series_variable}', "
-          f"labels from '{data.label_variable}', variant {data.variant}")
+    print(
+        f"{args.mat}: {n} series ({data.X.shape[2]} channels) from '{data.series_variable}', "
+        f"labels from '{data.label_variable}', variant {data.variant}"
+    )
     print("per digit: " + ", ".join(f"{d}: {c}" for d, c in enumerate(counts)))
     print(f"wrote {out}")
     return 0

@@ -38,6 +38,7 @@ def register(subparsers) -> None:
     parser.add_argument("--rate", type=float, default=SensorConfig.rate_hz, help="sensor sample rate [Hz], 100..1000")
     parser.add_argument("--no-velocity", action="store_true", help="stream no v (like KUKA FRI)")
     parser.add_argument("--vendor-tau-ext", action="store_true", help="add the controller's own tau_ext channel")
+    parser.add_argument("--meshcat", action="store_true", help="show it in Meshcat, in real time (full physics)")
     parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
     parser.set_defaults(run=run)
 
@@ -66,9 +67,19 @@ def run(args: argparse.Namespace) -> int:
         f"{spec.users} writers x 10 digits x {spec.per_digit} x {len(variants)} variant(s) "
         f"({', '.join(v.name for v in variants)}) = {total} digits, poses {spec.poses}, physics {spec.physics}"
     )
+    meshcat = None
+    if args.meshcat:
+        if spec.physics != "full":
+            raise CommandError("--meshcat shows the full physics; drop --physics fast")
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+        print(f"Meshcat: open {meshcat.web_url()} in a browser (served locally, works offline)")
     started = time.perf_counter()
     with tqdm(total=total, unit="digit", dynamic_ncols=True) as bar:
-        summary = generate_dataset(spec, args.output, progress=lambda done, _: bar.update(done - bar.n))
+        summary = generate_dataset(
+            spec, args.output, progress=lambda done, _: bar.update(done - bar.n), meshcat=meshcat
+        )
     elapsed = time.perf_counter() - started
     print(
         f"{summary['cases']} digits segmented of {summary['digits_drawn']} drawn "

@@ -210,5 +210,11 @@ def _assemble(series: list[np.ndarray], labels: np.ndarray, series_name: str, la
     if not np.isfinite(X).all():
         raise MatImportError(f"series '{series_name}' holds NaN or Inf values")
     channels = CHANNEL_NAMES if X.shape[2] == 13 else WRENCH_NAMES
-    return MatDataset(X=X.astype(np.float32), digit=labels, channels=channels, series_variable=series_name,
-                      label_variable=label_name, variant=variant)
+    return MatDataset(
+        X=X.astype(np.float32),
+        digit=labels,
+        channels=channels,
+        series_variable=series_name,
+        label_variable=label_name,
+        variant=variant,
+    )
