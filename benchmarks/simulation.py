@@ -20,6 +20,28 @@ from digitact.clients.simulation.writers import Variant, Writer
 from digitact.service.models import RobotModel
 
 
+def fast_vs_full(plan, full: dict, fast: dict) -> dict[str, float]:
+    """How far the fast path is from the full world on the same strokes (inside the strokes)."""
+    n = min(full["t"].size, fast["t"].size)
+    inside = np.zeros(n, bool)
+    for digit in plan.digits:
+        inside |= (full["t"][:n] > digit.start_s + 0.05) & (full["t"][:n] < digit.end_s - 0.05)
+
+    def relative(key, columns):
+        a, b = full[key][:n][inside][:, columns], fast[key][:n][inside][:, columns]
+        return float(np.sqrt(np.mean(np.sum((a - b) ** 2, 1))) / np.sqrt(np.mean(np.sum(a**2, 1))))
+
+    point = np.linalg.norm(full["contact_point_true"][:n][inside] - fast["contact_point_true"][:n][inside], axis=1)
+    tau = np.sqrt(np.mean((full["tau_measured"][:n][inside] - fast["tau_measured"][:n][inside]) ** 2, axis=0))
+    return {
+        "normal_force_relative": relative("wrench_true", [2]),
+        "tangential_force_relative": relative("wrench_true", [0, 1]),
+        "moment_relative": relative("wrench_true", [3, 4, 5]),
+        "touch_point_rms_mm": float(np.sqrt(np.nanmean(point**2)) * 1e3),
+        "joint_torque_rms_max_nm": float(tau.max()),
+    }
+
+
 def main() -> None:
     model = RobotModel()
     q = home_pose(model)
@@ -29,9 +51,10 @@ def main() -> None:
     plan = plan_session(writer, digits, q, rng, config=SessionConfig())
 
     started = time.perf_counter()
-    simulate_session(plan)
+    full = simulate_session(plan)
     full_s = time.perf_counter() - started
     full_rt = plan.duration_s / full_s
+    difference = fast_vs_full(plan, full, simulate_session(plan, fast=True))
 
     plans = [plan_session(writer, digits, q, rng) for _ in range(5)]
     simulate_session(plans[0], fast=True)  # warm the model cache
@@ -56,8 +79,13 @@ def main() -> None:
         f"{summary['digits_drawn']} digits in {dataset_s:.1f} s = {dataset_digits_per_s:.1f} digits/s"
     )
     print(
+        "fast path against the full world on the same strokes: "
+        + ", ".join(f"{k} {v:.3f}" for k, v in difference.items())
+    )
+    print(
         json.dumps(
             {
+                **{f"fast_vs_full_{k}": round(v, 4) for k, v in difference.items()},
                 "full_realtime_factor": round(full_rt, 2),
                 "fast_digits_per_s": round(fast_digits_per_s, 1),
                 "dataset_fast_digits_per_s": round(dataset_digits_per_s, 2),
