@@ -170,22 +170,8 @@ def test_config_loads_from_yaml(tmp_path):
     assert config.payload.com_m == PayloadConfig().com_m
 
 
-@pytest.mark.parametrize("pose", ["zero", "home"])
-def test_no_part_of_the_robot_touches_another_in_working_poses(pose, q_home):
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
-    AddRobotModel(plant, config=RobotModelConfig())
-    plant.Finalize()
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), np.zeros(7) if pose == "zero" else q_home)
-    query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
-    assert query.ComputePointPairPenetration() == []
-    assert query.inspector().num_geometries() >= 9  # a capsule per link + the plate
-
-
-def test_nothing_of_the_robot_pokes_through_the_touch_surface(q_home):
-    """Points 1 mm above the plate must be outside every collision shape of the robot and pad."""
+def geometry_at(q):
+    """(plant, its context, SceneGraph query object) of the robot + pad at positions ``q``."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
     AddRobotModel(plant, config=RobotModelConfig())
@@ -193,9 +179,22 @@ def test_nothing_of_the_robot_pokes_through_the_touch_surface(q_home):
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    plant.SetPositions(plant_context, q_home)
-    X_WS = plant.CalcRelativeTransform(plant_context, plant.world_frame(), plant.GetFrameByName("touchpad_surface"))
+    plant.SetPositions(plant_context, q)
     query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+    return plant, plant_context, query
+
+
+@pytest.mark.parametrize("pose", ["zero", "home"])
+def test_no_part_of_the_robot_touches_another_in_working_poses(pose, q_home):
+    _, _, query = geometry_at(np.zeros(7) if pose == "zero" else q_home)
+    assert query.ComputePointPairPenetration() == []
+    assert query.inspector().num_geometries() >= 9  # a capsule per link + the plate
+
+
+def test_nothing_of_the_robot_pokes_through_the_touch_surface(q_home):
+    """Points 1 mm above the plate must be outside every collision shape of the robot and pad."""
+    plant, plant_context, query = geometry_at(q_home)
+    X_WS = plant.CalcRelativeTransform(plant_context, plant.world_frame(), plant.GetFrameByName("touchpad_surface"))
     for x in np.linspace(-0.055, 0.055, 7):
         for y in np.linspace(-0.055, 0.055, 7):
             p_W = X_WS @ np.array([x, y, 0.001])
