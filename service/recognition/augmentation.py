@@ -1,0 +1,100 @@
+"""Data augmentation for reversed and rotated digits: the paper's equations and our physical versions.
+
+All functions take wrench series ``W`` (..., T, 6) = [Fx, Fy, Fz, Mx, My, Mz] in
+``touchpad_surface`` (force of the finger on the pad, moment about the pad
+centre) and return new arrays.
+
+The paper (Eq. 1) reverses a digit by time reversal 𝒯 with the signs of Fx,
+Fy, Mx and Mz flipped — Mx "experimentally"; (Eq. 2) rotates it by R_z(θ)
+applied to the force and to the moment.
+
+Ours follow from the pad's geometry. A finger at p = (x, y, 0) pushing with
+F gives M = p × F + τ_n ẑ (τ_n: torsion, ~0 for a fingertip), so
+Mx = y·Fz, My = −x·Fz, Mz = x·Fy − y·Fx + τ_n.
+
+- Reversed: the same path backwards, p̃(t) = p(T − t); friction follows the
+  finger, F̃_t = −F_t(T − t); the press is the same, F̃z = Fz(T − t). Hence
+  M̃x = ỹ F̃z = 𝒯(Mx) and M̃y = 𝒯(My) keep their sign, M̃z = −𝒯(Mz) flips:
+  signs (−, −, +, +, +, −). Physics says Mx keeps its sign, where the paper
+  flipped it; our simulation (which draws reversed digits for real) agrees
+  with physics (tests/test_augmentation.py).
+- Rotated by θ about the digit's own centre c (where the writer writes, not
+  necessarily the pad centre): p̃ = c + R(p − c), F̃_t = R F_t, F̃z = Fz,
+  M̃ = p̃ × F̃ + τ_n ẑ. About the pad centre (c = 0) this is exactly the paper's
+  R_z(θ) on F and M (a rotation preserves the cross product); for a digit
+  drawn off-centre the paper's version also moves the digit around the pad.
+  c is estimated from the touch path (centre of pressure, x = −My/Fz,
+  y = Mx/Fz) weighted by the press.
+"""
+
+import numpy as np
+
+__all__ = [
+    "PAPER_REVERSAL_SIGNS",
+    "PHYSICAL_REVERSAL_SIGNS",
+    "centre_of_pressure",
+    "reverse_paper",
+    "reverse_physical",
+    "rotate_paper",
+    "rotate_physical",
+    "rotation_z",
+]
+
+PAPER_REVERSAL_SIGNS = np.array([-1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+PHYSICAL_REVERSAL_SIGNS = np.array([-1.0, -1.0, 1.0, 1.0, 1.0, -1.0])
+
+
+def rotation_z(theta_deg: float) -> np.ndarray:
+    """The 3×3 rotation by ``theta_deg`` about z (anticlockwise seen from +z, the writer's view)."""
+    a = np.deg2rad(theta_deg)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def reverse_paper(W: np.ndarray) -> np.ndarray:
+    """The paper's Eq. (1): time reversal with Fx, Fy, Mx, Mz negated."""
+    return W[..., ::-1, :] * PAPER_REVERSAL_SIGNS
+
+
+def reverse_physical(W: np.ndarray) -> np.ndarray:
+    """Time reversal with Fx, Fy, Mz negated (friction follows the finger; Mx, My follow the press)."""
+    return W[..., ::-1, :] * PHYSICAL_REVERSAL_SIGNS
+
+
+def rotate_paper(W: np.ndarray, theta_deg: float) -> np.ndarray:
+    """The paper's Eq. (2): R_z(θ) on the force and on the moment."""
+    R = rotation_z(theta_deg)
+    out = np.empty_like(W)
+    out[..., :3] = W[..., :3] @ R.T
+    out[..., 3:] = W[..., 3:] @ R.T
+    return out
+
+
+def centre_of_pressure(W: np.ndarray, *, min_press: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+    """(p (..., T, 2) the touch path, weights (..., T) = the press where it exceeds ``min_press``, else 0)."""
+    fz = W[..., 2]
+    press = -fz
+    weights = np.where(press > min_press, press, 0.0)
+    safe = np.where(np.abs(fz) > 1e-9, fz, -1e-9)
+    p = np.stack([-W[..., 4] / safe, W[..., 3] / safe], axis=-1)
+    return np.where(weights[..., None] > 0, p, 0.0), weights
+
+
+def rotate_physical(W: np.ndarray, theta_deg: float) -> np.ndarray:
+    """Rotation by θ about the digit's own centre of pressure (see the module docstring)."""
+    p, weights = centre_of_pressure(W)
+    total = weights.sum(axis=-1, keepdims=True)
+    centre = (p * weights[..., None]).sum(axis=-2) / np.maximum(total, 1e-12)  # (..., 2)
+    R2 = rotation_z(theta_deg)[:2, :2]
+    p_new = centre[..., None, :] + (p - centre[..., None, :]) @ R2.T
+    f = W[..., :3] @ rotation_z(theta_deg).T
+    torsion = W[..., 5] - (p[..., 0] * W[..., 1] - p[..., 1] * W[..., 0])
+    touched = weights > 0
+    out = np.empty_like(W)
+    out[..., :3] = f
+    # Where the finger presses, moments from the rotated path; elsewhere (ramps, noise) rotate as the paper.
+    rotated_m = W[..., 3:] @ rotation_z(theta_deg).T
+    out[..., 3] = np.where(touched, p_new[..., 1] * f[..., 2], rotated_m[..., 0])
+    out[..., 4] = np.where(touched, -p_new[..., 0] * f[..., 2], rotated_m[..., 1])
+    out[..., 5] = np.where(touched, p_new[..., 0] * f[..., 1] - p_new[..., 1] * f[..., 0] + torsion, rotated_m[..., 2])
+    return out

@@ -1,0 +1,110 @@
+"""Digit classifiers on resampled touch series: the paper's Bi-LSTM and a 1-D CNN baseline.
+
+Inputs are (n_cases, 100, n_channels) float arrays, channels chosen by a
+``ChannelSet`` (``wrench``: Fx..Mz, as the paper; ``wrench+tau``: the 13
+channels; ``touch``: the touch-point path x, y and the press −Fz). Each
+model normalizes its input per channel with statistics stored alongside it.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from digitact.service.recognition.online import CHANNEL_NAMES
+
+__all__ = [
+    "ARCHITECTURES",
+    "CHANNEL_SETS",
+    "BiLSTMNet",
+    "CNNNet",
+    "ClassifierConfig",
+    "build_network",
+    "select_channels",
+]
+
+CHANNEL_SETS = ("wrench", "wrench+tau", "touch")
+ARCHITECTURES = ("bilstm", "cnn")
+WRENCH = [CHANNEL_NAMES.index(name) for name in ("Fx", "Fy", "Fz", "Mx", "My", "Mz")]
+
+
+@dataclass
+class ClassifierConfig:
+    """What network to build and on which channels."""
+
+    architecture: str = "bilstm"
+    """``bilstm`` (the paper's) or ``cnn`` (baseline)."""
+    channels: str = "wrench"
+    """``wrench`` (6, the paper's input), ``wrench+tau`` (13) or ``touch`` (3: x, y, press)."""
+    hidden: int = 23
+    """Bi-LSTM hidden units per direction (the paper's "23 hidden"); CNN base width ÷ 2."""
+    classes: int = 10
+
+    def __post_init__(self) -> None:
+        if self.architecture not in ARCHITECTURES:
+            raise ValueError(f"architecture must be one of {ARCHITECTURES}, got {self.architecture!r}")
+        if self.channels not in CHANNEL_SETS:
+            raise ValueError(f"channels must be one of {CHANNEL_SETS}, got {self.channels!r}")
+        if self.hidden < 1:
+            raise ValueError(f"hidden must be at least 1, got {self.hidden}")
+
+    @property
+    def n_inputs(self) -> int:
+        return {"wrench": 6, "wrench+tau": 13, "touch": 3}[self.channels]
+
+
+def select_channels(X: np.ndarray, channels: str, source_channels: tuple[str, ...]) -> np.ndarray:
+    """The model's input channels from a dataset's ``X`` (n, T, c) whose channels are ``source_channels``."""
+    names = list(source_channels)
+    if channels == "wrench+tau":
+        if names != list(CHANNEL_NAMES):
+            raise ValueError(f"channels 'wrench+tau' need the 13 channels {CHANNEL_NAMES}, the data has {names}")
+        return X
+    try:
+        wrench = X[..., [names.index(n) for n in ("Fx", "Fy", "Fz", "Mx", "My", "Mz")]]
+    except ValueError:
+        raise ValueError(f"channels {channels!r} need Fx..Mz, the data has {names}") from None
+    if channels == "wrench":
+        return wrench
+    fz = wrench[..., 2]
+    safe = np.where(np.abs(fz) > 0.2, fz, -0.2)
+    x, y = -wrench[..., 4] / safe, wrench[..., 3] / safe
+    return np.stack([x, y, -fz], axis=-1)
+
+
+class BiLSTMNet(nn.Module):
+    """Bi-LSTM over the series; the last states of both directions feed a linear softmax layer."""
+
+    def __init__(self, n_inputs: int, hidden: int, classes: int) -> None:
+        super().__init__()
+        self.lstm = nn.LSTM(n_inputs, hidden, batch_first=True, bidirectional=True)
+        self.head = nn.Linear(2 * hidden, classes)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        _, (h, _) = self.lstm(x)  # h: (2, batch, hidden), forward's end and backward's start
+        return self.head(torch.cat([h[0], h[1]], dim=1))
+
+
+class CNNNet(nn.Module):
+    """Three 1-D convolutions, global average and max pooling, a linear layer."""
+
+    def __init__(self, n_inputs: int, hidden: int, classes: int) -> None:
+        super().__init__()
+        width = 2 * hidden
+        self.features = nn.Sequential(
+            nn.Conv1d(n_inputs, width, 7, padding=3), nn.BatchNorm1d(width), nn.ReLU(),
+            nn.Conv1d(width, 2 * width, 5, padding=2), nn.BatchNorm1d(2 * width), nn.ReLU(),
+            nn.Conv1d(2 * width, 2 * width, 3, padding=1), nn.BatchNorm1d(2 * width), nn.ReLU(),
+        )
+        self.head = nn.Linear(4 * width, classes)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        z = self.features(x.transpose(1, 2))
+        return self.head(torch.cat([z.mean(dim=2), z.amax(dim=2)], dim=1))
+
+
+def build_network(config: ClassifierConfig) -> nn.Module:
+    """The untrained network for ``config``."""
+    network = BiLSTMNet if config.architecture == "bilstm" else CNNNet
+    return network(config.n_inputs, config.hidden, config.classes)

@@ -1,0 +1,320 @@
+"""A trained digit model: network + input normalization + classes + reject threshold, saved as a folder.
+
+The folder holds ``weights.pt`` (tensors only, loaded with ``weights_only=True``:
+no code runs on load) and ``model.json`` (configuration, channels,
+normalization, classes, training summary and scores). Both are written
+atomically; a missing, corrupt or mismatched file is a ModelFileError naming it.
+"""
+
+import copy
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from digitact.service.recognition.augmentation import (
+    reverse_paper,
+    reverse_physical,
+    rotate_paper,
+    rotate_physical,
+)
+from digitact.service.recognition.classifiers import ClassifierConfig, build_network, select_channels
+from digitact.service.recognition.online import CHANNEL_NAMES
+
+__all__ = ["FORMAT_VERSION", "DigitModel", "ModelFileError", "TrainingConfig", "augment_dataset", "split_cases"]
+
+FORMAT_VERSION = 1
+WRENCH_NAMES = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+AUGMENTATIONS = ("none", "paper", "physical")
+
+
+class ModelFileError(ValueError):
+    """A model folder that cannot be used; the message names the file and the problem."""
+
+
+@dataclass
+class TrainingConfig:
+    """How a model is trained (the paper's settings by default)."""
+
+    epochs: int = 500
+    learning_rate: float = 0.002
+    batch_size: int = 64
+    seed: int = 0
+    test_fraction: float = 0.3
+    """Held out for the offline accuracy (stratified by digit), as the paper's 70/30 split."""
+    augment: str = "none"
+    """Static augmentation of the training set: ``none``, ``paper`` (Eqs. 1–2) or ``physical`` (ours)."""
+    reversed_copies: bool = False
+    """Add a reversed copy of every training case (with ``augment``'s formulas)."""
+    rotation_angles_deg: list[float] = field(default_factory=list)
+    """Add a copy rotated by each of these angles (the paper: +90 and −90)."""
+    random_rotation: bool = False
+    """Rotate each training case by a fresh uniform angle every epoch (``augment``'s formula), and
+    reverse half of them if ``reversed_copies``: robustness to any angle."""
+    reject_threshold: float = 0.6
+    """Below this softmax confidence a digit is reported as rejected ("please draw it again")."""
+
+    def __post_init__(self) -> None:
+        if self.augment not in AUGMENTATIONS:
+            raise ValueError(f"augment must be one of {AUGMENTATIONS}, got {self.augment!r}")
+        if self.epochs < 1 or self.batch_size < 1 or not 0 <= self.test_fraction < 1:
+            raise ValueError("epochs and batch_size must be ≥ 1 and test_fraction within [0, 1)")
+
+
+def split_cases(y: np.ndarray, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(train, test) index arrays, stratified by class."""
+    rng = np.random.default_rng(seed)
+    train, test = [], []
+    for label in np.unique(y):
+        idx = rng.permutation(np.flatnonzero(y == label))
+        cut = int(round(len(idx) * test_fraction))
+        test += list(idx[:cut])
+        train += list(idx[cut:])
+    return np.array(sorted(train), dtype=int), np.array(sorted(test), dtype=int)
+
+
+def _wrench_view(channels: tuple[str, ...]) -> list[int]:
+    try:
+        return [channels.index(name) for name in WRENCH_NAMES]
+    except ValueError:
+        raise ValueError(f"augmentation needs the wrench channels Fx..Mz; the data has {channels}") from None
+
+
+def augment_dataset(
+    X: np.ndarray, y: np.ndarray, channels: tuple[str, ...], config: TrainingConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """The training set with the static copies of ``config`` appended (wrench channels only)."""
+    if config.augment == "none" or (not config.reversed_copies and not config.rotation_angles_deg):
+        return X, y
+    if len(channels) != 6:
+        raise ValueError("augmentation transforms the wrench only: train on the 'wrench' or 'touch' channels")
+    index = _wrench_view(channels)
+    W = X[..., index]
+    reverse = reverse_paper if config.augment == "paper" else reverse_physical
+    rotate = rotate_paper if config.augment == "paper" else rotate_physical
+    parts, labels = [W], [y]
+    if config.reversed_copies:
+        parts.append(reverse(W))
+        labels.append(y)
+    for angle in config.rotation_angles_deg:
+        parts.append(rotate(W, angle))
+        labels.append(y)
+    return np.concatenate(parts).astype(np.float32), np.concatenate(labels)
+
+
+class DigitModel:
+    """A classifier ready to use: ``predict_proba`` takes resampled series with the dataset's channels."""
+
+    def __init__(
+        self,
+        config: ClassifierConfig,
+        network: nn.Module,
+        mean: np.ndarray,
+        std: np.ndarray,
+        *,
+        reject_threshold: float = 0.6,
+        summary: dict | None = None,
+    ) -> None:
+        self.config = config
+        self.network = network.eval()
+        self.mean_ = np.asarray(mean, np.float32)
+        self.std_ = np.asarray(std, np.float32)
+        self.reject_threshold = reject_threshold
+        self.summary = summary or {}
+
+    # --- use ---------------------------------------------------------------------------------
+
+    def predict_proba(self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES) -> np.ndarray:
+        """(n, 10) class probabilities for series ``X`` (n, T, c) whose channels are ``source_channels``."""
+        inputs = select_channels(np.asarray(X, np.float32), self.config.channels, tuple(source_channels))
+        tensor = torch.from_numpy(((inputs - self.mean_) / self.std_).astype(np.float32))
+        with torch.inference_mode():
+            return torch.softmax(self.network(tensor), dim=1).numpy()
+
+    def predict(self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES):
+        """(digits (n,), confidence (n,), rejected (n,) bool, probabilities (n, 10))."""
+        p = self.predict_proba(X, source_channels)
+        confidence = p.max(axis=1)
+        return p.argmax(axis=1), confidence, confidence < self.reject_threshold, p
+
+    # --- training ----------------------------------------------------------------------------
+
+    @staticmethod
+    def fit(
+        X: np.ndarray,
+        y: np.ndarray,
+        *,
+        source_channels: tuple[str, ...] = CHANNEL_NAMES,
+        classifier: ClassifierConfig | None = None,
+        training: TrainingConfig | None = None,
+        progress: Callable[[int, float], None] | None = None,
+    ) -> "DigitModel":
+        """Trains on (X, y) with the paper's 70/30 split; the summary holds train/test accuracy.
+
+        ``progress(epoch, loss)`` is called after each epoch. Deterministic for a seed.
+        """
+        classifier = classifier or ClassifierConfig()
+        training = training or TrainingConfig()
+        torch.manual_seed(training.seed)
+        rng = np.random.default_rng(training.seed)
+        started = time.perf_counter()
+        X = np.asarray(X, np.float32)
+        y = np.asarray(y, np.int64)
+        train, test = split_cases(y, training.test_fraction, training.seed)
+        source = tuple(source_channels)
+        if training.augment != "none" or training.random_rotation:
+            # Augment on the wrench, then select the model's channels.
+            W = X[..., _wrench_view(source)]
+            Xa, ya = augment_dataset(W[train], y[train], WRENCH_NAMES, training)
+            fit_source = WRENCH_NAMES
+        else:
+            Xa, ya, fit_source = X[train], y[train], source
+        inputs = select_channels(Xa, classifier.channels, fit_source)
+        mean = inputs.reshape(-1, inputs.shape[-1]).mean(axis=0)
+        std = inputs.reshape(-1, inputs.shape[-1]).std(axis=0) + 1e-6
+        network = build_network(classifier)
+        optimizer = torch.optim.Adam(network.parameters(), lr=training.learning_rate)
+        loss_fn = nn.CrossEntropyLoss()
+        rotate = rotate_paper if training.augment == "paper" else rotate_physical
+        reverse = reverse_paper if training.augment == "paper" else reverse_physical
+        targets = torch.from_numpy(ya)
+        loss_value = math.nan
+        for epoch in range(training.epochs):
+            network.train()
+            if training.random_rotation:
+                # A fresh angle per case and epoch, and reversal for half of them.
+                W_epoch = Xa.copy()
+                if training.reversed_copies:
+                    flip = rng.random(len(W_epoch)) < 0.5
+                    W_epoch[flip] = reverse(W_epoch[flip])
+                angles = rng.uniform(-180.0, 180.0, size=len(W_epoch))
+                W_epoch = np.stack([rotate(w, a) for w, a in zip(W_epoch, angles, strict=True)])
+                epoch_inputs = select_channels(W_epoch, classifier.channels, WRENCH_NAMES)
+            else:
+                epoch_inputs = inputs
+            tensor = torch.from_numpy(((epoch_inputs - mean) / std).astype(np.float32))
+            order = torch.from_numpy(rng.permutation(len(tensor)))
+            total = 0.0
+            for start in range(0, len(order), training.batch_size):
+                batch = order[start : start + training.batch_size]
+                optimizer.zero_grad()
+                loss = loss_fn(network(tensor[batch]), targets[batch])
+                loss.backward()
+                optimizer.step()
+                total += float(loss.detach()) * len(batch)
+            loss_value = total / len(order)
+            if progress is not None:
+                progress(epoch + 1, loss_value)
+        model = DigitModel(classifier, network, mean, std, reject_threshold=training.reject_threshold)
+        train_accuracy = float((model.predict(X[train], source)[0] == y[train]).mean())
+        test_accuracy = float((model.predict(X[test], source)[0] == y[test]).mean()) if len(test) else math.nan
+        model.summary = {
+            "training": asdict(training),
+            "cases": int(len(y)),
+            "train_cases": int(len(train)),
+            "augmented_train_cases": int(len(ya)),
+            "test_cases": int(len(test)),
+            "train_accuracy": train_accuracy,
+            "offline_test_accuracy": test_accuracy,
+            "final_loss": loss_value,
+            "training_seconds": time.perf_counter() - started,
+        }
+        return model
+
+    # --- files -------------------------------------------------------------------------------
+
+    def save(self, folder: str | os.PathLike, *, extra: dict | None = None) -> Path:
+        """Writes ``weights.pt`` and ``model.json`` into ``folder`` (each atomically)."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        state = {key: value.detach().cpu() for key, value in self.network.state_dict().items()}
+        state["input_mean"] = torch.from_numpy(self.mean_)
+        state["input_std"] = torch.from_numpy(self.std_)
+        _atomic_write(folder / "weights.pt", lambda handle: torch.save(state, handle))
+        document = {
+            "format_version": FORMAT_VERSION,
+            "classifier": asdict(self.config),
+            "input_channels": list(_input_names(self.config.channels)),
+            "classes": list(range(self.config.classes)),
+            "reject_threshold": self.reject_threshold,
+            "input_mean": self.mean_.tolist(),
+            "input_std": self.std_.tolist(),
+            "summary": self.summary,
+            **(extra or {}),
+        }
+        text = json.dumps(document, indent=2, default=float)
+        _atomic_write(folder / "model.json", lambda handle: handle.write(text.encode()))
+        return folder
+
+    @staticmethod
+    def load(folder: str | os.PathLike) -> "DigitModel":
+        """Reads a model folder; ModelFileError names a missing, corrupt or mismatched file."""
+        folder = Path(folder)
+        meta_path, weights_path = folder / "model.json", folder / "weights.pt"
+        for path in (meta_path, weights_path):
+            if not path.is_file():
+                raise ModelFileError(f"{path}: missing (a model folder holds model.json and weights.pt)")
+        try:
+            document = json.loads(meta_path.read_text())
+            if document.get("format_version") != FORMAT_VERSION:
+                raise ModelFileError(
+                    f"{meta_path}: format_version {document.get('format_version')!r}, expected {FORMAT_VERSION}"
+                )
+            config = ClassifierConfig(**document["classifier"])
+            reject = float(document["reject_threshold"])
+        except ModelFileError:
+            raise
+        except (ValueError, KeyError, TypeError) as error:
+            raise ModelFileError(f"{meta_path}: not a valid model description ({error})") from error
+        try:
+            state = torch.load(weights_path, map_location="cpu", weights_only=True)
+        except Exception as error:  # torch raises several kinds on a corrupt file
+            raise ModelFileError(f"{weights_path}: not a readable weights file ({error})") from error
+        if not isinstance(state, dict) or "input_mean" not in state or "input_std" not in state:
+            raise ModelFileError(f"{weights_path}: no input normalization in it")
+        mean, std = state.pop("input_mean").numpy(), state.pop("input_std").numpy()
+        if mean.shape != (config.n_inputs,) or std.shape != (config.n_inputs,):
+            raise ModelFileError(
+                f"{weights_path}: normalization for {mean.shape[0]} channels, but model.json says "
+                f"{config.n_inputs} ({config.channels})"
+            )
+        network = build_network(config)
+        try:
+            network.load_state_dict(state)
+        except RuntimeError as error:
+            raise ModelFileError(f"{weights_path}: weights do not match model.json's network ({error})") from error
+        return DigitModel(config, network, mean, std, reject_threshold=reject, summary=document.get("summary", {}))
+
+    def copy(self) -> "DigitModel":
+        """An independent copy (e.g. for one thread each)."""
+        return DigitModel(self.config, copy.deepcopy(self.network), self.mean_, self.std_,
+                          reject_threshold=self.reject_threshold, summary=dict(self.summary))
+
+
+def _input_names(channels: str) -> tuple[str, ...]:
+    if channels == "wrench":
+        return WRENCH_NAMES
+    if channels == "touch":
+        return ("x", "y", "press")
+    return CHANNEL_NAMES
+
+
+def _atomic_write(path: Path, write: Callable) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
