@@ -36,3 +36,15 @@ def test_no_product_file_loads_drakes_remote_model_package():
         and "package://drake_models" in p.read_text(errors="ignore")
     ]
     assert offenders == []
+
+
+def test_every_python_package_is_listed_for_installation():
+    """A folder with an __init__.py that pyproject.toml does not list would be missing from a wheel."""
+    import tomllib
+
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    found = set()
+    for package, folder in config["package-dir"].items():
+        for init in (REPO / folder).rglob("__init__.py"):
+            found.add(".".join([package, *init.parent.relative_to(REPO / folder).parts]))
+    assert sorted(found - set(config["packages"])) == []

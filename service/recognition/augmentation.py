@@ -44,11 +44,17 @@ PAPER_REVERSAL_SIGNS = np.array([-1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
 PHYSICAL_REVERSAL_SIGNS = np.array([-1.0, -1.0, 1.0, 1.0, 1.0, -1.0])
 
 
-def rotation_z(theta_deg: float) -> np.ndarray:
-    """The 3×3 rotation by ``theta_deg`` about z (anticlockwise seen from +z, the writer's view)."""
-    a = np.deg2rad(theta_deg)
+def rotation_z(theta_deg) -> np.ndarray:
+    """Rotation(s) by ``theta_deg`` about z (anticlockwise seen from +z, the writer's view): (..., 3, 3)."""
+    a = np.deg2rad(np.asarray(theta_deg, float))
     c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    zero, one = np.zeros_like(a), np.ones_like(a)
+    return np.stack([np.stack([c, -s, zero], -1), np.stack([s, c, zero], -1), np.stack([zero, zero, one], -1)], -2)
+
+
+def _apply(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R (..., 3, 3) applied to vectors v (..., T, 3), one rotation per leading index."""
+    return np.einsum("...ij,...tj->...ti", R, v)
 
 
 def reverse_paper(W: np.ndarray) -> np.ndarray:
@@ -61,12 +67,12 @@ def reverse_physical(W: np.ndarray) -> np.ndarray:
     return W[..., ::-1, :] * PHYSICAL_REVERSAL_SIGNS
 
 
-def rotate_paper(W: np.ndarray, theta_deg: float) -> np.ndarray:
-    """The paper's Eq. (2): R_z(θ) on the force and on the moment."""
+def rotate_paper(W: np.ndarray, theta_deg) -> np.ndarray:
+    """The paper's Eq. (2): R_z(θ) on the force and on the moment (θ a scalar or one per case)."""
     R = rotation_z(theta_deg)
     out = np.empty_like(W)
-    out[..., :3] = W[..., :3] @ R.T
-    out[..., 3:] = W[..., 3:] @ R.T
+    out[..., :3] = _apply(R, W[..., :3])
+    out[..., 3:] = _apply(R, W[..., 3:])
     return out
 
 
@@ -80,20 +86,21 @@ def centre_of_pressure(W: np.ndarray, *, min_press: float = 0.2) -> tuple[np.nda
     return np.where(weights[..., None] > 0, p, 0.0), weights
 
 
-def rotate_physical(W: np.ndarray, theta_deg: float) -> np.ndarray:
-    """Rotation by θ about the digit's own centre of pressure (see the module docstring)."""
+def rotate_physical(W: np.ndarray, theta_deg) -> np.ndarray:
+    """Rotation by θ (a scalar or one per case) about the digit's own centre of pressure (module docstring)."""
     p, weights = centre_of_pressure(W)
     total = weights.sum(axis=-1, keepdims=True)
     centre = (p * weights[..., None]).sum(axis=-2) / np.maximum(total, 1e-12)  # (..., 2)
-    R2 = rotation_z(theta_deg)[:2, :2]
-    p_new = centre[..., None, :] + (p - centre[..., None, :]) @ R2.T
-    f = W[..., :3] @ rotation_z(theta_deg).T
+    R = rotation_z(theta_deg)
+    p3 = np.concatenate([p - centre[..., None, :], np.zeros((*p.shape[:-1], 1))], axis=-1)
+    p_new = centre[..., None, :] + _apply(R, p3)[..., :2]
+    f = _apply(R, W[..., :3])
     torsion = W[..., 5] - (p[..., 0] * W[..., 1] - p[..., 1] * W[..., 0])
     touched = weights > 0
     out = np.empty_like(W)
     out[..., :3] = f
     # Where the finger presses, moments from the rotated path; elsewhere (ramps, noise) rotate as the paper.
-    rotated_m = W[..., 3:] @ rotation_z(theta_deg).T
+    rotated_m = _apply(R, W[..., 3:])
     out[..., 3] = np.where(touched, p_new[..., 1] * f[..., 2], rotated_m[..., 0])
     out[..., 4] = np.where(touched, -p_new[..., 0] * f[..., 2], rotated_m[..., 1])
     out[..., 5] = np.where(touched, p_new[..., 0] * f[..., 1] - p_new[..., 1] * f[..., 0] + torsion, rotated_m[..., 2])

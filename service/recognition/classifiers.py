@@ -93,9 +93,15 @@ class CNNNet(nn.Module):
         super().__init__()
         width = 2 * hidden
         self.features = nn.Sequential(
-            nn.Conv1d(n_inputs, width, 7, padding=3), nn.BatchNorm1d(width), nn.ReLU(),
-            nn.Conv1d(width, 2 * width, 5, padding=2), nn.BatchNorm1d(2 * width), nn.ReLU(),
-            nn.Conv1d(2 * width, 2 * width, 3, padding=1), nn.BatchNorm1d(2 * width), nn.ReLU(),
+            nn.Conv1d(n_inputs, width, 7, padding=3),
+            nn.BatchNorm1d(width),
+            nn.ReLU(),
+            nn.Conv1d(width, 2 * width, 5, padding=2),
+            nn.BatchNorm1d(2 * width),
+            nn.ReLU(),
+            nn.Conv1d(2 * width, 2 * width, 3, padding=1),
+            nn.BatchNorm1d(2 * width),
+            nn.ReLU(),
         )
         self.head = nn.Linear(4 * width, classes)
 

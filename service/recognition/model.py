@@ -59,6 +59,8 @@ class TrainingConfig:
     random_rotation: bool = False
     """Rotate each training case by a fresh uniform angle every epoch (``augment``'s formula), and
     reverse half of them if ``reversed_copies``: robustness to any angle."""
+    rotation_range_deg: float = 180.0
+    """Random rotations are drawn uniformly within ±this [deg]."""
     reject_threshold: float = 0.6
     """Below this softmax confidence a digit is reported as rejected ("please draw it again")."""
 
@@ -75,7 +77,7 @@ def split_cases(y: np.ndarray, test_fraction: float, seed: int) -> tuple[np.ndar
     train, test = [], []
     for label in np.unique(y):
         idx = rng.permutation(np.flatnonzero(y == label))
-        cut = int(round(len(idx) * test_fraction))
+        cut = round(len(idx) * test_fraction)
         test += list(idx[:cut])
         train += list(idx[cut:])
     return np.array(sorted(train), dtype=int), np.array(sorted(test), dtype=int)
@@ -195,8 +197,8 @@ class DigitModel:
                 if training.reversed_copies:
                     flip = rng.random(len(W_epoch)) < 0.5
                     W_epoch[flip] = reverse(W_epoch[flip])
-                angles = rng.uniform(-180.0, 180.0, size=len(W_epoch))
-                W_epoch = np.stack([rotate(w, a) for w, a in zip(W_epoch, angles, strict=True)])
+                limit = training.rotation_range_deg
+                W_epoch = rotate(W_epoch, rng.uniform(-limit, limit, size=len(W_epoch)))
                 epoch_inputs = select_channels(W_epoch, classifier.channels, WRENCH_NAMES)
             else:
                 epoch_inputs = inputs
@@ -218,10 +220,10 @@ class DigitModel:
         test_accuracy = float((model.predict(X[test], source)[0] == y[test]).mean()) if len(test) else math.nan
         model.summary = {
             "training": asdict(training),
-            "cases": int(len(y)),
-            "train_cases": int(len(train)),
-            "augmented_train_cases": int(len(ya)),
-            "test_cases": int(len(test)),
+            "cases": len(y),
+            "train_cases": len(train),
+            "augmented_train_cases": len(ya),
+            "test_cases": len(test),
             "train_accuracy": train_accuracy,
             "offline_test_accuracy": test_accuracy,
             "final_loss": loss_value,
@@ -295,8 +297,14 @@ class DigitModel:
 
     def copy(self) -> "DigitModel":
         """An independent copy (e.g. for one thread each)."""
-        return DigitModel(self.config, copy.deepcopy(self.network), self.mean_, self.std_,
-                          reject_threshold=self.reject_threshold, summary=dict(self.summary))
+        return DigitModel(
+            self.config,
+            copy.deepcopy(self.network),
+            self.mean_,
+            self.std_,
+            reject_threshold=self.reject_threshold,
+            summary=dict(self.summary),
+        )
 
 
 def _input_names(channels: str) -> tuple[str, ...]:

@@ -1,0 +1,60 @@
+"""``digitact recognize``: digits, numbers and touch events in a robot log, as JSON.
+
+Runs the same online chain as the service (estimate → baseline → segment →
+classify at lift-off) over LOG.npz and writes
+``{"digits": [...], "numbers": [...], "touches": [...]}`` with times in seconds on the log's clock.
+"""
+
+import argparse
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from digitact.commands.common import CommandError, load_robot_model
+from digitact.service.logs import RobotLogError, load_robot_log
+from digitact.service.recognition.default_model import load_default_model
+from digitact.service.recognition.model import DigitModel, ModelFileError
+from digitact.service.recognition.recognizer import DigitRecognizer, RecognizerConfig, recognize_log
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers) -> None:
+    """Adds the ``recognize`` subcommand."""
+    parser = subparsers.add_parser("recognize", help="digits and touches in a robot log", description=__doc__)
+    parser.add_argument("log", metavar="LOG.npz")
+    parser.add_argument("--model", metavar="DIR", help="digit model folder (default: the shipped model)")
+    parser.add_argument("--robot-config", metavar="FILE", help="robot model config (YAML)")
+    parser.add_argument("--fixed-window", type=float, metavar="S", help="the paper's fixed-window mode [s]")
+    parser.add_argument("-o", "--output", required=True, metavar="EVENTS.json")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Runs the command; raises CommandError for bad input."""
+    try:
+        log = load_robot_log(args.log)
+    except RobotLogError as error:
+        raise CommandError(f"{args.log}: {error}") from error
+    try:
+        digit_model = DigitModel.load(args.model) if args.model else load_default_model()
+    except ModelFileError as error:
+        raise CommandError(f"--model: {error}") from error
+    recognizer = DigitRecognizer(
+        load_robot_model(args.robot_config), digit_model, RecognizerConfig(fixed_window_s=args.fixed_window)
+    )
+    events = recognize_log(recognizer, log)
+    text = json.dumps(events, indent=2)
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    with os.fdopen(fd, "w") as handle:
+        handle.write(text)
+    os.replace(tmp, out)
+    digits = "".join(str(d["digit"]) if not d["rejected"] else "?" for d in events["digits"])
+    print(
+        f"{len(events['digits'])} digit(s) [{digits}], {len(events['numbers'])} number(s), "
+        f"{len(events['touches'])} touch event(s); wrote {out}"
+    )
+    return 0

@@ -1,0 +1,216 @@
+"""Digits, numbers and touch events from one robot's stream: the online chain plus a digit model.
+
+Per sample, ``DigitRecognizer.step`` runs the online chain (estimate →
+baseline → segmentation); when a pad touch long enough to be a digit ends
+(lift-off, after the segmenter's short hold), it is resampled to 100 samples
+and classified, and a ``DigitEvent`` comes out at once. Digits that follow
+each other with pauses shorter than ``number_gap_s`` also come out together
+as a ``NumberEvent`` once that pause has passed. Touches on the arm become
+``TouchEvent``s: a tap, a double tap (two taps within
+``double_tap_window_s``), or a push (longer than ``push_min_s``); a single
+tap waits out the double-tap window before it is reported.
+
+The paper's fixed-window mode is available too (``fixed_window_s``): the
+series is the window after touch-down, its tail after lift-off dropped.
+"""
+
+from dataclasses import dataclass, field
+
+from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT
+from digitact.service.models import RobotModel
+from digitact.service.recognition.model import DigitModel
+from digitact.service.recognition.online import CHANNEL_NAMES, OnlinePipeline, PipelineConfig, Touch
+from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
+
+__all__ = ["DigitEvent", "DigitRecognizer", "NumberEvent", "RecognizerConfig", "TouchEvent", "recognize_log"]
+
+
+@dataclass
+class RecognizerConfig:
+    """Event rules on top of the online chain."""
+
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    number_gap_s: float = 1.0
+    """Digits with pauses shorter than this form a number [s]."""
+    double_tap_window_s: float = 0.6
+    """Two arm taps starting within this are a double tap [s]."""
+    push_min_s: float = 0.5
+    """An arm contact longer than this is a push, not a tap [s]."""
+    fixed_window_s: float | None = None
+    """The paper's fixed-window mode: the series is this long from touch-down [s] (None: until lift-off)."""
+
+
+@dataclass(frozen=True)
+class DigitEvent:
+    """A digit drawn on the pad, reported at lift-off."""
+
+    t_start: float
+    t_end: float
+    digit: int
+    confidence: float
+    probabilities: tuple[float, ...]
+    rejected: bool
+
+    def as_dict(self) -> dict:
+        return {
+            "t_start": self.t_start,
+            "t_end": self.t_end,
+            "digit": self.digit,
+            "confidence": self.confidence,
+            "probabilities": list(self.probabilities),
+            "rejected": self.rejected,
+        }
+
+
+@dataclass(frozen=True)
+class NumberEvent:
+    """Several digits drawn with short pauses, in order."""
+
+    t_start: float
+    t_end: float
+    digits: tuple[int, ...]
+    confidence: float
+    """The lowest of its digits' confidences."""
+
+    @property
+    def value(self) -> str:
+        return "".join(str(d) for d in self.digits)
+
+    def as_dict(self) -> dict:
+        return {
+            "t_start": self.t_start,
+            "t_end": self.t_end,
+            "number": self.value,
+            "digits": list(self.digits),
+            "confidence": self.confidence,
+        }
+
+
+@dataclass(frozen=True)
+class TouchEvent:
+    """A touch that is not a digit: kind ``arm_tap``, ``arm_double_tap``, ``arm_push`` or ``pad_tap``."""
+
+    t_start: float
+    t_end: float
+    kind: str
+    link: int
+
+    def as_dict(self) -> dict:
+        return {"t_start": self.t_start, "t_end": self.t_end, "kind": self.kind, "link": self.link}
+
+
+Event = DigitEvent | NumberEvent | TouchEvent
+
+
+class DigitRecognizer:
+    """One robot's stream in, events out; offline over a log or live in the service, the same way."""
+
+    def __init__(self, model: RobotModel, digit_model: DigitModel, config: RecognizerConfig | None = None) -> None:
+        self.config = config or RecognizerConfig()
+        self.pipeline = OnlinePipeline(model, self.config.pipeline)
+        self.digit_model = digit_model
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets the stream."""
+        self.pipeline.reset()
+        self._number: list[DigitEvent] = []
+        self._pending_tap: Touch | None = None
+
+    def step(self, t, q, v=None, tau_measured=None, tau_ext=None) -> list[Event]:
+        """Feeds one sample; returns the events that became due with it."""
+        _, touch = self.pipeline.step(t, q, v, tau_measured, tau_ext)
+        events: list[Event] = []
+        if touch is not None:
+            events += self._on_touch(touch)
+        events += self._expire(t)
+        return events
+
+    def finish(self) -> list[Event]:
+        """Events still waiting at the end of a stream (a pending tap, an open number)."""
+        return self._expire(float("inf"))
+
+    # ------------------------------------------------------------------------------------------
+
+    def _on_touch(self, touch: Touch) -> list[Event]:
+        segment = touch.segment
+        if touch.is_digit:
+            return [self._classify(touch)]
+        if touch.contact_link == PAD_CONTACT:
+            return [TouchEvent(segment.t_start, segment.t_end, "pad_tap", PAD_CONTACT)]
+        if touch.contact_link == NO_CONTACT:
+            return []
+        if segment.duration >= self.config.push_min_s:
+            return [TouchEvent(segment.t_start, segment.t_end, "arm_push", touch.contact_link)]
+        first = self._pending_tap
+        if first is not None and segment.t_start - first.segment.t_start <= self.config.double_tap_window_s:
+            self._pending_tap = None
+            return [TouchEvent(first.segment.t_start, segment.t_end, "arm_double_tap", touch.contact_link)]
+        events = self._flush_tap()
+        self._pending_tap = touch
+        return events
+
+    def _classify(self, touch: Touch) -> DigitEvent:
+        t, x = touch.t, touch.channels
+        if self.config.fixed_window_s is not None:
+            # The paper's mode: a fixed window from touch-down, the padded tail after lift-off dropped.
+            keep = t <= min(t[0] + self.config.fixed_window_s, touch.segment.t_end)
+            t, x = t[keep], x[keep]
+        series = resample_segment(t, x, SEGMENT_LENGTH)[None]
+        digits, confidence, rejected, probabilities = self.digit_model.predict(series, CHANNEL_NAMES)
+        event = DigitEvent(
+            t_start=touch.segment.t_start,
+            t_end=touch.segment.t_end,
+            digit=int(digits[0]),
+            confidence=float(confidence[0]),
+            probabilities=tuple(float(p) for p in probabilities[0]),
+            rejected=bool(rejected[0]),
+        )
+        if not event.rejected:
+            self._number.append(event)
+        return event
+
+    def _flush_tap(self) -> list[Event]:
+        tap, self._pending_tap = self._pending_tap, None
+        if tap is None:
+            return []
+        return [TouchEvent(tap.segment.t_start, tap.segment.t_end, "arm_tap", tap.contact_link)]
+
+    def _expire(self, t: float) -> list[Event]:
+        events: list[Event] = []
+        tap = self._pending_tap
+        if tap is not None and t - tap.segment.t_start > self.config.double_tap_window_s:
+            events += self._flush_tap()
+        if self._number and t - self._number[-1].t_end > self.config.number_gap_s:
+            digits, self._number = self._number, []
+            if len(digits) > 1:
+                events.append(
+                    NumberEvent(
+                        t_start=digits[0].t_start,
+                        t_end=digits[-1].t_end,
+                        digits=tuple(d.digit for d in digits),
+                        confidence=min(d.confidence for d in digits),
+                    )
+                )
+        return events
+
+
+def recognize_log(recognizer: DigitRecognizer, log) -> dict[str, list[dict]]:
+    """Every event in a RobotLog, as ``{"digits": [...], "numbers": [...], "touches": [...]}``."""
+    recognizer.reset()
+    events: list[Event] = []
+    v, tau, tau_ext = log.v, log.tau_measured, log.tau_ext
+    for k in range(log.num_samples):
+        events += recognizer.step(
+            float(log.t[k]),
+            log.q[k],
+            None if v is None else v[k],
+            None if tau is None else tau[k],
+            None if tau_ext is None else tau_ext[k],
+        )
+    events += recognizer.finish()
+    return {
+        "digits": [e.as_dict() for e in events if isinstance(e, DigitEvent)],
+        "numbers": [e.as_dict() for e in events if isinstance(e, NumberEvent)],
+        "touches": [e.as_dict() for e in events if isinstance(e, TouchEvent)],
+    }
