@@ -53,6 +53,8 @@ class DatasetSpec:
     physics: str = "full"
     """``full`` (Drake world, finger with real contact) or ``fast`` (quasi-static)."""
     digits_per_session: int = 20
+    first_user: int = 1
+    """Writers are named user<first_user>, user<first_user + 1>, …: give held-out sets other names."""
     sensor: SensorConfig = field(default_factory=SensorConfig)
     session: SessionConfig = field(default_factory=SessionConfig)
     finger: FingerConfig = field(default_factory=FingerConfig)
@@ -129,7 +131,7 @@ def match_touches(touches: list[Touch], t_start: np.ndarray, t_end: np.ndarray) 
 
 def _sessions(spec: DatasetSpec, poses, rng: np.random.Generator):
     """(writer, pose name, q, [(digit, variant)]) for every session."""
-    writers = [Writer.random(f"user{u + 1}", rng) for u in range(spec.users)]
+    writers = [Writer.random(f"user{spec.first_user + u}", rng) for u in range(spec.users)]
     for writer in writers:
         items = [(d, v) for v in spec.variants for d in range(10) for _ in range(spec.per_digit)]
         order = rng.permutation(len(items))

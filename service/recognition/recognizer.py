@@ -123,7 +123,7 @@ class DigitRecognizer:
         events: list[Event] = []
         if touch is not None:
             events += self._on_touch(touch)
-        events += self._expire(t)
+        events += self._expire(t, touching=self.pipeline.segmenter.in_contact)
         return events
 
     def finish(self) -> list[Event]:
@@ -176,12 +176,14 @@ class DigitRecognizer:
             return []
         return [TouchEvent(tap.segment.t_start, tap.segment.t_end, "arm_tap", tap.contact_link)]
 
-    def _expire(self, t: float) -> list[Event]:
+    def _expire(self, t: float, *, touching: bool = False) -> list[Event]:
+        """Events whose waiting time is over at ``t``. While a touch is in progress, it may be the
+        next digit of a number (or the second tap), so nothing of that kind expires then."""
         events: list[Event] = []
         tap = self._pending_tap
-        if tap is not None and t - tap.segment.t_start > self.config.double_tap_window_s:
+        if tap is not None and not touching and t - tap.segment.t_start > self.config.double_tap_window_s:
             events += self._flush_tap()
-        if self._number and t - self._number[-1].t_end > self.config.number_gap_s:
+        if self._number and not touching and t - self._number[-1].t_end > self.config.number_gap_s:
             digits, self._number = self._number, []
             if len(digits) > 1:
                 events.append(

@@ -1,0 +1,220 @@
+"""Segmentation on synthetic streams, the recognizer's events, model files, and a tiny train → recognize run."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from digitact.cli import main
+from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
+from digitact.service.recognition.baseline import SlidingBaseline
+from digitact.service.recognition.classifiers import ClassifierConfig, build_network
+from digitact.service.recognition.model import DigitModel, ModelFileError, TrainingConfig, split_cases
+from digitact.service.recognition.online import Touch
+from digitact.service.recognition.recognizer import DigitEvent, DigitRecognizer, NumberEvent, TouchEvent
+from digitact.service.recognition.segmentation import Segment, Segmenter, SegmenterConfig
+
+
+def synthetic_stream(touches, *, rate=500.0, seconds=10.0, noise=0.02, seed=0):
+    """Corrected Fz with presses of −2 N on the given [start, end] windows, plus noise."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, seconds, 1.0 / rate)
+    fz = rng.normal(0.0, noise, t.size)
+    for start, end in touches:
+        fz[(t >= start) & (t <= end)] -= 2.0
+    return t, fz
+
+
+@pytest.mark.parametrize("rate", [100.0, 500.0, 1000.0])
+def test_segments_match_known_boundaries(rate):
+    truth = [(1.0, 3.0), (4.0, 6.5), (7.0, 7.05)]
+    t, fz = synthetic_stream(truth, rate=rate)
+    segmenter = Segmenter()
+    found = [s for k in range(t.size) if (s := segmenter.step(t[k], fz[k], 0.0)) is not None]
+    assert len(found) == 3
+    for segment, (start, end) in zip(found, truth, strict=True):
+        # Within the detection filter's lag plus one sample.
+        assert abs(segment.t_start - start) < 0.04 and abs(segment.t_end - end) < 0.04
+    assert found[2].duration < SegmenterConfig().min_duration_s  # the 50 ms blip is no digit
+
+
+def test_short_gaps_merge_and_long_touches_are_cut():
+    t, fz = synthetic_stream([(1.0, 2.0), (2.05, 3.0)])
+    segmenter = Segmenter()
+    found = [s for k in range(t.size) if (s := segmenter.step(t[k], fz[k], 0.0)) is not None]
+    assert len(found) == 1 and found[0].t_end == pytest.approx(3.0, abs=0.03)
+    t, fz = synthetic_stream([(1.0, 9.5)], seconds=10.0)
+    segmenter = Segmenter(SegmenterConfig(max_duration_s=3.0))
+    found = [s for k in range(t.size) if (s := segmenter.step(t[k], fz[k], 0.0)) is not None]
+    assert found[0].cut and found[0].duration == pytest.approx(3.0, abs=0.01)
+
+
+def test_threshold_follows_the_idle_noise():
+    quiet, noisy = Segmenter(), Segmenter()
+    for segmenter, noise in ((quiet, 0.01), (noisy, 0.5)):
+        t, fz = synthetic_stream([], noise=noise)
+        for k in range(t.size):
+            segmenter.step(t[k], fz[k], 0.0)
+    assert quiet.thresholds()[0] == pytest.approx(SegmenterConfig().fz_floor_n)
+    assert noisy.thresholds()[0] > 2 * quiet.thresholds()[0]
+
+
+def test_baseline_is_frozen_during_contact_and_follows_slow_change():
+    baseline = SlidingBaseline(1)
+    t = np.arange(0.0, 3.0, 0.002)
+    for tk in t:
+        baseline.step(tk, np.array([0.5 + 0.1 * tk]), frozen=False)
+    level = baseline.value.copy()
+    assert level[0] == pytest.approx(0.5 + 0.1 * (3.0 - 0.1 - 0.25), abs=0.01)  # the window's middle
+    for tk in t + 3.0:
+        corrected = baseline.step(tk, np.array([5.0]), frozen=True)
+    np.testing.assert_allclose(baseline.value, level)
+    assert corrected[0] == pytest.approx(5.0 - level[0])
+
+
+class FixedModel:
+    """A stand-in digit model: always the given digit with the given confidence."""
+
+    def __init__(self, digit=3, confidence=0.9):
+        self.digit, self.confidence = digit, confidence
+
+    def predict(self, X, channels):
+        p = np.full((1, 10), (1 - self.confidence) / 9)
+        p[0, self.digit] = self.confidence
+        return np.array([self.digit]), np.array([self.confidence]), np.array([self.confidence < 0.6]), p
+
+
+def touch(start, end, link=8, digit=True):
+    t = np.linspace(start, end, 50)
+    return Touch(Segment(0, 49, start, end), t, np.zeros((50, 13)), link, digit)
+
+
+def events_for(touches, model=None, until=20.0):
+    recognizer = DigitRecognizer.__new__(DigitRecognizer)  # only the event logic, no pipeline
+    from digitact.service.recognition.recognizer import RecognizerConfig
+
+    recognizer.config = RecognizerConfig()
+    recognizer.digit_model = model or FixedModel()
+    recognizer._number, recognizer._pending_tap = [], None
+    events = []
+    for item in touches:
+        events += recognizer._expire(item.segment.t_start)  # up to touch-down; then the touch is on
+        events += recognizer._on_touch(item)
+    events += recognizer._expire(until)
+    return events
+
+
+def test_digits_with_short_pauses_become_a_number():
+    events = events_for([touch(1.0, 3.0), touch(3.5, 5.5), touch(9.0, 11.0)])
+    digits = [e for e in events if isinstance(e, DigitEvent)]
+    numbers = [e for e in events if isinstance(e, NumberEvent)]
+    assert len(digits) == 3
+    assert [n.value for n in numbers] == ["33"]  # the third digit stands alone
+
+
+def test_arm_taps_double_taps_and_pushes_are_touch_events_not_digits():
+    events = events_for(
+        [
+            touch(1.0, 1.08, link=4, digit=False),
+            touch(1.3, 1.38, link=4, digit=False),
+            touch(5.0, 5.08, link=2, digit=False),
+            touch(8.0, 9.5, link=6, digit=False),
+        ]
+    )
+    assert [(e.kind, e.link) for e in events] == [("arm_double_tap", 4), ("arm_tap", 2), ("arm_push", 6)]
+    assert all(isinstance(e, TouchEvent) for e in events)
+
+
+def test_low_confidence_digits_are_rejected_and_not_part_of_numbers():
+    events = events_for([touch(1.0, 3.0), touch(3.4, 5.0)], model=FixedModel(confidence=0.3))
+    assert all(e.rejected for e in events if isinstance(e, DigitEvent))
+    assert not any(isinstance(e, NumberEvent) for e in events)
+
+
+def test_split_is_stratified():
+    y = np.repeat(np.arange(10), 10)
+    train, test = split_cases(y, 0.3, seed=1)
+    assert len(test) == 30 and sorted(np.bincount(y[test])) == [3] * 10
+    assert not set(train) & set(test)
+
+
+def test_model_files_round_trip_and_bad_files_say_what_is_wrong(tmp_path):
+    config = ClassifierConfig(hidden=8)
+    model = DigitModel(config, build_network(config), np.zeros(6), np.ones(6))
+    model.save(tmp_path / "m")
+    loaded = DigitModel.load(tmp_path / "m")
+    X = np.random.default_rng(0).normal(size=(3, 100, 13)).astype(np.float32)
+    np.testing.assert_allclose(loaded.predict_proba(X), model.predict_proba(X), atol=1e-6)
+    with pytest.raises(ModelFileError, match="missing"):
+        DigitModel.load(tmp_path / "nothing")
+    (tmp_path / "m" / "weights.pt").write_bytes(b"garbage")
+    with pytest.raises(ModelFileError, match="not a readable weights file"):
+        DigitModel.load(tmp_path / "m")
+    model.save(tmp_path / "m")
+    document = json.loads((tmp_path / "m" / "model.json").read_text())
+    document["classifier"]["channels"] = "wrench+tau"  # weights for 6 channels, description says 13
+    (tmp_path / "m" / "model.json").write_text(json.dumps(document))
+    with pytest.raises(ModelFileError, match="normalization for 6 channels"):
+        DigitModel.load(tmp_path / "m")
+    # A pickle with code in it is refused (weights_only loading).
+    torch.save(
+        {"input_mean": torch.zeros(6), "input_std": torch.ones(6), "evil": FixedModel()}, tmp_path / "m" / "weights.pt"
+    )
+    document["classifier"]["channels"] = "wrench"
+    (tmp_path / "m" / "model.json").write_text(json.dumps(document))
+    with pytest.raises(ModelFileError, match="not a readable weights file"):
+        DigitModel.load(tmp_path / "m")
+
+
+def test_tiny_train_then_recognize_beats_chance(tmp_path, capsys):
+    spec = DatasetSpec(users=2, per_digit=4, physics="fast", seed=21)
+    generate_dataset(spec, tmp_path / "data")
+    assert (
+        main(["train", str(tmp_path / "data"), "-o", str(tmp_path / "model"), "--epochs", "80", "--hidden", "16"]) == 0
+    )
+    summary = json.loads((tmp_path / "model" / "model.json").read_text())["summary"]
+    assert summary["offline_test_accuracy"] > 0.4  # chance is 0.1
+    log = sorted((tmp_path / "data" / "sessions").glob("*.npz"))[0]
+    assert main(["recognize", str(log), "--model", str(tmp_path / "model"), "-o", str(tmp_path / "e.json")]) == 0
+    events = json.loads((tmp_path / "e.json").read_text())
+    labels = np.load(log)["label_digit"]
+    found = [d["digit"] for d in events["digits"]]
+    assert len(found) == len(labels)
+    assert np.mean(np.array(found) == labels) > 0.4
+    assert all(set(d) >= {"t_start", "t_end", "digit", "confidence", "probabilities"} for d in events["digits"])
+
+
+def test_train_and_recognize_refuse_bad_input(tmp_path, capsys):
+    assert main(["train", str(tmp_path / "none"), "-o", str(tmp_path / "m")]) == 2
+    assert "no dataset.npz" in capsys.readouterr().err
+    np.savez(tmp_path / "bad.npz", X=np.zeros((3, 100, 13)), digit=np.zeros(2, int), channels=np.array(["a"] * 13))
+    assert main(["train", str(tmp_path / "bad.npz"), "-o", str(tmp_path / "m")]) == 2
+    assert "key 'X' has shape" in capsys.readouterr().err
+    assert main(["train", str(tmp_path / "bad.npz"), "-o", str(tmp_path / "m"), "--reversed"]) == 2
+    np.savez(tmp_path / "log.npz", t=np.arange(3.0), q=np.zeros((3, 7)), tau_measured=np.zeros((3, 7)))
+    capsys.readouterr()
+    assert (
+        main(
+            [
+                "recognize",
+                str(tmp_path / "log.npz"),
+                "--model",
+                str(tmp_path / "nomodel"),
+                "-o",
+                str(tmp_path / "e.json"),
+            ]
+        )
+        == 2
+    )
+    assert "--model:" in capsys.readouterr().err
+
+
+def test_training_is_deterministic_for_a_seed():
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(40, 100, 13)).astype(np.float32)
+    y = np.repeat(np.arange(10), 4)
+    config = ClassifierConfig(hidden=4)
+    a = DigitModel.fit(X, y, classifier=config, training=TrainingConfig(epochs=3, seed=7))
+    b = DigitModel.fit(X, y, classifier=config, training=TrainingConfig(epochs=3, seed=7))
+    np.testing.assert_array_equal(a.predict_proba(X), b.predict_proba(X))
