@@ -55,6 +55,8 @@ class DatasetSpec:
     digits_per_session: int = 20
     first_user: int = 1
     """Writers are named user<first_user>, user<first_user + 1>, …: give held-out sets other names."""
+    writer_seed: int | None = None
+    """Seed of the writers alone (None: from ``seed``): the same writers with fresh trials and poses."""
     sensor: SensorConfig = field(default_factory=SensorConfig)
     session: SessionConfig = field(default_factory=SessionConfig)
     finger: FingerConfig = field(default_factory=FingerConfig)
@@ -131,7 +133,8 @@ def match_touches(touches: list[Touch], t_start: np.ndarray, t_end: np.ndarray) 
 
 def _sessions(spec: DatasetSpec, poses, rng: np.random.Generator):
     """(writer, pose name, q, [(digit, variant)]) for every session."""
-    writers = [Writer.random(f"user{spec.first_user + u}", rng) for u in range(spec.users)]
+    writer_rng = rng if spec.writer_seed is None else np.random.default_rng(spec.writer_seed)
+    writers = [Writer.random(f"user{spec.first_user + u}", writer_rng) for u in range(spec.users)]
     for writer in writers:
         items = [(d, v) for v in spec.variants for d in range(10) for _ in range(spec.per_digit)]
         order = rng.permutation(len(items))

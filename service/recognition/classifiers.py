@@ -21,12 +21,14 @@ __all__ = [
     "CNNNet",
     "ClassifierConfig",
     "build_network",
+    "scale_cases",
     "select_channels",
 ]
 
 CHANNEL_SETS = ("wrench", "wrench+tau", "touch")
 ARCHITECTURES = ("bilstm", "cnn")
 WRENCH = [CHANNEL_NAMES.index(name) for name in ("Fx", "Fy", "Fz", "Mx", "My", "Mz")]
+CHANNEL_SET_FZ = {"wrench": 2, "wrench+tau": CHANNEL_NAMES.index("Fz")}
 
 
 @dataclass
@@ -40,6 +42,10 @@ class ClassifierConfig:
     hidden: int = 23
     """Bi-LSTM hidden units per direction (the paper's "23 hidden"); CNN base width ÷ 2."""
     classes: int = 10
+    per_case_scale: bool = False
+    """Divide each case by its own mean press (and, for ``touch``, centre and scale its path), so that
+    how hard and how large a person writes does not change the input: forces scale with the press,
+    moments with press × position."""
 
     def __post_init__(self) -> None:
         if self.architecture not in ARCHITECTURES:
@@ -52,6 +58,22 @@ class ClassifierConfig:
     @property
     def n_inputs(self) -> int:
         return {"wrench": 6, "wrench+tau": 13, "touch": 3}[self.channels]
+
+
+def scale_cases(inputs: np.ndarray, channels: str) -> np.ndarray:
+    """Per-case scaling of the model inputs (see ClassifierConfig.per_case_scale)."""
+    if channels == "touch":
+        press = inputs[..., 2:3]
+        weights = np.clip(press, 0.0, None)
+        total = np.maximum(weights.sum(axis=1, keepdims=True), 1e-9)
+        centre = (inputs[..., :2] * weights).sum(axis=1, keepdims=True) / total
+        path = inputs[..., :2] - centre
+        radius = np.sqrt((np.sum(path**2, axis=-1, keepdims=True) * weights).sum(axis=1, keepdims=True) / total)
+        mean_press = np.maximum(press.mean(axis=1, keepdims=True), 0.1)
+        return np.concatenate([path / np.maximum(radius, 1e-3), press / mean_press], axis=-1)
+    fz = inputs[..., CHANNEL_SET_FZ[channels]]
+    mean_press = np.maximum(-fz.mean(axis=1), 0.1)[:, None, None]
+    return inputs / mean_press
 
 
 def select_channels(X: np.ndarray, channels: str, source_channels: tuple[str, ...]) -> np.ndarray:

@@ -26,7 +26,7 @@ from digitact.service.recognition.augmentation import (
     rotate_paper,
     rotate_physical,
 )
-from digitact.service.recognition.classifiers import ClassifierConfig, build_network, select_channels
+from digitact.service.recognition.classifiers import ClassifierConfig, build_network, scale_cases, select_channels
 from digitact.service.recognition.online import CHANNEL_NAMES
 
 __all__ = ["FORMAT_VERSION", "DigitModel", "ModelFileError", "TrainingConfig", "augment_dataset", "split_cases"]
@@ -136,7 +136,7 @@ class DigitModel:
 
     def predict_proba(self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES) -> np.ndarray:
         """(n, 10) class probabilities for series ``X`` (n, T, c) whose channels are ``source_channels``."""
-        inputs = select_channels(np.asarray(X, np.float32), self.config.channels, tuple(source_channels))
+        inputs = _model_inputs(np.asarray(X, np.float32), self.config, tuple(source_channels))
         tensor = torch.from_numpy(((inputs - self.mean_) / self.std_).astype(np.float32))
         with torch.inference_mode():
             return torch.softmax(self.network(tensor), dim=1).numpy()
@@ -179,7 +179,7 @@ class DigitModel:
             fit_source = WRENCH_NAMES
         else:
             Xa, ya, fit_source = X[train], y[train], source
-        inputs = select_channels(Xa, classifier.channels, fit_source)
+        inputs = _model_inputs(Xa, classifier, fit_source)
         mean = inputs.reshape(-1, inputs.shape[-1]).mean(axis=0)
         std = inputs.reshape(-1, inputs.shape[-1]).std(axis=0) + 1e-6
         network = build_network(classifier)
@@ -199,7 +199,7 @@ class DigitModel:
                     W_epoch[flip] = reverse(W_epoch[flip])
                 limit = training.rotation_range_deg
                 W_epoch = rotate(W_epoch, rng.uniform(-limit, limit, size=len(W_epoch)))
-                epoch_inputs = select_channels(W_epoch, classifier.channels, WRENCH_NAMES)
+                epoch_inputs = _model_inputs(W_epoch, classifier, WRENCH_NAMES)
             else:
                 epoch_inputs = inputs
             tensor = torch.from_numpy(((epoch_inputs - mean) / std).astype(np.float32))
@@ -305,6 +305,12 @@ class DigitModel:
             reject_threshold=self.reject_threshold,
             summary=dict(self.summary),
         )
+
+
+def _model_inputs(X: np.ndarray, config: ClassifierConfig, source: tuple[str, ...]) -> np.ndarray:
+    """The network's inputs before normalization: the chosen channels, scaled per case if asked."""
+    inputs = select_channels(X, config.channels, source)
+    return scale_cases(inputs, config.channels).astype(np.float32) if config.per_case_scale else inputs
 
 
 def _input_names(channels: str) -> tuple[str, ...]:

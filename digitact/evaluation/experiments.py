@@ -1,0 +1,142 @@
+"""The paper's experiments (Tables 1 and 2) on simulated writers, and the report that shows them.
+
+Experiment set 1: a network trained on one writer and one trained on three (same number of digits),
+tested offline (70/30 split) and "online" on fresh digits by a writer in training and one not, in the
+home pose and in random poses. Experiment set 2: the multi-writer set augmented with reversed copies,
+or with copies rotated by ±90° — with the paper's formulas and with ours — tested on digits drawn
+normally, reversed, rotated ±90°, and at other angles (45°, 135°, 180°).
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
+from digitact.clients.simulation.writers import Variant, parse_variant
+from digitact.service.recognition.classifiers import ClassifierConfig
+from digitact.service.recognition.model import DigitModel, TrainingConfig
+
+__all__ = ["SCALES", "ExperimentScale", "run_experiments"]
+
+WRITER_SEED = 77  # the writers of both training sets; test sets draw them again with fresh trials
+ROTATION_TESTS = ("rot+90", "rot-90", "rot:45", "rot:135", "rot:180")
+
+
+@dataclass(frozen=True)
+class ExperimentScale:
+    """How big the experiments are."""
+
+    per_digit_single: int
+    """Training digits per class for the single-writer set (the paper: 150); the multi-writer set has a third
+    of that from each of three writers."""
+    per_digit_test: int
+    """Test digits per class and condition (the paper: 10)."""
+    random_poses: int
+    epochs: int
+
+
+SCALES = {
+    "paper": ExperimentScale(per_digit_single=150, per_digit_test=10, random_poses=5, epochs=500),
+    "small": ExperimentScale(per_digit_single=15, per_digit_test=3, random_poses=2, epochs=150),
+    "tiny": ExperimentScale(per_digit_single=3, per_digit_test=1, random_poses=1, epochs=2),  # tests only
+}
+
+
+def _dataset(out: Path, name: str, spec: DatasetSpec) -> dict[str, np.ndarray]:
+    folder = out / "data" / name
+    if not (folder / "dataset.npz").is_file():
+        generate_dataset(spec, folder)
+    with np.load(folder / "dataset.npz") as data:
+        arrays = {key: data[key] for key in data.files}
+    arrays["folder"] = np.array(str(folder))
+    return arrays
+
+
+def _accuracy(model: DigitModel, data: dict, variant: str | None = None) -> tuple[float, int]:
+    mask = np.ones(len(data["digit"]), bool) if variant is None else data["variant"] == variant
+    if not mask.any():
+        return float("nan"), 0
+    predicted = model.predict(data["X"][mask], tuple(data["channels"]))[0]
+    return float((predicted == data["digit"][mask]).mean()), int(mask.sum())
+
+
+def run_experiments(out: Path, scale: ExperimentScale, *, seed: int = 0, progress=print) -> dict:
+    """Simulates the data, trains the networks and returns every figure of Tables 1 and 2 (+ extra angles)."""
+    out = Path(out)
+    # The writers: user1 alone, or user1..user3; user4 never trains.
+    single = DatasetSpec(users=1, per_digit=scale.per_digit_single, seed=seed + 1, writer_seed=WRITER_SEED)
+    multi = DatasetSpec(users=3, per_digit=max(scale.per_digit_single // 3, 1), seed=seed + 2, writer_seed=WRITER_SEED)
+    progress("simulating the training sets")
+    train_single, train_multi = _dataset(out, "train_single", single), _dataset(out, "train_multi", multi)
+
+    def test_set(name, *, trained: bool, poses: str, variants: list[Variant]):
+        # Trained: user1 again (same writer seed), fresh trials. Untrained: a writer from another seed.
+        spec = DatasetSpec(
+            users=1,
+            per_digit=scale.per_digit_test,
+            seed=seed + 10 + len(name),
+            writer_seed=WRITER_SEED if trained else WRITER_SEED + 1,
+            first_user=1 if trained else 4,
+            variants=variants,
+            poses=poses,
+        )
+        return _dataset(out, name, spec)
+
+    progress("simulating the test sets")
+    random_poses = f"random:{scale.random_poses}"
+    standard = [Variant()]
+    tests = {
+        ("home", True): test_set("test_home_trained", trained=True, poses="home", variants=standard),
+        ("home", False): test_set("test_home_untrained", trained=False, poses="home", variants=standard),
+        ("poses", True): test_set("test_poses_trained", trained=True, poses=random_poses, variants=standard),
+        ("poses", False): test_set("test_poses_untrained", trained=False, poses=random_poses, variants=standard),
+    }
+    variants = [Variant(), Variant(reversed_=True)] + [parse_variant(v) for v in ROTATION_TESTS]
+    variant_test = test_set("test_variants_trained", trained=True, poses="home", variants=variants)
+
+    classifier = ClassifierConfig()  # the paper's: Bi-LSTM, 23 hidden, wrench
+    results: dict = {"table1": {}, "table2": {}, "scale": scale.__dict__}
+    for name, data in (("Single-user", train_single), ("Multi-user", train_multi)):
+        progress(f"training {name}")
+        model = DigitModel.fit(
+            data["X"],
+            data["digit"],
+            source_channels=tuple(data["channels"]),
+            classifier=classifier,
+            training=TrainingConfig(epochs=scale.epochs, seed=seed),
+        )
+        row = {"size": len(data["digit"]), "offline": model.summary["offline_test_accuracy"]}
+        for (where, trained), test in tests.items():
+            row[f"{where}/{'trained' if trained else 'untrained'}"] = _accuracy(model, test)[0]
+        results["table1"][name] = row
+        if name == "Multi-user":
+            results["multi_model"] = model
+    for formulas in ("paper", "physical"):
+        for kind, training in (
+            ("rev. aug.", TrainingConfig(epochs=scale.epochs, seed=seed, augment=formulas, reversed_copies=True)),
+            (
+                "rot. aug.",
+                TrainingConfig(epochs=scale.epochs, seed=seed, augment=formulas, rotation_angles_deg=[90.0, -90.0]),
+            ),
+        ):
+            name = f"Multi-user, {kind} ({'paper' if formulas == 'paper' else 'ours'})"
+            progress(f"training {name}")
+            model = DigitModel.fit(
+                train_multi["X"],
+                train_multi["digit"],
+                source_channels=tuple(train_multi["channels"]),
+                classifier=classifier,
+                training=training,
+            )
+            row = {
+                "size": model.summary["augmented_train_cases"] + model.summary["test_cases"],
+                "offline": model.summary["offline_test_accuracy"],
+            }
+            for variant in variants:
+                row[variant.name] = _accuracy(model, variant_test, variant.name)[0]
+            results["table2"][name] = row
+    results["test_sets"] = tests
+    results["variant_test"] = variant_test
+    results["train_multi"] = train_multi
+    return results

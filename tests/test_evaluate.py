@@ -1,0 +1,23 @@
+"""``digitact evaluate`` end to end at a tiny scale: every table cell and figure is produced."""
+
+import re
+
+from digitact.cli import main
+
+
+def test_evaluate_writes_the_papers_tables_and_figures(tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main(["evaluate", "--scale", "tiny", "-o", str(out)]) == 0
+    report = (out / "report.md").read_text()
+    assert "## Table 1" in report and "## Table 2" in report
+    assert re.search(r"\| Single-user \| F, M \| 30 \|", report)
+    assert re.search(r"\| Multi-user \| F, M \| 30 \|", report)
+    for name in ("rev. aug. (paper)", "rot. aug. (paper)", "rev. aug. (ours)", "rot. aug. (ours)"):
+        assert f"Multi-user, {name}" in report
+    table_rows = [line for line in report.splitlines() if line.startswith("| Multi-user, ") or
+                  line.startswith("| Single-user") or line.startswith("| Multi-user |")]
+    assert len(table_rows) == 6
+    assert all("%" in row for row in table_rows)
+    for figure in ("confusion.png", "tsne.png", "digit4.png", "touch_paths.png"):
+        assert (out / figure).stat().st_size > 5000, figure
+    assert "wrote" in capsys.readouterr().out

@@ -1,0 +1,174 @@
+"""Train the shipped default digit model and write its report.
+
+1. Training data: 30 simulated writers (user1..user30) × 5 of each digit, standard only, at 6 random
+   poses within the paper's ranges, fast physics (seed 1000).
+2. Held-out data: 4 writers never seen in training (user101..) drawing every digit 3 times standard,
+   reversed, rotated +90, −90, 45, 135 and 180 degrees for real, at 4 other random poses, fast physics;
+   and 2 more (user201..) once each, in the full Drake world with real contact.
+3. Train: Bi-LSTM (64 hidden per direction) on the wrench, the paper's optimizer settings (Adam 0.002,
+   500 epochs, 70/30 split), with our physical augmentation: a reversed copy of half the cases and a
+   fresh random rotation (±180°) of every case in every epoch.
+4. Write the model into service/recognition/default_model/ with REPORT.md and confusion.png.
+
+Datasets are cached in out/default_model_work/ (delete it to regenerate).
+
+    python tools/make_default_model.py [--epochs 500]
+"""
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
+from digitact.clients.simulation.writers import parse_variant
+from digitact.service.recognition.classifiers import ClassifierConfig
+from digitact.service.recognition.default_model import default_model_dir
+from digitact.service.recognition.model import DigitModel, TrainingConfig
+
+REPO = Path(__file__).resolve().parents[1]
+WORK = REPO / "out" / "default_model_work"
+TEST_VARIANTS = "standard,reversed,rot+90,rot-90,rot:45,rot:135,rot:180"
+DATASETS = {
+    "train": DatasetSpec(users=30, per_digit=5, poses="random:6", physics="fast", seed=1000, first_user=1),
+    "held-out writers, fast physics": DatasetSpec(
+        users=4,
+        per_digit=3,
+        variants=[parse_variant(v) for v in TEST_VARIANTS.split(",")],
+        poses="random:4",
+        physics="fast",
+        seed=2000,
+        first_user=101,
+    ),
+    "held-out writers, full physics": DatasetSpec(
+        users=2,
+        per_digit=1,
+        variants=[parse_variant(v) for v in TEST_VARIANTS.split(",")],
+        poses="random:2",
+        physics="full",
+        seed=3000,
+        first_user=201,
+    ),
+}
+
+
+def dataset(name: str) -> tuple[dict, dict]:
+    folder = WORK / name.replace(" ", "_").replace(",", "")
+    if not (folder / "dataset.npz").is_file():
+        print(f"simulating {name} ...", flush=True)
+        generate_dataset(DATASETS[name], folder)
+    with np.load(folder / "dataset.npz") as data:
+        arrays = {key: data[key] for key in data.files}
+    return arrays, json.loads(str(arrays["metadata"]))
+
+
+def confusion_png(digits: np.ndarray, predicted: np.ndarray, path: Path, title: str) -> None:
+    matrix = np.zeros((10, 10), int)
+    for true, guess in zip(digits, predicted, strict=True):
+        matrix[true, guess] += 1
+    fig, ax = plt.subplots(figsize=(5.2, 4.6))
+    ax.imshow(matrix, cmap="Blues")
+    for i in range(10):
+        for j in range(10):
+            if matrix[i, j]:
+                ax.text(
+                    j,
+                    i,
+                    matrix[i, j],
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="white" if matrix[i, j] > matrix.max() / 2 else "black",
+                )
+    ax.set(xticks=range(10), yticks=range(10), xlabel="predicted", ylabel="drawn", title=title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def report_progress(epoch: int, loss: float) -> None:
+    if epoch % 50 == 0:
+        print(f"epoch {epoch} loss {loss:.4f}", flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--epochs", type=int, default=500)
+    args = parser.parse_args()
+    torch.set_num_threads(2)
+    train, train_meta = dataset("train")
+    classifier = ClassifierConfig(architecture="bilstm", channels="wrench", hidden=64)
+    training = TrainingConfig(
+        epochs=args.epochs,
+        augment="physical",
+        reversed_copies=True,
+        random_rotation=True,
+        rotation_range_deg=180.0,
+        seed=0,
+    )
+    started = time.perf_counter()
+    model = DigitModel.fit(
+        train["X"],
+        train["digit"],
+        source_channels=tuple(train["channels"]),
+        classifier=classifier,
+        training=training,
+        progress=lambda e, loss: print(f"epoch {e} loss {loss:.4f}", flush=True) if e % 50 == 0 else None,
+    )
+    print(f"trained in {time.perf_counter() - started:.0f} s", flush=True)
+
+    lines = [
+        "# The default digit model",
+        "",
+        "Written by `python tools/make_default_model.py` (see its docstring for the recipe). Accuracy on writers",
+        "that were never in training, at poses never in training, every variant drawn for real in the simulation.",
+        "",
+        f"- training data: {train_meta['cases']} digits of 30 writers at 6 random poses (standard only);",
+        f"  offline accuracy on the held-out 30 %: {model.summary['offline_test_accuracy'] * 100:.1f} %",
+        f"- network: Bi-LSTM, 64 hidden per direction, wrench input; {args.epochs} epochs, Adam 0.002;",
+        "  physical augmentation (reversal, random rotation ±180°)",
+        f"- training time: {model.summary['training_seconds']:.0f} s on this machine (2 cores)",
+        "",
+        "| held-out set | " + " | ".join(TEST_VARIANTS.replace("rot:", "rot ").split(",")) + " | segmented |",
+        "|---|" + "---|" * (len(TEST_VARIANTS.split(",")) + 1),
+    ]
+    scores = {}
+    for name in [n for n in DATASETS if n != "train"]:
+        data, meta = dataset(name)
+        predicted = model.predict(data["X"], tuple(data["channels"]))[0]
+        row = []
+        for text in TEST_VARIANTS.split(","):
+            variant = parse_variant(text).name
+            mask = data["variant"] == variant
+            accuracy = float((predicted[mask] == data["digit"][mask]).mean()) if mask.any() else float("nan")
+            scores[f"{name}/{variant}"] = accuracy
+            row.append(f"{accuracy * 100:.1f} % ({int(mask.sum())})")
+        lines.append(
+            f"| {name} | "
+            + " | ".join(row)
+            + f" | {meta['cases']}/{meta['digits_drawn']} ({meta['spurious']} spurious) |"
+        )
+        if "fast" in name:
+            standard = data["variant"] == "standard"
+            confusion_png(
+                data["digit"][standard],
+                predicted[standard],
+                default_model_dir() / "confusion.png",
+                "held-out writers, random poses, standard",
+            )
+    lines += ["", "![Confusion matrix, held-out writers, standard digits](confusion.png)", ""]
+    model.summary["held_out_accuracy"] = scores
+    model.save(default_model_dir(), extra={"dataset": "tools/make_default_model.py"})
+    (default_model_dir() / "REPORT.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
