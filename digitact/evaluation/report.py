@@ -25,7 +25,7 @@ def _touch_examples(data: dict) -> list[tuple[int, np.ndarray, np.ndarray]]:
         k = int(index[0])
         W = data["X"][k][:, [list(data["channels"]).index(n) for n in ("Fx", "Fy", "Fz", "Mx", "My", "Mz")]]
         pressed = -W[:, 2] > 0.3
-        kernel = np.ones(5) / 5  # 5 of the 100 points: the sensor noise averages out along the stroke
+        kernel = np.ones(9) / 9  # 9 of the 100 points: the sensor noise averages out along the stroke
         fz = np.convolve(W[:, 2], kernel, mode="same")
         recovered = np.stack(
             [-np.convolve(W[:, 4], kernel, mode="same") / fz, np.convolve(W[:, 3], kernel, mode="same") / fz], axis=1
@@ -103,7 +103,8 @@ def write_report(results: dict, out: Path) -> Path:
         "",
         "![digit 4](digit4.png)",
         "",
-        "Touch paths recovered from the joint torques (red, from the baseline-corrected wrench) beside the path "
+        "Touch paths recovered from the joint torques (red: centre of pressure of the baseline-corrected wrench, "
+        "averaged over 9 of the 100 points) beside the path "
         "the finger really drew (grey), one example of each digit:",
         "",
         "![touch paths](touch_paths.png)",

@@ -32,6 +32,8 @@ class PipelineConfig:
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     baseline: BaselineConfig = field(default_factory=BaselineConfig)
     segmenter: SegmenterConfig = field(default_factory=SegmenterConfig)
+    press_span_fraction: float = 0.15
+    """A digit's series spans where the press exceeds this fraction of its peak (the same rule at both ends)."""
 
 
 @dataclass(frozen=True)
@@ -114,7 +116,27 @@ class OnlinePipeline:
         links = {link: n for link, n in self._touch_links.items() if link != NO_CONTACT}
         link = max(links, key=links.get) if links else NO_CONTACT
         is_digit = link == PAD_CONTACT and segment.duration >= self.config.segmenter.min_duration_s
-        return Touch(segment=segment, t=t[keep], channels=x[keep], contact_link=link, is_digit=is_digit)
+        t, x = t[keep], x[keep]
+        if is_digit:
+            t, x = _press_span(t, x, self.config.press_span_fraction)
+        return Touch(segment=segment, t=t, channels=x, contact_link=link, is_digit=is_digit)
+
+
+def _press_span(t: np.ndarray, x: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """The part of a pad touch where the (lightly smoothed) press exceeds ``fraction`` of its peak.
+
+    The segmenter's start and end rules differ (a higher start threshold, a hold at the end), so a
+    touch's raw span is not symmetric in time; cropping by one rule on both ends makes a digit drawn
+    backwards the time-reverse of one drawn forwards, which reversal augmentation relies on.
+    """
+    press = -np.convolve(x[:, FZ], np.ones(5) / 5, mode="same")
+    peak = press.max(initial=0.0)
+    if peak <= 0.0:
+        return t, x
+    above = np.flatnonzero(press >= fraction * peak)
+    if above.size < 2:
+        return t, x
+    return t[above[0] : above[-1] + 1], x[above[0] : above[-1] + 1]
 
 
 def touches_in_log(model: RobotModel, log: RobotLog, config: PipelineConfig | None = None) -> list[Touch]:
