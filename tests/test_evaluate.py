@@ -14,8 +14,11 @@ def test_evaluate_writes_the_papers_tables_and_figures(tmp_path, capsys):
     assert re.search(r"\| Multi-user \| F, M \| 30 \|", report)
     for name in ("rev. aug. (paper)", "rot. aug. (paper)", "rev. aug. (ours)", "rot. aug. (ours)"):
         assert f"Multi-user, {name}" in report
-    table_rows = [line for line in report.splitlines() if line.startswith("| Multi-user, ") or
-                  line.startswith("| Single-user") or line.startswith("| Multi-user |")]
+    table_rows = [
+        line
+        for line in report.splitlines()
+        if line.startswith("| Multi-user, ") or line.startswith("| Single-user") or line.startswith("| Multi-user |")
+    ]
     assert len(table_rows) == 6
     assert all("%" in row for row in table_rows)
     for figure in ("confusion.png", "tsne.png", "digit4.png", "touch_paths.png"):
