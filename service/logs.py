@@ -13,7 +13,6 @@ Other keys (a simulator's ground truth, labels) are kept as they are.
 """
 
 import os
-import tempfile
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -21,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from digitact.service.atomic_files import write_atomically
 from digitact.service.models import NUM_JOINTS
 
 __all__ = ["JOINT_KEYS", "RobotLog", "RobotLogError", "load_robot_log", "save_npz_atomic", "validate_robot_log"]
@@ -143,16 +143,5 @@ def load_robot_log(path: str | os.PathLike, *, require_tau_measured: bool = True
 
 def save_npz_atomic(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> Path:
     """Writes ``arrays`` to ``path`` (.npz) so that readers see the old file or the whole new one, never a part."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            np.savez(handle, **{key: np.asarray(value) for key, value in arrays.items()})
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-    return path
+    converted = {key: np.asarray(value) for key, value in arrays.items()}
+    return write_atomically(path, lambda handle: np.savez(handle, **converted))

@@ -20,15 +20,12 @@ import json
 import time
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
 from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
 from digitact.clients.simulation.writers import parse_variant
+from digitact.evaluation.figures import confusion_matrix_png
 from digitact.service.recognition.classifiers import ClassifierConfig
 from digitact.service.recognition.default_model import default_model_dir
 from digitact.service.recognition.model import DigitModel, TrainingConfig
@@ -67,30 +64,6 @@ def dataset(name: str) -> tuple[dict, dict]:
     with np.load(folder / "dataset.npz") as data:
         arrays = {key: data[key] for key in data.files}
     return arrays, json.loads(str(arrays["metadata"]))
-
-
-def confusion_png(digits: np.ndarray, predicted: np.ndarray, path: Path, title: str) -> None:
-    matrix = np.zeros((10, 10), int)
-    for true, guess in zip(digits, predicted, strict=True):
-        matrix[true, guess] += 1
-    fig, ax = plt.subplots(figsize=(5.2, 4.6))
-    ax.imshow(matrix, cmap="Blues")
-    for i in range(10):
-        for j in range(10):
-            if matrix[i, j]:
-                ax.text(
-                    j,
-                    i,
-                    matrix[i, j],
-                    ha="center",
-                    va="center",
-                    fontsize=7,
-                    color="white" if matrix[i, j] > matrix.max() / 2 else "black",
-                )
-    ax.set(xticks=range(10), yticks=range(10), xlabel="predicted", ylabel="drawn", title=title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 def report_progress(epoch: int, loss: float) -> None:
@@ -157,7 +130,7 @@ def main() -> None:
         )
         if "fast" in name:
             standard = data["variant"] == "standard"
-            confusion_png(
+            confusion_matrix_png(
                 data["digit"][standard],
                 predicted[standard],
                 default_model_dir() / "confusion.png",

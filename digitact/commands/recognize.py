@@ -7,11 +7,9 @@ classify at lift-off) over LOG.npz and writes
 
 import argparse
 import json
-import os
-import tempfile
-from pathlib import Path
 
 from digitact.commands.common import CommandError, load_robot_model
+from digitact.service.atomic_files import write_atomically
 from digitact.service.logs import RobotLogError, load_robot_log
 from digitact.service.recognition.default_model import load_default_model
 from digitact.service.recognition.model import DigitModel, ModelFileError
@@ -46,12 +44,7 @@ def run(args: argparse.Namespace) -> int:
     )
     events = recognize_log(recognizer, log)
     text = json.dumps(events, indent=2)
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-    with os.fdopen(fd, "w") as handle:
-        handle.write(text)
-    os.replace(tmp, out)
+    out = write_atomically(args.output, lambda handle: handle.write(text.encode()))
     digits = "".join(str(d["digit"]) if not d["rejected"] else "?" for d in events["digits"])
     print(
         f"{len(events['digits'])} digit(s) [{digits}], {len(events['numbers'])} number(s), "

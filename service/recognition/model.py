@@ -10,7 +10,6 @@ import copy
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -20,6 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from digitact.service.atomic_files import write_atomically
 from digitact.service.recognition.augmentation import (
     reverse_paper,
     reverse_physical,
@@ -240,7 +240,7 @@ class DigitModel:
         state = {key: value.detach().cpu() for key, value in self.network.state_dict().items()}
         state["input_mean"] = torch.from_numpy(self.mean_)
         state["input_std"] = torch.from_numpy(self.std_)
-        _atomic_write(folder / "weights.pt", lambda handle: torch.save(state, handle))
+        write_atomically(folder / "weights.pt", lambda handle: torch.save(state, handle))
         document = {
             "format_version": FORMAT_VERSION,
             "classifier": asdict(self.config),
@@ -253,7 +253,7 @@ class DigitModel:
             **(extra or {}),
         }
         text = json.dumps(document, indent=2, default=float)
-        _atomic_write(folder / "model.json", lambda handle: handle.write(text.encode()))
+        write_atomically(folder / "model.json", lambda handle: handle.write(text.encode()))
         return folder
 
     @staticmethod
@@ -319,16 +319,3 @@ def _input_names(channels: str) -> tuple[str, ...]:
     if channels == "touch":
         return ("x", "y", "press")
     return CHANNEL_NAMES
-
-
-def _atomic_write(path: Path, write: Callable) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
