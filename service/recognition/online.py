@@ -71,6 +71,8 @@ class OnlinePipeline:
         self._touch_t: list[float] = []
         self._touch_x: list[np.ndarray] = []
         self._touch_links: Counter = Counter()
+        self._joint_variance: np.ndarray | None = None
+        self._noise_t: float | None = None
 
     def step(
         self,
@@ -89,7 +91,14 @@ class OnlinePipeline:
         if not self.baseline.ready:
             # Nothing to compare against yet (stream start): no touch can be told from an offset.
             return estimate, None
-        arm_level = float(np.max(np.abs(corrected[:NUM_JOINTS]) / self._joint_threshold))
+        tau = corrected[:NUM_JOINTS]
+        if not self.segmenter.in_contact:
+            self._learn_joint_noise(t, tau)
+        # Each joint's contact threshold, raised to k·σ of its idle noise where that is higher (a low
+        # sample rate passes more of the sensors' noise through the observer).
+        sigma = np.sqrt(self._joint_variance) if self._joint_variance is not None else 0.0
+        level = np.maximum(self._joint_threshold, self.config.segmenter.k_sigma * sigma)
+        arm_level = float(np.max(np.abs(tau) / level))
         ended = self.segmenter.step(t, corrected[FZ], corrected[TAU2], arm_level)
         if self.segmenter.in_contact or ended is not None:
             if not was_touching:
@@ -102,6 +111,15 @@ class OnlinePipeline:
             # Start a new baseline from here rather than stay frozen on the old one.
             self.baseline.reset()
         return estimate, (self._finish(ended) if ended is not None else None)
+
+    def _learn_joint_noise(self, t: float, tau: np.ndarray) -> None:
+        dt = 0.0 if self._noise_t is None else t - self._noise_t
+        self._noise_t = t
+        if self._joint_variance is None:
+            self._joint_variance = tau * tau
+            return
+        weight = min(dt / self.config.segmenter.noise_time_constant_s, 1.0)
+        self._joint_variance = self._joint_variance + weight * (tau * tau - self._joint_variance)
 
     def _isolate(self, q: np.ndarray, corrected: np.ndarray) -> int:
         tau = corrected[:NUM_JOINTS]

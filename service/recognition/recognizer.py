@@ -36,6 +36,8 @@ class RecognizerConfig:
     """Two arm taps starting within this are a double tap [s]."""
     push_min_s: float = 0.5
     """An arm contact longer than this is a push, not a tap [s]."""
+    tap_min_s: float = 0.025
+    """Arm contacts shorter than this are noise, not taps [s] (a tap lasts 50–150 ms)."""
     fixed_window_s: float | None = None
     """The paper's fixed-window mode: the series is this long from touch-down [s] (None: until lift-off)."""
 
@@ -138,7 +140,7 @@ class DigitRecognizer:
             return [self._classify(touch)]
         if touch.contact_link == PAD_CONTACT:
             return [TouchEvent(segment.t_start, segment.t_end, "pad_tap", PAD_CONTACT)]
-        if touch.contact_link == NO_CONTACT:
+        if touch.contact_link == NO_CONTACT or segment.duration < self.config.tap_min_s:
             return []
         if segment.duration >= self.config.push_min_s:
             return [TouchEvent(segment.t_start, segment.t_end, "arm_push", touch.contact_link)]
