@@ -123,3 +123,13 @@ def test_save_is_atomic_and_leaves_nothing_behind_on_failure(tmp_path):
         save_npz_atomic(path, {"t": Unsavable()})
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["log.npz"]
+
+
+def test_saved_files_get_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    path = save_npz_atomic(tmp_path / "log.npz", good_log())
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
