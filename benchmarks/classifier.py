@@ -1,6 +1,8 @@
 """Digit classification cost: inference per digit (batch 1 and 32, one thread) for the shipped model and the
-CNN baseline of the same input, and the shipped model's training time (recorded when it was trained by
-``tools/make_default_model.py``). Prints a table, then one JSON object on the last line.
+CNN baseline of the same input, and the shipped model's training time: the recipe of
+``tools/make_default_model.py`` timed for 10 epochs on data of the same size (an epoch's cost does not
+depend on the values) and scaled to its epochs, beside the time recorded in model.json when it was
+trained. Prints a table, then one JSON object on the last line.
 
     python benchmarks/classifier.py
 """
@@ -13,7 +15,7 @@ import torch
 
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network
 from digitact.service.recognition.default_model import load_default_model
-from digitact.service.recognition.model import DigitModel
+from digitact.service.recognition.model import DigitModel, TrainingConfig
 
 
 def per_digit_ms(model: DigitModel, batch: int, repeats: int = 200) -> float:
@@ -36,12 +38,23 @@ def main() -> None:
         architecture="cnn", channels=config.channels, hidden=32, per_case_scale=config.per_case_scale
     )
     cnn = DigitModel(cnn_config, build_network(cnn_config), np.zeros(config.n_inputs), np.ones(config.n_inputs))
+    torch.set_num_threads(2)  # training uses both cores, as tools/make_default_model.py does
+    cases = int(shipped.summary.get("cases", 1500))
+    training = TrainingConfig(**{**shipped.summary["training"], "epochs": 10})
+    X = np.random.default_rng(1).normal(size=(cases, 100, 13)).astype(np.float32)
+    X[..., 9] -= 2.0  # a press, so the physical rotation finds a touch path
+    y = np.arange(cases) % 10
+    started = time.perf_counter()
+    DigitModel.fit(X, y, classifier=config, training=training)
+    ten_epochs_s = time.perf_counter() - started
+    torch.set_num_threads(1)
     figures = {
+        "default_training_s_measured": ten_epochs_s / 10 * shipped.summary["training"]["epochs"],
         "default_batch1_ms": per_digit_ms(shipped, 1),
         "default_batch32_ms": per_digit_ms(shipped, 32),
         "cnn_batch1_ms": per_digit_ms(cnn, 1),
         "cnn_batch32_ms": per_digit_ms(cnn, 32),
-        "default_training_s": float(shipped.summary.get("training_seconds", float("nan"))),
+        "default_training_s_recorded": float(shipped.summary.get("training_seconds", float("nan"))),
         "default_epochs": int(shipped.summary.get("training", {}).get("epochs", 0)),
     }
     print(
@@ -52,8 +65,8 @@ def main() -> None:
         f"CNN baseline: {figures['cnn_batch1_ms']:.3f} ms/digit alone, {figures['cnn_batch32_ms']:.3f} ms/digit in 32s"
     )
     print(
-        f"default model training: {figures['default_training_s']:.0f} s for {figures['default_epochs']} epochs "
-        "(recorded by tools/make_default_model.py)"
+        f"default model training: {figures['default_training_s_measured']:.0f} s for {figures['default_epochs']} "
+        f"epochs (10 timed here, scaled); {figures['default_training_s_recorded']:.0f} s recorded in model.json"
     )
     print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in figures.items()}))
 
