@@ -5,6 +5,7 @@ import pytest
 from conftest import drake_generalized_force
 from test_wrench_fit import pad_press
 
+from digitact.clients.simulation.arm_touch import TOUCH_SITES
 from digitact.service.estimation.isolation import (
     NO_CONTACT,
     PAD_CONTACT,
@@ -15,16 +16,11 @@ from digitact.service.estimation.wrench import PadWrenchSolver
 
 CONFIG = ContactIsolationConfig()
 
-# A point on each link's housing and a push on it, both in the link's frame (m, N), with a lever about
-# the link's own joint axis (z): a tap the joint feels.
+# The simulator's touch sites: a point on each link's housing and an inward push with a lever about the
+# link's own joint axis (z), in the link's frame; 6 N along it.
 ARM_TAPS = {
-    1: ([0.07, 0.0, 0.10], [0.0, 5.0, 0.0]),
-    2: ([0.07, 0.12, 0.0], [-6.0, 0.0, 2.0]),
-    3: ([0.065, 0.0, 0.12], [0.0, 5.0, -2.0]),
-    4: ([0.065, 0.10, 0.0], [-6.0, 0.0, 1.0]),
-    5: ([0.06, 0.0, 0.10], [1.0, 6.0, 0.0]),
-    6: ([0.06, 0.03, 0.0], [0.0, 6.0, 2.0]),
-    7: ([0.045, 0.0, 0.02], [0.0, 6.0, 0.0]),
+    link: (point, 6.0 * np.asarray(direction) / np.linalg.norm(direction))
+    for link, (point, direction) in TOUCH_SITES.items()
 }
 
 
