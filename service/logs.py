@@ -54,6 +54,18 @@ class RobotLog:
         """N, the number of samples."""
         return int(self.t.shape[0])
 
+    def samples(self):
+        """Yields (t, q, v, tau_measured, tau_ext) per sample; the optional ones are None when absent."""
+        v, tau, tau_ext = self.v, self.tau_measured, self.tau_ext
+        for k in range(self.num_samples):
+            yield (
+                float(self.t[k]),
+                self.q[k],
+                None if v is None else v[k],
+                None if tau is None else tau[k],
+                None if tau_ext is None else tau_ext[k],
+            )
+
     def arrays(self) -> dict[str, np.ndarray]:
         """Every entry as a dict, ready for ``save_npz_atomic``."""
         out = {"t": self.t, "q": self.q}

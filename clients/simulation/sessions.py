@@ -18,6 +18,7 @@ from digitact.clients.simulation.arm import ArmSimulationConfig, FingerSetup, ho
 from digitact.clients.simulation.arm_touch import TOUCH_SITES, ArmTouch, double_tap, push, tap
 from digitact.clients.simulation.finger import FingerConfig, FingerScript
 from digitact.clients.simulation.writers import StrokePlan, Variant, Writer
+from digitact.service.estimation.wrench import pad_jacobian
 from digitact.service.models import NUM_JOINTS, RobotModel
 
 __all__ = [
@@ -234,7 +235,7 @@ def _external_torque(
     if held is not None:
         plant.SetPositions(context, q_held)
         k = np.flatnonzero(touched & held)
-        out[k] = log["wrench_true"][k] @ _pad_jacobian(model, context)
+        out[k] = log["wrench_true"][k] @ pad_jacobian(model, context)
         for link in range(1, NUM_JOINTS + 1):
             on_link = k[log["arm_touch_true"][k, 0] == link]
             if on_link.size:
@@ -242,7 +243,7 @@ def _external_torque(
         touched &= ~held
     for k in np.flatnonzero(touched):
         plant.SetPositions(context, log["q"][k])
-        out[k] = _pad_jacobian(model, context).T @ log["wrench_true"][k]
+        out[k] = pad_jacobian(model, context).T @ log["wrench_true"][k]
         link = int(log["arm_touch_true"][k, 0])
         if link:
             out[k] += log["arm_touch_true"][k, 1] * _touch_torque_per_newton(model, context, link)
@@ -260,19 +261,6 @@ def _touch_torque_per_newton(model: RobotModel, context, link: int) -> np.ndarra
     R_WB = plant.CalcRelativeTransform(context, model.world_frame, frame).rotation()
     d = np.asarray(direction, float) / np.linalg.norm(direction)
     return J.T @ (R_WB @ d)
-
-
-def _pad_jacobian(model: RobotModel, context) -> np.ndarray:
-    """(6, 7) A with τ = Aᵀ [F; M] for a wrench at the pad surface origin in the pad frame."""
-    J = model.plant.CalcJacobianSpatialVelocity(
-        context,
-        JacobianWrtVariable.kV,
-        model.pad_surface_frame,
-        np.zeros(3),
-        model.world_frame,
-        model.pad_surface_frame,
-    )
-    return J[np.r_[3:6, 0:3]]
 
 
 def _quasi_static_session(

@@ -108,15 +108,8 @@ def estimate_log(estimator: ContactEstimator, log: RobotLog) -> dict[str, np.nda
     point = np.empty((n, 2))
     residual = np.empty(n)
     link = np.empty(n, dtype=np.int64)
-    v, tau_measured, robot_tau_ext = log.v, log.tau_measured, log.tau_ext
-    for k in range(n):
-        estimate = estimator.step(
-            float(log.t[k]),
-            log.q[k],
-            None if v is None else v[k],
-            None if tau_measured is None else tau_measured[k],
-            None if robot_tau_ext is None else robot_tau_ext[k],
-        )
+    for k, sample in enumerate(log.samples()):
+        estimate = estimator.step(*sample)
         tau_ext[k] = estimate.tau_ext
         wrench[k] = estimate.wrench
         point[k] = estimate.contact_point

@@ -18,6 +18,7 @@ __all__ = [
     "PadWrenchConfig",
     "PadWrenchSolver",
     "damped_pseudo_inverse",
+    "pad_jacobian",
     "touch_point_from_wrench",
 ]
 
@@ -61,6 +62,25 @@ def damped_pseudo_inverse(A: np.ndarray, *, threshold: float, max_damping: float
     return ((V / (eigenvalues + damping2)) @ V.T) @ A
 
 
+def pad_jacobian(model: RobotModel, context: Context) -> np.ndarray:
+    """(6, 7) A with τ = Aᵀ F_P for F_P = [F; M] at the pad surface origin, in the pad frame.
+
+    ``context`` holds the positions. Drake's spatial Jacobian rows are [ω; v]; wrenches here are [F; M].
+    """
+    J = model.plant.CalcJacobianSpatialVelocity(
+        context,
+        JacobianWrtVariable.kV,
+        model.pad_surface_frame,
+        np.zeros(3),
+        model.world_frame,
+        model.pad_surface_frame,
+    )
+    return J[_FORCE_THEN_MOMENT]
+
+
+_FORCE_THEN_MOMENT = np.r_[3:6, 0:3]
+
+
 def touch_point_from_wrench(wrench: np.ndarray, force_threshold: float) -> tuple[float, float]:
     """Centre of pressure (x, y) [m] on the pad plane from a pad wrench; NaN when |Fz| ≤ threshold.
 
@@ -82,11 +102,6 @@ class PadWrenchSolver:
     def __init__(self, model: RobotModel, config: PadWrenchConfig | None = None) -> None:
         self.config = config or PadWrenchConfig()
         self.model = model
-        self._plant = model.plant
-        self._frame = model.pad_surface_frame
-        self._world = model.world_frame
-        # Rows of Drake's spatial Jacobian are [ω; v]; we order wrenches [F; M].
-        self._row_order = np.r_[3:6, 0:3]
         self._weights = np.r_[np.ones(3), np.full(3, 1.0 / self.config.moment_length_m)]
         # Refresh when |q − q_cached| exceeds the tolerance (Euclidean, cheaper than max-abs per sample).
         self._refresh_tolerance2 = self.config.jacobian_refresh_rad**2
@@ -101,7 +116,7 @@ class PadWrenchSolver:
         return J[self._row_order]
 
     def _refresh(self, q: np.ndarray, context: Context) -> None:
-        A = self.jacobian(context)
+        A = pad_jacobian(self.model, context)
         # Weigh forces [N] and moments [N·m] alike before damping: scale the moment
         # unknowns by a length, solve, and scale back.
         Aw = A / self._weights[:, None]

@@ -6,7 +6,6 @@ normalization, classes, training summary and scores). Both are written
 atomically; a missing, corrupt or mismatched file is a ModelFileError naming it.
 """
 
-import copy
 import json
 import math
 import os
@@ -294,17 +293,6 @@ class DigitModel:
         except RuntimeError as error:
             raise ModelFileError(f"{weights_path}: weights do not match model.json's network ({error})") from error
         return DigitModel(config, network, mean, std, reject_threshold=reject, summary=document.get("summary", {}))
-
-    def copy(self) -> "DigitModel":
-        """An independent copy (e.g. for one thread each)."""
-        return DigitModel(
-            self.config,
-            copy.deepcopy(self.network),
-            self.mean_,
-            self.std_,
-            reject_threshold=self.reject_threshold,
-            summary=dict(self.summary),
-        )
 
 
 def _model_inputs(X: np.ndarray, config: ClassifierConfig, source: tuple[str, ...]) -> np.ndarray:

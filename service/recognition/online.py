@@ -161,15 +161,8 @@ def touches_in_log(model: RobotModel, log: RobotLog, config: PipelineConfig | No
     """Every touch the online chain finds in a robot log, in order."""
     pipeline = OnlinePipeline(model, config)
     touches = []
-    v, tau, tau_ext = log.v, log.tau_measured, log.tau_ext
-    for k in range(log.num_samples):
-        _, touch = pipeline.step(
-            float(log.t[k]),
-            log.q[k],
-            None if v is None else v[k],
-            None if tau is None else tau[k],
-            None if tau_ext is None else tau_ext[k],
-        )
+    for sample in log.samples():
+        _, touch = pipeline.step(*sample)
         if touch is not None:
             touches.append(touch)
     return touches

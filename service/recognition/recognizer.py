@@ -203,15 +203,8 @@ def recognize_log(recognizer: DigitRecognizer, log) -> dict[str, list[dict]]:
     """Every event in a RobotLog, as ``{"digits": [...], "numbers": [...], "touches": [...]}``."""
     recognizer.reset()
     events: list[Event] = []
-    v, tau, tau_ext = log.v, log.tau_measured, log.tau_ext
-    for k in range(log.num_samples):
-        events += recognizer.step(
-            float(log.t[k]),
-            log.q[k],
-            None if v is None else v[k],
-            None if tau is None else tau[k],
-            None if tau_ext is None else tau_ext[k],
-        )
+    for sample in log.samples():
+        events += recognizer.step(*sample)
     events += recognizer.finish()
     return {
         "digits": [e.as_dict() for e in events if isinstance(e, DigitEvent)],
