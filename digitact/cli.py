@@ -5,12 +5,24 @@ import sys
 from collections.abc import Sequence
 
 from digitact import __version__
-from digitact.commands import demo, estimate, evaluate, import_mat, recognize, simulate, train
+from digitact.commands import (
+    demo,
+    estimate,
+    evaluate,
+    events,
+    health,
+    import_mat,
+    recognize,
+    replay,
+    serve,
+    simulate,
+    train,
+)
 from digitact.commands.common import CommandError
 
 __all__ = ["main"]
 
-COMMANDS = (demo, estimate, simulate, import_mat, train, recognize, evaluate)
+COMMANDS = (demo, serve, health, events, replay, estimate, simulate, import_mat, train, recognize, evaluate)
 
 
 def build_parser() -> argparse.ArgumentParser:

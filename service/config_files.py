@@ -1,4 +1,4 @@
-"""Typed configuration files: YAML over dataclass defaults (Drake's yaml_load_typed); errors name the field."""
+"""Typed config files: YAML or TOML over dataclass defaults (Drake's yaml_load_typed); errors name the field."""
 
 from dataclasses import fields, is_dataclass
 from pathlib import Path
@@ -17,18 +17,22 @@ class ConfigFileError(ValueError):
 
 
 def load_config_file(schema: type[T], path: str | Path, defaults: T | None = None) -> T:
-    """Reads ``path`` (YAML) into the dataclass ``schema``, over ``defaults``.
+    """Reads ``path`` (YAML; TOML when it ends in ``.toml``) into the dataclass ``schema``, over ``defaults``.
 
     Raises ConfigFileError naming the field for unknown fields, wrong types
     and unreadable files.
     """
     path = Path(path)
     defaults = schema() if defaults is None else defaults
-    try:
-        text = path.read_text()
-        raw = yaml.safe_load(text)
-    except (OSError, yaml.YAMLError) as error:
-        raise ConfigFileError(f"{path}: cannot read it as YAML ({error})") from error
+    if path.suffix == ".toml":
+        raw = _read_toml(path)
+        text = yaml.safe_dump(raw)
+    else:
+        try:
+            text = path.read_text()
+            raw = yaml.safe_load(text)
+        except (OSError, yaml.YAMLError) as error:
+            raise ConfigFileError(f"{path}: cannot read it as YAML ({error})") from error
     if raw is None:
         return defaults
     if not isinstance(raw, dict):
@@ -48,3 +52,14 @@ def load_config_file(schema: type[T], path: str | Path, defaults: T | None = Non
             except (RuntimeError, ValueError) as field_error:
                 raise ConfigFileError(f"{path}: field '{key}': {field_error}") from error
         raise ConfigFileError(f"{path}: {error}") from error
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        import tomllib  # Python 3.11+
+    except ImportError as error:  # pragma: no cover - Python 3.10
+        raise ConfigFileError(f"{path}: TOML needs Python 3.11 or newer; use YAML") from error
+    try:
+        return tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as error:
+        raise ConfigFileError(f"{path}: cannot read it as TOML ({error})") from error

@@ -133,6 +133,11 @@ class DigitModel:
 
     # --- use ---------------------------------------------------------------------------------
 
+    @property
+    def source_channels(self) -> tuple[str, ...]:
+        """The stream channels it reads, by name, in this order (its inputs are derived from them)."""
+        return CHANNEL_NAMES if self.config.channels == "wrench+tau" else WRENCH_NAMES
+
     def predict_proba(self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES) -> np.ndarray:
         """(n, 10) class probabilities for series ``X`` (n, T, c) whose channels are ``source_channels``."""
         inputs = _model_inputs(np.asarray(X, np.float32), self.config, tuple(source_channels))

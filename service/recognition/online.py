@@ -112,6 +112,11 @@ class OnlinePipeline:
             self.baseline.reset()
         return estimate, (self._finish(ended) if ended is not None else None)
 
+    def current_touch_link(self) -> int:
+        """Where the touch in progress is so far (most samples), or NO_CONTACT when none is or it is unclear."""
+        links = {link: n for link, n in self._touch_links.items() if link != NO_CONTACT}
+        return max(links, key=links.get) if links and self.segmenter.in_contact else NO_CONTACT
+
     def _learn_joint_noise(self, t: float, tau: np.ndarray) -> None:
         dt = 0.0 if self._noise_t is None else t - self._noise_t
         self._noise_t = t

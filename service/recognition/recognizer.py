@@ -16,6 +16,7 @@ series is the window after touch-down, its tail after lift-off dropped.
 
 from dataclasses import dataclass, field
 
+from digitact.service.estimation.estimator import ContactEstimate
 from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT
 from digitact.service.models import RobotModel
 from digitact.service.recognition.model import DigitModel
@@ -40,6 +41,9 @@ class RecognizerConfig:
     """Arm contacts shorter than this are noise, not taps [s] (a tap lasts 50–150 ms)."""
     fixed_window_s: float | None = None
     """The paper's fixed-window mode: the series is this long from touch-down [s] (None: until lift-off)."""
+    report_contacts: bool = False
+    """Also report every contact's start (at once) and end as ``contact_start`` / ``contact_end`` touch
+    events: what a safety layer stops on, before the touch is known to be a tap, a push or a digit."""
 
 
 @dataclass(frozen=True)
@@ -90,7 +94,8 @@ class NumberEvent:
 
 @dataclass(frozen=True)
 class TouchEvent:
-    """A touch that is not a digit: kind ``arm_tap``, ``arm_double_tap``, ``arm_push`` or ``pad_tap``."""
+    """A touch that is not a digit: kind ``arm_tap``, ``arm_double_tap``, ``arm_push`` or ``pad_tap``;
+    with ``report_contacts`` also ``contact_start`` (link -1 when not yet known) and ``contact_end``."""
 
     t_start: float
     t_end: float
@@ -118,11 +123,19 @@ class DigitRecognizer:
         self.pipeline.reset()
         self._number: list[DigitEvent] = []
         self._pending_tap: Touch | None = None
+        self.last_estimate: ContactEstimate | None = None
 
     def step(self, t, q, v=None, tau_measured=None, tau_ext=None) -> list[Event]:
-        """Feeds one sample; returns the events that became due with it."""
-        _, touch = self.pipeline.step(t, q, v, tau_measured, tau_ext)
+        """Feeds one sample; returns the events that became due with it (its estimate: ``last_estimate``)."""
+        was_touching = self.pipeline.segmenter.in_contact
+        self.last_estimate, touch = self.pipeline.step(t, q, v, tau_measured, tau_ext)
         events: list[Event] = []
+        if self.config.report_contacts:
+            if not was_touching and self.pipeline.segmenter.in_contact:
+                events.append(TouchEvent(t, t, "contact_start", self.pipeline.current_touch_link()))
+            if touch is not None:
+                segment = touch.segment
+                events.append(TouchEvent(segment.t_start, segment.t_end, "contact_end", touch.contact_link))
         if touch is not None:
             events += self._on_touch(touch)
         events += self._expire(t, touching=self.pipeline.segmenter.in_contact)

@@ -1,0 +1,49 @@
+# DigiTact's gRPC service (and its command line: the same image runs `digitact sim-robot` and the rest).
+#
+#   scripts/container/build-wheelhouse          # out/container/wheels: every dependency, torch's CPU build
+#   podman build -t digitact .                  # or docker build; see docs/container.md
+#
+# Without a registry (as on the project's machines), build the base image locally and pass it:
+#   scripts/container/build-base-image && podman build --build-arg BASE_IMAGE=localhost/digitact-base:bookworm -t digitact .
+#
+# The base must have CPython 3.11 with venv on PATH as python3 (the wheelhouse is cp311).
+ARG BASE_IMAGE=python:3.11-slim
+
+FROM ${BASE_IMAGE} AS build
+ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_CACHE_DIR=1 PIP_ROOT_USER_ACTION=ignore
+RUN python3 -m venv /opt/digitact
+# pip sees only the wheelhouse (scripts/container/build-wheelhouse), never an index: so no multi-GB CUDA
+# torch from PyPI, and no network needed. The dependencies get their own layer, cached while the
+# wheelhouse stays the same; the project itself is built from the sources below.
+COPY out/container/wheels /wheels
+RUN /opt/digitact/bin/pip install --quiet --no-index --find-links /wheels /wheels/*.whl
+# .dockerignore lets in only the package's sources, its metadata and the wheelhouse.
+COPY . /src
+RUN /opt/digitact/bin/pip install --quiet --no-index --find-links /wheels /src \
+    && /opt/digitact/bin/pip uninstall --quiet --yes pip setuptools wheel
+
+FROM ${BASE_IMAGE}
+LABEL org.opencontainers.image.title="DigiTact" \
+      org.opencontainers.image.description="Digits drawn on a touchpad, read through a cobot's joint torque sensing: gRPC service" \
+      org.opencontainers.image.licenses="Apache-2.0"
+# pydrake needs GLib, which its wheel does not bundle; a slim base lacks it (the local base has it).
+RUN if ! ldconfig -p | grep -q 'libglib-2\.0\.so\.0 '; then \
+        apt-get update && apt-get install -y --no-install-recommends libglib2.0-0 && rm -rf /var/lib/apt/lists/*; \
+    fi
+RUN useradd --system --uid 10001 --user-group --home-dir /var/lib/digitact --create-home --shell /usr/sbin/nologin digitact
+COPY --from=build /opt/digitact /opt/digitact
+COPY scripts/container/healthcheck /usr/local/bin/digitact-healthcheck
+RUN /opt/digitact/bin/digitact --help >/dev/null
+ENV PATH=/opt/digitact/bin:$PATH \
+    PYTHONUNBUFFERED=1 \
+    PYTHONDONTWRITEBYTECODE=1 \
+    DIGITACT_SECRETS_DIR=/run/secrets \
+    DIGITACT_PORT=50051
+USER digitact
+WORKDIR /var/lib/digitact
+EXPOSE 50051
+# Non-loopback addresses need TLS and a token: mount them at /run/secrets/ (tls.crt, tls.key, token,
+# optionally ca.crt), readable by uid 10001. See docs/container.md.
+CMD ["digitact", "serve", "--address", "0.0.0.0", "--port", "50051", \
+     "--tls-cert", "/run/secrets/tls.crt", "--tls-key", "/run/secrets/tls.key", "--token-file", "/run/secrets/token"]
+HEALTHCHECK --interval=10s --timeout=5s --start-period=60s --retries=3 CMD ["digitact-healthcheck"]

@@ -1,0 +1,1 @@
+"""Code generated from proto/digitact/v1 (tools/make_proto.py)."""

@@ -1,0 +1,182 @@
+"""Server lifecycle: bind (TLS, token), health NOT_SERVING → load the core → SERVING; graceful stop."""
+
+import ipaddress
+import logging
+import os
+import signal
+import threading
+from concurrent import futures
+from pathlib import Path
+
+import grpc
+from grpc_health.v1 import health, health_pb2, health_pb2_grpc
+from grpc_reflection.v1alpha import reflection
+
+from digitact.service.api.auth import TokenInterceptor
+from digitact.service.api.generated import digitact_pb2, digitact_pb2_grpc
+from digitact.service.api.metrics import ServiceMetrics
+from digitact.service.api.servicer import DigiTactServicer
+from digitact.service.core.config import ServerConfig
+from digitact.service.core.core import DigiTactCore
+
+__all__ = ["SERVICE_NAME", "DigiTactServer", "ServerSetupError", "is_loopback", "read_token"]
+
+log = logging.getLogger("digitact.service")
+
+SERVICE_NAME = digitact_pb2.DESCRIPTOR.services_by_name["DigiTact"].full_name
+TOKEN_ENV = "DIGITACT_TOKEN"
+
+
+class ServerSetupError(ValueError):
+    """The server cannot start as configured (unsafe binding, unreadable certificate, ...)."""
+
+
+def is_loopback(address: str) -> bool:
+    """Whether ``address`` (a host name or IP) only accepts connections from this machine."""
+    if address == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(address.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def read_token(token_file: str) -> str:
+    """The bearer token from ``token_file``, else from $DIGITACT_TOKEN, else empty."""
+    if token_file:
+        try:
+            token = Path(token_file).read_text().strip()
+        except OSError as error:
+            raise ServerSetupError(f"token_file: {error}") from error
+        if not token:
+            raise ServerSetupError(f"token_file: {token_file} is empty")
+        return token
+    return os.environ.get(TOKEN_ENV, "").strip()
+
+
+def _read(field: str, path: str) -> bytes:
+    try:
+        return Path(path).read_bytes()
+    except OSError as error:
+        raise ServerSetupError(f"{field}: {error}") from error
+
+
+def _credentials(config: ServerConfig) -> grpc.ServerCredentials | None:
+    if not config.tls_cert and not config.tls_key:
+        if config.tls_client_ca:
+            raise ServerSetupError("tls_client_ca: mutual TLS needs tls_cert and tls_key too")
+        return None
+    if not (config.tls_cert and config.tls_key):
+        raise ServerSetupError("tls_cert and tls_key: give both or neither")
+    pair = (_read("tls_key", config.tls_key), _read("tls_cert", config.tls_cert))
+    ca = _read("tls_client_ca", config.tls_client_ca) if config.tls_client_ca else None
+    return grpc.ssl_server_credentials([pair], root_certificates=ca, require_client_auth=ca is not None)
+
+
+class DigiTactServer:
+    """One gRPC server around a DigiTactCore; ``start`` binds and loads, ``stop`` drains."""
+
+    def __init__(self, config: ServerConfig | None = None, *, core: DigiTactCore | None = None) -> None:
+        self.config = config or ServerConfig()
+        self._given_core = core
+        self.metrics = ServiceMetrics()
+        self.servicer = DigiTactServicer(self.metrics)
+        self.health = health.HealthServicer()
+        self.port: int | None = None
+        self._stopped = threading.Event()
+        self._server: grpc.Server | None = None
+        self.token = read_token(self.config.token_file)
+        self.credentials = _credentials(self.config)
+        if not is_loopback(self.config.address) and (self.credentials is None or not self.token):
+            raise ServerSetupError(
+                f"address: {self.config.address} is reachable from other machines; serving there needs TLS "
+                "(tls_cert, tls_key) and a bearer token (token_file or $DIGITACT_TOKEN). "
+                "Bind to 127.0.0.1 for local use."
+            )
+
+    @property
+    def target(self) -> str:
+        """host:port clients should dial."""
+        host = self.config.address
+        if host in ("0.0.0.0", "::", "[::]"):
+            host = "localhost"
+        if ":" in host and not host.startswith("["):
+            host = f"[{host}]"
+        return f"{host}:{self.port}"
+
+    def start(self) -> int:
+        """Binds, serves health (NOT_SERVING), loads the core, then SERVING. Returns the bound port."""
+        config = self.config
+        limits = config.service.limits
+        interceptors = [TokenInterceptor(self.token)] if self.token else []
+        server = grpc.server(
+            futures.ThreadPoolExecutor(max_workers=config.max_workers, thread_name_prefix="digitact-rpc"),
+            interceptors=interceptors,
+            options=[
+                ("grpc.max_receive_message_length", limits.max_message_bytes),
+                ("grpc.max_send_message_length", limits.max_message_bytes),
+                ("grpc.so_reuseport", 0),
+            ],
+        )
+        digitact_pb2_grpc.add_DigiTactServicer_to_server(self.servicer, server)
+        health_pb2_grpc.add_HealthServicer_to_server(self.health, server)
+        reflection.enable_server_reflection((SERVICE_NAME, health.SERVICE_NAME, reflection.SERVICE_NAME), server)
+        for name in ("", SERVICE_NAME):
+            self.health.set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
+        host = config.address if ":" not in config.address or config.address.startswith("[") else f"[{config.address}]"
+        where = f"{host}:{config.port}"
+        try:
+            port = (
+                server.add_secure_port(where, self.credentials) if self.credentials else server.add_insecure_port(where)
+            )
+        except RuntimeError as error:
+            raise ServerSetupError(f"port: cannot bind {where} ({error})") from error
+        if port == 0 and config.port != 0:
+            raise ServerSetupError(f"port: cannot bind {where} (in use?)")
+        self.port = port
+        self._server = server
+        server.start()
+        log.info(
+            "listening",
+            extra={"address": where, "port": port, "tls": self.credentials is not None, "token": bool(self.token)},
+        )
+        if config.metrics_port:
+            self.metrics.serve_http(config.metrics_address, config.metrics_port, lambda: self.servicer.core)
+        core = self._given_core or DigiTactCore(config.service)
+        self.servicer.core = core
+        for name in ("", SERVICE_NAME):
+            self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
+        log.info("serving", extra={"model": core.model_source})
+        return port
+
+    def stop(self, grace_s: float | None = None) -> None:
+        """NOT_SERVING, end subscriptions, let open streams finish within the grace period, stop."""
+        if self._server is None or self._stopped.is_set():
+            return
+        grace = self.config.grace_s if grace_s is None else grace_s
+        self.health.enter_graceful_shutdown()
+        if self.servicer.core is not None:
+            self.servicer.core.shutdown()
+        self._server.stop(grace).wait()
+        self._stopped.set()
+        log.info("stopped")
+
+    def wait(self) -> None:
+        """Blocks until the server has stopped."""
+        self._stopped.wait()
+
+    def serve_forever(self) -> None:
+        """start, then run until SIGTERM or SIGINT, then a graceful stop (call from the main thread)."""
+
+        def on_signal(signum, frame) -> None:
+            log.info("signal %s: shutting down", signal.Signals(signum).name)
+            threading.Thread(target=self.stop, name="digitact-stop", daemon=True).start()
+
+        previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
+        try:
+            self.start()
+            self.wait()
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+            self.stop(0)

@@ -1,0 +1,90 @@
+"""The service's configuration: what the core needs (model, robot, recognizer, limits) and how it binds."""
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from digitact.service.config_files import load_config_file
+from digitact.service.models import RobotModelConfig
+from digitact.service.recognition.recognizer import RecognizerConfig
+
+__all__ = ["LimitsConfig", "ServerConfig", "ServiceConfig", "load_service_config"]
+
+
+def _recognizer_for_service() -> RecognizerConfig:
+    # The service reports contact start/end as well: a task's safety layer stops on them.
+    return RecognizerConfig(report_contacts=True)
+
+
+@dataclass
+class LimitsConfig:
+    """What one client may ask of the service; beyond these a request is refused, never queued without bound."""
+
+    max_samples_per_message: int = 1000
+    """Samples in one RobotState message."""
+    max_message_bytes: int = 4 * 1024 * 1024
+    """Largest message the server receives [bytes] (gRPC answers RESOURCE_EXHAUSTED beyond)."""
+    max_robots: int = 64
+    """Robot state streams at once."""
+    max_subscribers: int = 256
+    """Event subscriptions at once."""
+    event_queue_size: int = 1024
+    """Events held for a subscriber that reads slowly; beyond it the oldest are dropped (and counted)."""
+    command_queue_size: int = 32
+    """Commands waiting for a robot that has not read them yet."""
+    max_classify_samples: int = 20000
+    """Samples in one Classify request."""
+
+
+@dataclass
+class ServiceConfig:
+    """The core's settings: models, event rules and limits."""
+
+    model_dir: str = ""
+    """Digit model folder; empty: the model shipped with the package."""
+    robot_model: RobotModelConfig = field(default_factory=RobotModelConfig)
+    """The robot (and pad, payload) the estimator uses."""
+    recognizer: RecognizerConfig = field(default_factory=_recognizer_for_service)
+    """Estimator, baseline, segmentation and event rules, per robot stream."""
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+
+    def as_json(self) -> str:
+        """The configuration in force, for GetInfo."""
+        return json.dumps(asdict(self), default=str, sort_keys=True)
+
+
+@dataclass
+class ServerConfig:
+    """How the server binds and whom it lets in (command-line flags override these)."""
+
+    address: str = "127.0.0.1"
+    """Interface to bind; anything but loopback requires TLS and a token."""
+    port: int = 50051
+    """Port; 0 picks a free one."""
+    tls_cert: str = ""
+    """Server certificate chain (PEM); with tls_key, the server speaks TLS."""
+    tls_key: str = ""
+    """Server private key (PEM)."""
+    tls_client_ca: str = ""
+    """CA bundle (PEM); when given, clients must present a certificate it signed (mutual TLS)."""
+    token_file: str = ""
+    """File holding the bearer token clients must send as ``authorization: Bearer <token>``."""
+    metrics_port: int = 0
+    """Prometheus metrics on this HTTP port (0: off)."""
+    metrics_address: str = "127.0.0.1"
+    """Interface for the metrics endpoint."""
+    max_workers: int = 128
+    """Server threads: each open stream holds one."""
+    grace_s: float = 5.0
+    """On SIGTERM/SIGINT, how long open streams may take to finish [s]."""
+    service: ServiceConfig = field(default_factory=ServiceConfig)
+
+
+def load_service_config(path: str | Path | None) -> ServerConfig:
+    """The server's configuration from a YAML or TOML file over the defaults (None: the defaults).
+
+    ConfigFileError names the file and the field that is wrong.
+    """
+    if path is None:
+        return ServerConfig()
+    return load_config_file(ServerConfig, path)

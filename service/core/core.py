@@ -1,0 +1,203 @@
+"""The service without its transport: models, robot sessions by id, event hub, command relay, Classify.
+
+``DigiTactCore`` is what the gRPC servicer calls; tests and other transports can call it directly.
+"""
+
+import re
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from digitact import __version__
+from digitact.service.core.commands import Command, CommandInbox, CommandRouter
+from digitact.service.core.config import ServiceConfig
+from digitact.service.core.errors import AlreadyExistsError, InvalidArgumentError, ResourceExhaustedError
+from digitact.service.core.fanout import EventHub, Subscription
+from digitact.service.core.session import REPLY_MODES, RobotSession
+from digitact.service.models import JOINT_NAMES, PAD_SURFACE_FRAME, RobotModel
+from digitact.service.recognition.default_model import default_model_dir
+from digitact.service.recognition.model import DigitModel
+from digitact.service.recognition.recognizer import DigitRecognizer
+from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
+
+__all__ = ["Classification", "DigiTactCore"]
+
+ROBOT_ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}$")
+
+
+@dataclass(frozen=True)
+class Classification:
+    digit: int
+    confidence: float
+    probabilities: tuple[float, ...]
+    rejected: bool
+
+
+def check_robot_id(robot_id: str, field: str = "robot_id") -> str:
+    """The id if it is usable (1–64 of letters, digits, ``_.:-``); InvalidArgumentError otherwise."""
+    if not robot_id:
+        raise InvalidArgumentError(field, "required (name the robot)")
+    if not ROBOT_ID_PATTERN.match(robot_id):
+        raise InvalidArgumentError(field, f"{robot_id[:80]!r} is not 1-64 letters, digits or _.:- (first not _.:-)")
+    return robot_id
+
+
+class DigiTactCore:
+    """Owns the robot model and digit model, the sessions by robot id, the hub and the command router."""
+
+    def __init__(
+        self,
+        config: ServiceConfig | None = None,
+        *,
+        robot_model: RobotModel | None = None,
+        digit_model: DigitModel | None = None,
+    ) -> None:
+        self.config = config or ServiceConfig()
+        self.model_source = self.config.model_dir or str(default_model_dir())
+        self.digit_model = digit_model or DigitModel.load(self.model_source)
+        self.robot_model = robot_model or RobotModel(self.config.robot_model)
+        limits = self.config.limits
+        self.hub = EventHub(queue_size=limits.event_queue_size, max_subscribers=limits.max_subscribers)
+        self.commands = CommandRouter(queue_size=limits.command_queue_size)
+        self._sessions: dict[str, RobotSession] = {}
+        self._lock = threading.Lock()
+
+    # --- robot streams -----------------------------------------------------------------------
+
+    def open_session(self, robot_id: str, reply_mode: str = "each_sample") -> RobotSession:
+        """A new session for ``robot_id``; AlreadyExistsError while that robot streams elsewhere."""
+        check_robot_id(robot_id)
+        if reply_mode not in REPLY_MODES:
+            raise InvalidArgumentError("reply", f"unknown mode {reply_mode!r}")
+        with self._lock:
+            if robot_id in self._sessions:
+                raise AlreadyExistsError(f"robot_id: {robot_id!r} is already streaming (one stream per robot)")
+            if len(self._sessions) >= self.config.limits.max_robots:
+                raise ResourceExhaustedError(f"{len(self._sessions)} robots streaming, the limit of this server")
+            # Reserve the id before the (slower) recognizer is built, so a racing duplicate is refused.
+            self._sessions[robot_id] = None  # type: ignore[assignment]
+        try:
+            recognizer = DigitRecognizer(self.robot_model, self.digit_model, self.config.recognizer)
+            session = RobotSession(
+                robot_id,
+                recognizer,
+                self.hub,
+                max_samples_per_message=self.config.limits.max_samples_per_message,
+            )
+        except BaseException:
+            with self._lock:
+                del self._sessions[robot_id]
+            raise
+        session.reply_mode = reply_mode
+        with self._lock:
+            self._sessions[robot_id] = session
+        return session
+
+    def close_session(self, session: RobotSession, reason: str = "") -> None:
+        """Ends a session (its pending events flushed); the robot id is free again."""
+        try:
+            session.close(reason)
+        finally:
+            with self._lock:
+                if self._sessions.get(session.robot_id) is session:
+                    del self._sessions[session.robot_id]
+
+    def connected_robots(self) -> list[str]:
+        with self._lock:
+            return sorted(robot for robot, session in self._sessions.items() if session is not None)
+
+    # --- events and commands -------------------------------------------------------------------
+
+    def subscribe(self, robot_ids=(), kinds=()) -> Subscription:
+        for i, robot_id in enumerate(robot_ids):
+            check_robot_id(robot_id, f"robot_ids[{i}]")
+        return self.hub.subscribe(robot_ids, kinds)
+
+    def unsubscribe(self, subscription: Subscription) -> None:
+        self.hub.unsubscribe(subscription)
+
+    def send_command(self, command: Command) -> None:
+        check_robot_id(command.robot_id)
+        if command.kind == "move_to":
+            q = np.asarray(command.q, float)
+            n = len(JOINT_NAMES)
+            if q.shape != (n,):
+                raise InvalidArgumentError("q", f"expected {n} values for move_to, got {q.size}")
+            if not np.isfinite(q).all():
+                raise InvalidArgumentError("q", "not all finite")
+            if not (np.isfinite(command.duration_s) and command.duration_s > 0):
+                raise InvalidArgumentError(
+                    "duration_s", f"must be a positive number of seconds, got {command.duration_s}"
+                )
+        self.commands.send(command)
+
+    def open_command_inbox(self, robot_id: str) -> CommandInbox:
+        return self.commands.open(check_robot_id(robot_id))
+
+    def close_command_inbox(self, inbox: CommandInbox) -> None:
+        self.commands.close(inbox)
+
+    # --- classify and info -----------------------------------------------------------------------
+
+    def classify(self, channels: list[str], values, t=()) -> Classification:
+        """Classifies one segmented series: ``values`` row-major (samples × channels), baseline-corrected."""
+        if not channels:
+            raise InvalidArgumentError("channels", "required (name the series' channels)")
+        if len(set(channels)) != len(channels):
+            raise InvalidArgumentError("channels", "a channel is named twice")
+        needed = self.digit_model.source_channels
+        missing = [name for name in needed if name not in channels]
+        if missing:
+            raise InvalidArgumentError(
+                "channels", f"the model needs {', '.join(missing)} (it reads {', '.join(needed)})"
+            )
+        values = np.asarray(values, float)
+        c = len(channels)
+        if values.size == 0 or values.size % c:
+            raise InvalidArgumentError("values", f"{values.size} values do not make whole rows of {c} channels")
+        n = values.size // c
+        if n < 2:
+            raise InvalidArgumentError("values", "at least 2 samples are needed")
+        if n > self.config.limits.max_classify_samples:
+            raise InvalidArgumentError("values", f"{n} samples, the limit is {self.config.limits.max_classify_samples}")
+        if not np.isfinite(values).all():
+            raise InvalidArgumentError("values", "not all finite")
+        times = np.asarray(t, float) if len(t) else np.arange(n, dtype=float)
+        if times.shape != (n,):
+            raise InvalidArgumentError("t", f"{times.size} times for {n} samples")
+        if not (np.isfinite(times).all() and np.all(np.diff(times) > 0)):
+            raise InvalidArgumentError("t", "times must be finite and strictly increasing")
+        columns = [channels.index(name) for name in needed]
+        series = resample_segment(times, values.reshape(n, c)[:, columns], SEGMENT_LENGTH)[None]
+        digits, confidence, rejected, probabilities = self.digit_model.predict(series, needed)
+        return Classification(
+            int(digits[0]), float(confidence[0]), tuple(map(float, probabilities[0])), bool(rejected[0])
+        )
+
+    def info(self) -> dict:
+        """What GetInfo reports."""
+        model = self.digit_model
+        return {
+            "version": __version__,
+            "model": {
+                "classes": [str(c) for c in range(model.config.classes)],
+                "channels": list(model.source_channels),
+                "architecture": model.config.architecture,
+                "reject_threshold": model.reject_threshold,
+                "summary": model.summary,
+                "source": self.model_source,
+            },
+            "robot_model": {
+                "directives": self.config.robot_model.directives,
+                "joint_names": list(JOINT_NAMES),
+                "pad_frame": PAD_SURFACE_FRAME,
+            },
+            "config_json": self.config.as_json(),
+            "connected_robots": self.connected_robots(),
+        }
+
+    def shutdown(self) -> None:
+        """Ends every subscription and command inbox so their streams finish (server stop)."""
+        self.hub.close_all()
+        self.commands.close_all()

@@ -1,0 +1,105 @@
+"""One robot's stream in the service: checked samples through its own recognizer, events out to the hub."""
+
+import uuid
+from dataclasses import dataclass
+
+from digitact.service.core.commands import CommandStatus
+from digitact.service.core.fanout import EventHub
+from digitact.service.core.samples import validate_samples
+from digitact.service.estimation.estimator import ContactEstimate
+from digitact.service.recognition.recognizer import DigitEvent, DigitRecognizer, NumberEvent, TouchEvent
+
+__all__ = ["REPLY_MODES", "RobotConnection", "RobotSession"]
+
+REPLY_MODES = ("each_sample", "last_sample", "none")
+
+
+@dataclass(frozen=True)
+class RobotConnection:
+    """A robot stream began (connected) or ended (with the reason, empty when it ended cleanly)."""
+
+    connected: bool
+    reason: str = ""
+
+
+def _kind(event) -> str:
+    if isinstance(event, DigitEvent):
+        return "digit"
+    if isinstance(event, NumberEvent):
+        return "number"
+    if isinstance(event, TouchEvent):
+        return "touch"
+    if isinstance(event, CommandStatus):
+        return "command_status"
+    return "robot"
+
+
+class RobotSession:
+    """The state of one robot's stream: recognizer, clock, event numbering.
+
+    Only the stream's own thread calls ``feed``; events go out through the hub
+    as they become due.
+    """
+
+    def __init__(
+        self,
+        robot_id: str,
+        recognizer: DigitRecognizer,
+        hub: EventHub,
+        *,
+        max_samples_per_message: int,
+    ) -> None:
+        self.robot_id = robot_id
+        self.session_id = uuid.uuid4().hex[:16]
+        self.recognizer = recognizer
+        self.hub = hub
+        self.reply_mode = "each_sample"
+        self.samples_in = 0
+        self._max_samples = max_samples_per_message
+        self._last_t: float | None = None
+        self._sequence = 0
+        passthrough = recognizer.config.pipeline.estimator.mode == "passthrough"
+        self._need_tau_measured = not passthrough
+        self._need_tau_ext = passthrough
+        self.publish(RobotConnection(True))
+
+    def feed(self, raw_samples) -> list[ContactEstimate]:
+        """Checks a message's samples (all or nothing), runs them, publishes the events that came due.
+
+        Returns the estimates the reply mode asks for. InvalidArgumentError names the bad field.
+        """
+        samples = validate_samples(
+            raw_samples,
+            self._last_t,
+            need_tau_measured=self._need_tau_measured,
+            need_tau_ext=self._need_tau_ext,
+            max_samples=self._max_samples,
+        )
+        each = self.reply_mode == "each_sample"
+        estimates = []
+        recognizer = self.recognizer
+        for sample in samples:
+            events = recognizer.step(sample.t, sample.q, sample.v, sample.tau_measured, sample.tau_ext)
+            for event in events:
+                self.publish(event)
+            if each:
+                estimates.append(recognizer.last_estimate)
+        self._last_t = samples[-1].t
+        self.samples_in += len(samples)
+        if self.reply_mode == "last_sample":
+            estimates.append(recognizer.last_estimate)
+        return estimates
+
+    def report_command_status(self, statuses: list[CommandStatus]) -> None:
+        for status in statuses:
+            self.publish(status)
+
+    def close(self, reason: str = "") -> None:
+        """Flushes what was waiting (a pending tap, an open number) and says the robot left."""
+        for event in self.recognizer.finish():
+            self.publish(event)
+        self.publish(RobotConnection(False, reason))
+
+    def publish(self, payload) -> None:
+        self._sequence += 1
+        self.hub.publish(self.robot_id, self.session_id, self._sequence, _kind(payload), payload)
