@@ -19,6 +19,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python tools/make_model_files.py --check
+	$(BIN)/python tools/make_proto.py --check
 
 benchmarks: $(STAMP)
 	$(BIN)/python benchmarks/estimator.py

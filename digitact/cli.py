@@ -15,6 +15,7 @@ from digitact.commands import (
     recognize,
     replay,
     serve,
+    sim_robot,
     simulate,
     train,
 )
@@ -22,7 +23,7 @@ from digitact.commands.common import CommandError
 
 __all__ = ["main"]
 
-COMMANDS = (demo, serve, health, events, replay, estimate, simulate, import_mat, train, recognize, evaluate)
+COMMANDS = (demo, serve, health, events, sim_robot, replay, estimate, simulate, import_mat, train, recognize, evaluate)
 
 
 def build_parser() -> argparse.ArgumentParser:

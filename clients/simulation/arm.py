@@ -13,7 +13,7 @@ import numpy as np
 from pydrake.geometry import Meshcat, SceneGraph
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource, VectorLogSink
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -94,11 +94,15 @@ def AddArm(
     finger: FingerSetup | None = None,
     arm_touches: list[ArmTouch] | None = None,
     config: ArmSimulationConfig | None = None,
+    reference: LeafSystem | None = None,
 ) -> ArmSystems:
     """Adds the plant, the impedance controller tracking ``desired`` (positions; velocities are its
     derivative) and the optional touching parts to ``builder``, all connected.
 
-    The finger's base is welded where the pad surface is at the start of ``desired``.
+    The finger's base is welded where the pad surface is at the start of ``desired``. A
+    ``reference`` system (one [q_d; v_d] (14,) output) replaces ``desired`` as what the arm
+    tracks, for motions decided while the simulation runs; ``arm_touches`` may then be an
+    empty list that grows (ArmTouchSource.add).
     """
     config = config or ArmSimulationConfig()
     if force_profile is not None and finger is not None:
@@ -132,7 +136,9 @@ def AddArm(
             damping_ratio=config.damping_ratio,
         ),
     )
-    reference = builder.AddNamedSystem("reference", TrajectorySource(desired, output_derivative_order=1))
+    if reference is None:
+        reference = TrajectorySource(desired, output_derivative_order=1)
+    builder.AddNamedSystem("reference", reference)
     builder.Connect(reference.get_output_port(), controller.desired_state_input)
     builder.Connect(plant.get_state_output_port(instances.iiwa), controller.estimated_state_input)
     builder.Connect(controller.actuation_output, plant.get_actuation_input_port(instances.iiwa))
@@ -143,7 +149,7 @@ def AddArm(
         systems.pad_force = builder.AddNamedSystem("pad_force", PadForceSource(plant, force_profile))
         builder.Connect(plant.get_body_poses_output_port(), systems.pad_force.body_poses_input)
         force_ports.append(systems.pad_force.spatial_force_output)
-    if arm_touches:
+    if arm_touches is not None:
         systems.arm_touch = builder.AddNamedSystem("arm_touch", ArmTouchSource(plant, arm_touches))
         builder.Connect(plant.get_body_poses_output_port(), systems.arm_touch.body_poses_input)
         force_ports.append(systems.arm_touch.spatial_force_output)

@@ -94,6 +94,13 @@ class ArmTouchSource(LeafSystem):
         )
         self.touch_output = self.DeclareVectorOutputPort("touch", 2, self._calc_touch)
 
+    def add(self, touches: list[ArmTouch]) -> None:
+        """Schedules more touches (between simulator steps: a scripted user reacting to the robot)."""
+        for touch in touches:
+            if touch.link not in TOUCH_SITES:
+                raise ValueError(f"link must be 1..7, got {touch.link}")
+        self._touches = sorted(self._touches + list(touches), key=lambda touch: touch.start_s)
+
     def _active(self, t: float) -> tuple[ArmTouch | None, float]:
         for touch in self._touches:
             magnitude = touch.magnitude(t)

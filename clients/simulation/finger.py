@@ -136,9 +136,13 @@ class FingerScript:
             raise ValueError(f"stroke at {start_s:.3f} s overlaps the one ending {self._strokes[-1].end_s:.3f} s")
         self._strokes.append(_ScheduledStroke(start_s, plan))
 
-    def park(self, start_s: float, end_s: float) -> None:
-        """Keeps the finger parked far from the pad from ``start_s`` to ``end_s``."""
+    def park(self, start_s: float, end_s: float = float("inf")) -> None:
+        """Keeps the finger parked far from the pad from ``start_s`` to ``end_s`` (open-ended: until unpark)."""
         self._parks.append((start_s, end_s))
+
+    def unpark(self, t: float) -> None:
+        """Ends every park still open at ``t``."""
+        self._parks = [(start, min(end, t)) for start, end in self._parks]
 
     @property
     def strokes(self) -> list[tuple[float, StrokePlan]]:
