@@ -9,18 +9,20 @@
 # The base must have CPython 3.11 with venv on PATH as python3 (the wheelhouse is cp311).
 ARG BASE_IMAGE=python:3.11-slim
 
-FROM ${BASE_IMAGE} AS build
+# The dependencies, in a venv of their own: rebuilt only when the wheelhouse changes. pip sees only
+# the wheelhouse (scripts/container/build-wheelhouse), never an index: so no multi-GB CUDA torch from
+# PyPI, and no network needed.
+FROM ${BASE_IMAGE} AS deps
 ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_CACHE_DIR=1 PIP_ROOT_USER_ACTION=ignore
-RUN python3 -m venv /opt/digitact
-# pip sees only the wheelhouse (scripts/container/build-wheelhouse), never an index: so no multi-GB CUDA
-# torch from PyPI, and no network needed. The dependencies get their own layer, cached while the
-# wheelhouse stays the same; the project itself is built from the sources below.
 COPY out/container/wheels /wheels
-RUN /opt/digitact/bin/pip install --quiet --no-index --find-links /wheels /wheels/*.whl
-# .dockerignore lets in only the package's sources, its metadata and the wheelhouse.
+RUN python3 -m venv /opt/digitact \
+    && /opt/digitact/bin/pip install --quiet --no-index --find-links /wheels /wheels/*.whl
+
+# The project's own wheel, from the sources (.dockerignore lets in only the package, its metadata, the
+# scenarios and the wheelhouse, for the build requirements).
+FROM deps AS project
 COPY . /src
-RUN /opt/digitact/bin/pip install --quiet --no-index --find-links /wheels /src \
-    && /opt/digitact/bin/pip uninstall --quiet --yes pip setuptools wheel
+RUN /opt/digitact/bin/pip wheel --quiet --no-deps --no-index --find-links /wheels --wheel-dir /dist /src
 
 FROM ${BASE_IMAGE}
 LABEL org.opencontainers.image.title="DigiTact" \
@@ -30,10 +32,17 @@ LABEL org.opencontainers.image.title="DigiTact" \
 RUN if ! ldconfig -p | grep -q 'libglib-2\.0\.so\.0 '; then \
         apt-get update && apt-get install -y --no-install-recommends libglib2.0-0 && rm -rf /var/lib/apt/lists/*; \
     fi
-RUN useradd --system --uid 10001 --user-group --home-dir /var/lib/digitact --create-home --shell /usr/sbin/nologin digitact
-COPY --from=build /opt/digitact /opt/digitact
+RUN groupadd --system --gid 10001 digitact \
+    && useradd --system --uid 10001 --gid 10001 --home-dir /var/lib/digitact --create-home --shell /usr/sbin/nologin digitact
+COPY --from=deps /opt/digitact /opt/digitact
+COPY --from=project /dist /tmp/dist
+RUN /opt/digitact/bin/pip install --quiet --no-deps --no-index --no-cache-dir --disable-pip-version-check /tmp/dist/*.whl \
+    && rm -rf /tmp/dist \
+    && /opt/digitact/bin/pip check --disable-pip-version-check \
+    && /opt/digitact/bin/digitact --help >/dev/null
 COPY scripts/container/healthcheck /usr/local/bin/digitact-healthcheck
-RUN /opt/digitact/bin/digitact --help >/dev/null
+# The example scenarios, for `digitact sim-robot --scenario /usr/local/share/digitact/scenarios/NAME.yaml`.
+COPY scenarios /usr/local/share/digitact/scenarios
 ENV PATH=/opt/digitact/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \

@@ -110,6 +110,7 @@ class SimRobot:
         busy_until, step_started, step = 0.0, 0.0, None
         self._parked = False
         self._unparked_at = 0.0
+        self._state_since: float | None = None
         end_at = None
         dt = self.batch / arm.config.sample_rate_hz
         while not self.stop.is_set():
@@ -154,7 +155,12 @@ class SimRobot:
         if step.action == "wait":
             return now + float(step.value)
         if step.action == "wait_for":
-            if arm.planner.state == step.value:
+            if arm.planner.state != step.value:
+                self._state_since = None
+            elif self._state_since is None:
+                self._state_since = now
+            if self._state_since is not None and now - self._state_since >= step.hold_s:
+                self._state_since = None
                 return now
             if waited > step.timeout_s:
                 self.result.failure = f"wait_for {step.value}: not reached within {step.timeout_s:.0f} s"

@@ -10,6 +10,7 @@ from digitact.commands import (
     estimate,
     evaluate,
     events,
+    fruit_demo,
     health,
     import_mat,
     recognize,
@@ -17,13 +18,29 @@ from digitact.commands import (
     serve,
     sim_robot,
     simulate,
+    stroke_demo,
     train,
 )
 from digitact.commands.common import CommandError
 
 __all__ = ["main"]
 
-COMMANDS = (demo, serve, health, events, sim_robot, replay, estimate, simulate, import_mat, train, recognize, evaluate)
+COMMANDS = (
+    demo,
+    serve,
+    health,
+    events,
+    sim_robot,
+    fruit_demo,
+    replay,
+    stroke_demo,
+    estimate,
+    simulate,
+    import_mat,
+    train,
+    recognize,
+    evaluate,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -16,6 +16,7 @@
         duration_s: 3
       - wait_for: moving       # until a task client's command moves the arm (moving, paused, idle)
         timeout_s: 30
+        hold_s: 0.5            # ... and it stays so this long (default 0)
 """
 
 from dataclasses import dataclass, field
@@ -45,6 +46,7 @@ class Step:
     variant: Variant = field(default_factory=Variant)
     duration_s: float = 2.0
     timeout_s: float = 60.0
+    hold_s: float = 0.0
 
 
 @dataclass
@@ -71,7 +73,7 @@ def _step(i: int, raw) -> Step:
     if len(actions) != 1:
         raise ScenarioError(f"{where}: needs exactly one of {', '.join(ACTIONS)}; got {sorted(raw)}")
     action = actions[0]
-    extra = set(raw) - {action, "variant", "duration_s", "timeout_s"}
+    extra = set(raw) - {action, "variant", "duration_s", "timeout_s", "hold_s"}
     if extra:
         raise ScenarioError(f"{where}: unknown field(s) {', '.join(sorted(extra))}")
     value = raw[action]
@@ -85,6 +87,8 @@ def _step(i: int, raw) -> Step:
             raise ScenarioError(f"{where}.variant: {error}") from error
     if "duration_s" in raw:
         options["duration_s"] = _number(f"{where}.duration_s", raw["duration_s"], low=0.1, high=600)
+    if "hold_s" in raw:
+        options["hold_s"] = _number(f"{where}.hold_s", raw["hold_s"], low=0.0, high=600)
     if "timeout_s" in raw:
         options["timeout_s"] = _number(f"{where}.timeout_s", raw["timeout_s"], low=0.0, high=3600)
     if action == "wait":

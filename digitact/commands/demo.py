@@ -1,74 +1,82 @@
-"""``digitact demo``: simulate a finger stroke on the pad, estimate it from joint torques, compare.
+"""``digitact demo``: the whole product on this machine, end to end, on the embedded defaults.
 
-Drake simulates the iiwa holding the paper's home pose while a known force
-(1–4 N, sliding with friction) is applied at a moving point on the pad; the
-estimator sees only q, v and the joint torques, as on a real robot.
+Starts the gRPC server (loopback, a free port), the simulated robot (Drake: the
+iiwa, the touchpad and a fingertip, streaming at 1 kHz) playing the
+fruit_delivery scenario's scripted user, and the fruit-delivery task client. The user draws 1, confirms with a
+tap, touches the arm while it moves (it stops) and double taps (it goes on);
+the transitions and the recognised digit are printed as they happen.
 """
 
 import argparse
+import threading
 import time
-from pathlib import Path
 
-import numpy as np
+from digitact.clients.client import DigiTactClient
+from digitact.clients.scenarios import resolve_scenario
+from digitact.clients.sim_robot import SimRobot
+from digitact.clients.simulation.scenario_files import load_scenario
+from digitact.clients.speech import Speaker
+from digitact.clients.tasks.fruit_demo import FruitDemo
+from digitact.commands.fruit_demo import add_task_options, task_config
+from digitact.service.api.server import DigiTactServer
+from digitact.service.core.config import ServerConfig
 
-from digitact.clients.simulation.pad_force import StrokeForceProfile
-from digitact.clients.simulation.scenarios import contact_window, home_pose, simulate_pad_stroke
-from digitact.service.estimation.accuracy import wrench_accuracy
-from digitact.service.estimation.estimator import ContactEstimator, estimate_log
-from digitact.service.logs import save_npz_atomic, validate_robot_log
-from digitact.service.models import RobotModel
+__all__ = ["EXPECTED_TRANSITIONS", "register", "run"]
 
-__all__ = ["register", "run"]
+# What the scripted user's session must take the task through.
+EXPECTED_TRANSITIONS = (1, 3, 5, 6, 4)
 
 
 def register(subparsers) -> None:
     """Adds the ``demo`` subcommand."""
-    parser = subparsers.add_parser(
-        "demo", help="simulate a stroke on the pad and recover it from joint torques", description=__doc__
-    )
-    parser.add_argument("-o", "--output-dir", default="out/demo", help="where the log and estimate go")
+    parser = subparsers.add_parser("demo", help="server + simulated robot + fruit-delivery task", description=__doc__)
+    parser.add_argument("--scenario", default="fruit_delivery", help="the scripted user (default %(default)s)")
+    parser.add_argument("--fast", action="store_true", help="simulate as fast as possible, not in real time")
+    parser.add_argument("--meshcat", action="store_true", help="show the robot in Meshcat (real time)")
+    add_task_options(parser)
     parser.set_defaults(run=run)
 
 
-def _row(label: str, t: float, wrench: np.ndarray, point: np.ndarray) -> str:
-    f, m = wrench[:3], wrench[3:]
-    p = "   --     --  " if np.isnan(point).any() else f"{point[0] * 1e3:6.1f} {point[1] * 1e3:6.1f}"
-    return f"{t:6.2f}  {label:9s} {f[0]:6.2f} {f[1]:6.2f} {f[2]:6.2f}   {m[0]:7.4f} {m[1]:7.4f} {m[2]:7.4f}   {p}"
-
-
 def run(args: argparse.Namespace) -> int:
-    """Runs the demo and prints what it recovered."""
-    out = Path(args.output_dir)
-    model = RobotModel()
-    q = home_pose(model)
-    print(f"home pose (inverse kinematics): q = [{', '.join(f'{x:.3f}' for x in q)}] rad")
-    profile = StrokeForceProfile()
+    """Runs the demo; exit code 0 when the task went through the expected transitions."""
     started = time.perf_counter()
-    log = simulate_pad_stroke(q, profile)
-    sim_s = time.perf_counter() - started
-    duration = log["t"][-1]
-    print(f"simulated {duration:.2f} s at 1 kHz in {sim_s:.2f} s ({duration / sim_s:.1f}x real time)")
-    log_path = save_npz_atomic(out / "log.npz", log)
+    server = DigiTactServer(ServerConfig(port=0))
+    server.start()
+    print(f"server: SERVING on {server.target} (digit model: {server.servicer.core.model_source})")
+    scenario = load_scenario(resolve_scenario(args.scenario))
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import StartMeshcat
 
-    robot_log = validate_robot_log(log)
-    result = estimate_log(ContactEstimator(model), robot_log)
-    save_npz_atomic(out / "estimate.npz", result)
-
-    print("\nforce the finger applies to the pad [N], moment about the pad centre [N m], touch point [mm]")
-    print("     t  source        Fx     Fy     Fz        Mx      My      Mz        x      y")
-    for t_show in np.arange(profile.start_s + 0.1, profile.start_s + profile.duration_s, 0.3):
-        k = int(np.searchsorted(result["t"], t_show))
-        print(_row("applied", result["t"][k], log["wrench_true"][k], log["contact_point_true"][k]))
-        print(_row("estimated", result["t"][k], result["wrench"][k], result["contact_point"][k]))
-    window = contact_window(result["t"], profile)
-    accuracy = wrench_accuracy(
-        result["wrench"], result["contact_point"], log["wrench_true"], log["contact_point_true"], window
-    )
+        meshcat = StartMeshcat()
+        print(f"meshcat: {meshcat.web_url()}")
+    try:
+        with DigiTactClient(server.target) as robot_client, DigiTactClient(server.target) as task_client:
+            demo = FruitDemo(
+                task_client, task_config(args, scenario.robot_id), speaker=Speaker(voice=not args.no_voice)
+            )
+            robot = SimRobot(scenario, robot_client, realtime=not args.fast or args.meshcat, meshcat=meshcat)
+            task_thread = threading.Thread(target=lambda: setattr(demo, "result", demo.run()), daemon=True)
+            task_thread.start()
+            time.sleep(0.5)  # the task's subscription is open before the robot's first sample
+            print(f"sim-robot: {scenario.robot_id} streaming the {args.scenario!r} scenario")
+            sim = robot.run()
+            task_thread.join(timeout=10.0)
+            demo.stop.set()
+            task_thread.join(timeout=2.0)
+    finally:
+        server.stop(1.0)
+    result = getattr(demo, "result", None)
+    numbers = tuple(t.number for t in result.transitions) if result else ()
+    digits = [f"{d.digit} ({d.confidence:.1%})" for d in result.digits] if result else []
     print(
-        f"\nover the stroke (from 50 ms after touch-down): force error {accuracy.force_relative * 100:.1f} % RMS, "
-        f"moment error {accuracy.moment_relative * 100:.1f} % RMS, touch point within "
-        f"{accuracy.touch_point_max_error_mm:.2f} mm"
+        f"\nsim-robot: drew [{''.join(map(str, sim.digits_drawn))}], {sim.samples} samples, "
+        f"{sim.sim_time_s:.1f} s simulated in {sim.wall_s:.1f} s"
     )
-    print(f"wrote {log_path} and {out / 'estimate.npz'}")
-    print(f"try: digitact estimate {log_path} -o {out / 'estimate_again.npz'}")
-    return 0
+    print(f"recognised: {', '.join(digits) or 'nothing'}; delivered: {', '.join(result.finished_tasks) or 'nothing'}")
+    print(f"transitions: {' '.join(map(str, numbers))} (expected {' '.join(map(str, EXPECTED_TRANSITIONS))})")
+    ok = (numbers == EXPECTED_TRANSITIONS and args.scenario == "fruit_delivery") or (
+        args.scenario != "fruit_delivery" and bool(numbers)
+    )
+    print(f"demo {'passed' if ok else 'FAILED'} in {time.perf_counter() - started:.1f} s")
+    return 0 if ok else 1

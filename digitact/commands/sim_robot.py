@@ -1,6 +1,6 @@
 """``digitact sim-robot``: a simulated iiwa with touchpad, streaming a scenario to a DigiTact server.
 
-The scenario (YAML, see scenarios/*.yaml) says what the scripted user does:
+The scenario (YAML; the shipped ones are in clients/scenarios/) says what the scripted user does:
 draw digits, tap or push the arm, wait for the arm to move. The robot also
 executes motion commands task clients send through the server. Real time by
 default; --fast runs the simulation as fast as it goes.
@@ -10,6 +10,7 @@ import argparse
 
 import grpc
 
+from digitact.clients.scenarios import builtin_scenarios, resolve_scenario
 from digitact.clients.sim_robot import SimRobot
 from digitact.clients.simulation.scenario_files import ScenarioError, load_scenario
 from digitact.commands.common import CommandError
@@ -21,7 +22,9 @@ __all__ = ["register", "run"]
 def register(subparsers) -> None:
     """Adds the ``sim-robot`` subcommand."""
     parser = subparsers.add_parser("sim-robot", help="stream a simulated robot to a server", description=__doc__)
-    parser.add_argument("--scenario", required=True, metavar="FILE", help="scenario (YAML)")
+    parser.add_argument(
+        "--scenario", required=True, metavar="FILE", help=f"scenario (YAML), or one of {', '.join(builtin_scenarios())}"
+    )
     add_connection_options(parser)
     parser.add_argument("--robot-id", help="overrides the scenario's robot_id")
     parser.add_argument("--fast", action="store_true", help="as fast as possible instead of real time")
@@ -33,7 +36,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario(resolve_scenario(args.scenario))
     except ScenarioError as error:
         raise CommandError(str(error)) from error
     if args.batch < 1:

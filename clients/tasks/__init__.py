@@ -1,0 +1,1 @@
+"""Task clients: logic that subscribes to DigiTact events and drives a robot (the fruit delivery demo)."""
