@@ -1,0 +1,65 @@
+"""Helpers of the service tests: a server on a free loopback port, event collectors, simulated logs."""
+
+import socket
+import threading
+import time
+
+import numpy as np
+
+from digitact.clients.client import DigiTactClient
+from digitact.clients.simulation.sessions import SessionConfig, plan_session, simulate_session
+from digitact.clients.simulation.writers import Variant, Writer
+from digitact.service.logs import RobotLog, validate_robot_log
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def fast_log(q_home: np.ndarray, digits: list[int], seed: int, *, noise_nm: float = 0.02) -> RobotLog:
+    """A fast-physics session of ``digits`` drawn at ``q_home``, with sensor noise."""
+    rng = np.random.default_rng(seed)
+    writer = Writer.random(f"writer{seed}", rng)
+    plan = plan_session(writer, [(d, Variant()) for d in digits], q_home, rng, config=SessionConfig(taps=0, motions=0))
+    log = simulate_session(plan, fast=True)
+    tau = log["tau_measured"] + rng.normal(0.0, noise_nm, log["tau_measured"].shape)
+    return validate_robot_log({"t": log["t"], "q": log["q"], "v": log["v"], "tau_measured": tau})
+
+
+class EventCollector:
+    """Collects a client's events in a thread until told to stop (or ``until`` says enough)."""
+
+    def __init__(self, client: DigiTactClient, robot_ids=(), kinds=(), *, until=None) -> None:
+        self.events = []
+        self.error = None
+        self.stop = threading.Event()
+        self._until = until
+        self._thread = threading.Thread(target=self._run, args=(client, robot_ids, kinds), daemon=True)
+        self._thread.start()
+        time.sleep(0.3)  # the subscription is open before anything is published
+
+    def _run(self, client, robot_ids, kinds) -> None:
+        try:
+            for received in client.events(robot_ids, kinds, stop=self.stop):
+                self.events.append(received)
+                if self._until and self._until(self.events):
+                    return
+        except Exception as error:
+            self.error = error
+
+    def wait(self, timeout: float = 30.0) -> list:
+        self._thread.join(timeout)
+        self.stop.set()
+        self._thread.join(2.0)
+        return self.events
+
+    def finish(self, settle_s: float = 0.5) -> list:
+        time.sleep(settle_s)
+        self.stop.set()
+        self._thread.join(5.0)
+        return self.events
+
+    def of_kind(self, *kinds: str) -> list:
+        return [e.payload for e in self.events if e.kind in kinds or getattr(e.payload, "kind", None) in kinds]
