@@ -18,8 +18,8 @@ COPY out/container/wheels /wheels
 RUN python3 -m venv /opt/digitact \
     && /opt/digitact/bin/pip install --quiet --no-index --find-links /wheels /wheels/*.whl
 
-# The project's own wheel, from the sources (.dockerignore lets in only the package, its metadata, the
-# scenarios and the wheelhouse, for the build requirements).
+# The project's own wheel, from the sources (.dockerignore lets in only the package, its metadata and
+# the wheelhouse, for the build requirements).
 FROM deps AS project
 COPY . /src
 RUN /opt/digitact/bin/pip wheel --quiet --no-deps --no-index --find-links /wheels --wheel-dir /dist /src
@@ -32,8 +32,8 @@ LABEL org.opencontainers.image.title="DigiTact" \
 RUN if ! ldconfig -p | grep -q 'libglib-2\.0\.so\.0 '; then \
         apt-get update && apt-get install -y --no-install-recommends libglib2.0-0 && rm -rf /var/lib/apt/lists/*; \
     fi
-RUN groupadd --system --gid 10001 digitact \
-    && useradd --system --uid 10001 --gid 10001 --home-dir /var/lib/digitact --create-home --shell /usr/sbin/nologin digitact
+RUN groupadd --gid 10001 digitact \
+    && useradd --no-log-init --uid 10001 --gid 10001 --home-dir /var/lib/digitact --create-home --shell /usr/sbin/nologin digitact
 COPY --from=deps /opt/digitact /opt/digitact
 COPY --from=project /dist /tmp/dist
 RUN /opt/digitact/bin/pip install --quiet --no-deps --no-index --no-cache-dir --disable-pip-version-check /tmp/dist/*.whl \
@@ -41,8 +41,6 @@ RUN /opt/digitact/bin/pip install --quiet --no-deps --no-index --no-cache-dir --
     && /opt/digitact/bin/pip check --disable-pip-version-check \
     && /opt/digitact/bin/digitact --help >/dev/null
 COPY scripts/container/healthcheck /usr/local/bin/digitact-healthcheck
-# The example scenarios, for `digitact sim-robot --scenario /usr/local/share/digitact/scenarios/NAME.yaml`.
-COPY scenarios /usr/local/share/digitact/scenarios
 ENV PATH=/opt/digitact/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \

@@ -5,6 +5,7 @@ import logging
 import os
 import signal
 import threading
+from collections.abc import Callable
 from concurrent import futures
 from pathlib import Path
 
@@ -76,9 +77,16 @@ def _credentials(config: ServerConfig) -> grpc.ServerCredentials | None:
 class DigiTactServer:
     """One gRPC server around a DigiTactCore; ``start`` binds and loads, ``stop`` drains."""
 
-    def __init__(self, config: ServerConfig | None = None, *, core: DigiTactCore | None = None) -> None:
+    def __init__(
+        self,
+        config: ServerConfig | None = None,
+        *,
+        core: DigiTactCore | None = None,
+        core_factory: Callable[[], DigiTactCore] | None = None,
+    ) -> None:
+        """``core``: serve this one; else ``core_factory()`` (default: load the configured models) at start."""
         self.config = config or ServerConfig()
-        self._given_core = core
+        self._core_factory = (lambda: core) if core is not None else core_factory
         self.metrics = ServiceMetrics()
         self.servicer = DigiTactServicer(self.metrics)
         self.health = health.HealthServicer()
@@ -142,7 +150,7 @@ class DigiTactServer:
         )
         if config.metrics_port:
             self.metrics.serve_http(config.metrics_address, config.metrics_port, lambda: self.servicer.core)
-        core = self._given_core or DigiTactCore(config.service)
+        core = self._core_factory() if self._core_factory else DigiTactCore(config.service)
         self.servicer.core = core
         for name in ("", SERVICE_NAME):
             self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
