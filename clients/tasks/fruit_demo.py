@@ -92,7 +92,8 @@ class FruitDemo:
             self._events.put(error)
 
     def _carry_out(self, actions: list) -> None:
-        for action in actions:
+        # The transition is printed first, then what is said and done on entering the new state.
+        for action in sorted(actions, key=lambda action: not isinstance(action, Transition)):
             if isinstance(action, Transition):
                 self.print(f"[{self._clock():6.2f} s] transition {action}")
             elif isinstance(action, Say):
