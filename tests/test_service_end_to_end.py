@@ -267,3 +267,50 @@ def test_subscribers_reconnect_across_a_restart_without_duplicates(core, logs):
     keys = [(e.event.session_id, e.event.sequence) for e in events]
     assert len(set(keys)) == len(keys)
     assert collector.error is None
+
+
+def _openssl(*args: str) -> None:
+    subprocess.run(["openssl", *args], check=True, capture_output=True)
+
+
+def test_mutual_tls_refuses_a_client_without_a_certificate(tmp_path, core):
+    if subprocess.run(["which", "openssl"], capture_output=True).returncode:
+        pytest.skip("openssl is not installed")
+    ca_key, ca = tmp_path / "ca.key", tmp_path / "ca.pem"
+    _openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1", "-subj", "/CN=test-ca",
+             "-keyout", str(ca_key), "-out", str(ca))  # fmt: skip
+    for name, subject in (("server", "/CN=localhost"), ("client", "/CN=robot-bridge")):
+        key, csr, cert = (tmp_path / f"{name}.{ext}" for ext in ("key", "csr", "pem"))
+        _openssl("req", "-newkey", "rsa:2048", "-nodes", "-subj", subject, "-keyout", str(key), "-out", str(csr))
+        extensions = tmp_path / f"{name}.ext"
+        extensions.write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\n")
+        _openssl("x509", "-req", "-in", str(csr), "-CA", str(ca), "-CAkey", str(ca_key), "-CAcreateserial",
+                 "-days", "1", "-extfile", str(extensions), "-out", str(cert))  # fmt: skip
+    token = tmp_path / "token"
+    token.write_text("t0ken")
+    config = ServerConfig(
+        port=0,
+        tls_cert=str(tmp_path / "server.pem"),
+        tls_key=str(tmp_path / "server.key"),
+        tls_client_ca=str(ca),
+        token_file=str(token),
+    )
+    server = DigiTactServer(config, core=core)
+    server.start()
+    target = f"localhost:{server.port}"
+    try:
+        with (
+            DigiTactClient(target, tls_ca=str(ca), token="t0ken", timeout_s=3) as no_cert,
+            pytest.raises(grpc.RpcError),
+        ):
+            no_cert.info()
+        with DigiTactClient(
+            target,
+            tls_ca=str(ca),
+            token="t0ken",
+            client_cert=str(tmp_path / "client.pem"),
+            client_key=str(tmp_path / "client.key"),
+        ) as bridge:
+            assert bridge.info().version
+    finally:
+        server.stop(0)
