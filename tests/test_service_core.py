@@ -37,6 +37,7 @@ BAD_SAMPLES = [
     ("empty message", [], None, "samples: empty"),
     ("q too short", [sample(q=np.zeros(6))], None, "samples[0].q: expected 7 values, got 6"),
     ("q missing", [sample(q=[])], None, "samples[0].q: required"),
+    ("v in some samples only", [sample(v=np.zeros(7)), sample(t=1.0)], None, "samples[1].v: expected 7 values, got 0"),
     ("v too long", [sample(v=np.zeros(8))], None, "samples[0].v: expected 7 values, got 8"),
     (
         "tau NaN",
@@ -66,9 +67,12 @@ def test_bad_samples_are_refused_naming_the_field(name, samples, last_t, message
 
 
 def test_good_samples_pass_with_optional_fields_absent():
-    checked = check([sample(t=0.0), sample(t=0.001, v=np.ones(7))])
-    assert checked[0].v is None and checked[0].tau_ext is None
-    np.testing.assert_array_equal(checked[1].v, np.ones(7))
+    checked = check([sample(t=0.0), sample(t=0.001)])
+    assert checked.v is None and checked.tau_ext is None and len(checked) == 2
+    with_v = check([sample(t=0.0, v=np.zeros(7)), sample(t=0.001, v=np.ones(7))])
+    np.testing.assert_array_equal(with_v.v[1], np.ones(7))
+    rows = list(with_v.rows())
+    assert rows[1][0] == 0.001 and rows[1][4] is None
     assert check([sample(tau_measured=[], tau_ext=np.zeros(7))], need_tau_measured=False, need_tau_ext=True)
 
 

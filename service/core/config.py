@@ -47,6 +47,9 @@ class ServiceConfig:
     recognizer: RecognizerConfig = field(default_factory=_recognizer_for_service)
     """Estimator, baseline, segmentation and event rules, per robot stream."""
     limits: LimitsConfig = field(default_factory=LimitsConfig)
+    classifier_threads: int = 1
+    """Torch threads for classifying digits (process-wide). One: a digit at a time takes well under a
+    millisecond, and with more, torch's workers contend with the streams' threads (1 s stalls seen)."""
 
     def as_json(self) -> str:
         """The configuration in force, for GetInfo."""

@@ -8,6 +8,7 @@ import threading
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from digitact import __version__
 from digitact.service.core.commands import Command, CommandInbox, CommandRouter
@@ -54,6 +55,8 @@ class DigiTactCore:
         digit_model: DigitModel | None = None,
     ) -> None:
         self.config = config or ServiceConfig()
+        if self.config.classifier_threads > 0:
+            torch.set_num_threads(self.config.classifier_threads)
         self.model_source = self.config.model_dir or str(default_model_dir())
         self.digit_model = digit_model or DigitModel.load(self.model_source)
         self.robot_model = robot_model or RobotModel(self.config.robot_model)

@@ -1,71 +1,96 @@
-"""Checks of one robot-state message before any of it reaches the estimator; errors name the field."""
+"""Checks of one robot-state message before any of it reaches the estimator; errors name the field.
+
+A message's samples are checked and converted together, as (n, 7) arrays: one
+conversion per message, not per sample, on the path every robot sample takes.
+"""
 
 from dataclasses import dataclass
-from math import isfinite
 
 import numpy as np
 
 from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.models import NUM_JOINTS
 
-__all__ = ["Sample", "validate_samples"]
+__all__ = ["SampleBatch", "validate_samples"]
 
 
 @dataclass(frozen=True, slots=True)
-class Sample:
-    """One checked sample: (7,) float arrays; v and tau_ext may be None (not sent)."""
+class SampleBatch:
+    """One checked message: t (n,), q (n, 7); v, tau_measured, tau_ext (n, 7) or None (not sent)."""
 
-    t: float
+    t: np.ndarray
     q: np.ndarray
     v: np.ndarray | None
     tau_measured: np.ndarray | None
     tau_ext: np.ndarray | None
 
+    def __len__(self) -> int:
+        return self.t.shape[0]
 
-def _vector(name: str, values, *, required: bool) -> np.ndarray | None:
-    if len(values) == 0:
+    def rows(self):
+        """(t, q, v, tau_measured, tau_ext) per sample, the optional ones None when not sent."""
+        v, tau, tau_ext = self.v, self.tau_measured, self.tau_ext
+        for k, t in enumerate(self.t.tolist()):
+            yield (
+                t,
+                self.q[k],
+                None if v is None else v[k],
+                None if tau is None else tau[k],
+                None if tau_ext is None else tau_ext[k],
+            )
+
+
+def _vectors(raw_samples, name: str, *, required: bool) -> np.ndarray | None:
+    """The field ``name`` of every sample as (n, 7), or None when no sample has it."""
+    lengths = [len(getattr(sample, name)) for sample in raw_samples]
+    if not any(lengths):
         if required:
-            raise InvalidArgumentError(name, f"required, expected {NUM_JOINTS} values, got none")
+            raise InvalidArgumentError(f"samples[0].{name}", f"required, expected {NUM_JOINTS} values, got none")
         return None
-    if len(values) != NUM_JOINTS:
-        raise InvalidArgumentError(name, f"expected {NUM_JOINTS} values, got {len(values)}")
-    array = np.array(values, dtype=float)
-    if not np.isfinite(array).all():
-        bad = int(np.flatnonzero(~np.isfinite(array))[0])
-        raise InvalidArgumentError(f"{name}[{bad}]", f"not a finite number ({array[bad]})")
+    for i, length in enumerate(lengths):
+        if length != NUM_JOINTS:
+            problem = "missing while other samples of the message have it" if length == 0 else "wrong length"
+            raise InvalidArgumentError(
+                f"samples[{i}].{name}", f"expected {NUM_JOINTS} values, got {length} ({problem})"
+            )
+    array = np.array([getattr(sample, name) for sample in raw_samples], dtype=float)
+    finite = np.isfinite(array)
+    if not finite.all():
+        i, j = np.argwhere(~finite)[0]
+        raise InvalidArgumentError(f"samples[{i}].{name}[{j}]", f"not a finite number ({array[i, j]})")
     return array
 
 
 def validate_samples(
     raw_samples, last_t: float | None, *, need_tau_measured: bool, need_tau_ext: bool, max_samples: int
-) -> list[Sample]:
+) -> SampleBatch:
     """Checks a message's samples (objects with ``t, q, v, tau_measured, tau_ext`` sequences).
 
     ``last_t`` is the previous sample's time on this stream (None at its start): time must
-    increase strictly. Raises InvalidArgumentError naming e.g. ``samples[3].q``; nothing of
-    a message is used unless all of it is valid.
+    increase strictly. A message gives an optional vector for all its samples or for none.
+    Raises InvalidArgumentError naming e.g. ``samples[3].q``; nothing of a message is used
+    unless all of it is valid.
     """
     n = len(raw_samples)
     if n == 0:
         raise InvalidArgumentError("samples", "empty: a message carries at least one sample")
     if n > max_samples:
         raise InvalidArgumentError("samples", f"{n} samples in one message, the limit is {max_samples}")
-    checked = []
-    for i, raw in enumerate(raw_samples):
-        name = f"samples[{i}]"
-        t = float(raw.t)
-        if not isfinite(t):
-            raise InvalidArgumentError(f"{name}.t", f"not a finite number ({t})")
-        if last_t is not None and t <= last_t:
-            raise InvalidArgumentError(f"{name}.t", f"time went backwards or stood still ({t!r} after {last_t!r})")
-        checked.append(
-            Sample(
-                t=t,
-                q=_vector(f"{name}.q", raw.q, required=True),
-                v=_vector(f"{name}.v", raw.v, required=False),
-                tau_measured=_vector(f"{name}.tau_measured", raw.tau_measured, required=need_tau_measured),
-                tau_ext=_vector(f"{name}.tau_ext", raw.tau_ext, required=need_tau_ext),
-            )
+    t = np.array([sample.t for sample in raw_samples], dtype=float)
+    if not np.isfinite(t).all():
+        i = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise InvalidArgumentError(f"samples[{i}].t", f"not a finite number ({t[i]})")
+    previous = np.concatenate([[-np.inf if last_t is None else last_t], t[:-1]])
+    backwards = t <= previous
+    if backwards.any():
+        i = int(np.flatnonzero(backwards)[0])
+        raise InvalidArgumentError(
+            f"samples[{i}].t", f"time went backwards or stood still ({t[i]!r} after {previous[i]!r})"
         )
-        last_t = t
-    return checked
+    return SampleBatch(
+        t=t,
+        q=_vectors(raw_samples, "q", required=True),
+        v=_vectors(raw_samples, "v", required=False),
+        tau_measured=_vectors(raw_samples, "tau_measured", required=need_tau_measured),
+        tau_ext=_vectors(raw_samples, "tau_ext", required=need_tau_ext),
+    )

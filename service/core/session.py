@@ -68,7 +68,7 @@ class RobotSession:
 
         Returns the estimates the reply mode asks for. InvalidArgumentError names the bad field.
         """
-        samples = validate_samples(
+        batch = validate_samples(
             raw_samples,
             self._last_t,
             need_tau_measured=self._need_tau_measured,
@@ -77,17 +77,16 @@ class RobotSession:
         )
         each = self.reply_mode == "each_sample"
         estimates = []
-        recognizer = self.recognizer
-        for sample in samples:
-            events = recognizer.step(sample.t, sample.q, sample.v, sample.tau_measured, sample.tau_ext)
-            for event in events:
-                self.publish(event)
+        step, publish = self.recognizer.step, self.publish
+        for row in batch.rows():
+            for event in step(*row):
+                publish(event)
             if each:
-                estimates.append(recognizer.last_estimate)
-        self._last_t = samples[-1].t
-        self.samples_in += len(samples)
+                estimates.append(self.recognizer.last_estimate)
+        self._last_t = float(batch.t[-1])
+        self.samples_in += len(batch)
         if self.reply_mode == "last_sample":
-            estimates.append(recognizer.last_estimate)
+            estimates.append(self.recognizer.last_estimate)
         return estimates
 
     def report_command_status(self, statuses: list[CommandStatus]) -> None:

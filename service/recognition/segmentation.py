@@ -11,8 +11,6 @@ nothing touches, and never below a floor; each can be overridden.
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 __all__ = ["Segment", "Segmenter", "SegmenterConfig"]
 
 
@@ -73,11 +71,12 @@ class Segmenter:
     def reset(self) -> None:
         self._k = -1
         self._t_prev: float | None = None
-        self._variance = np.array([np.nan, np.nan])  # idle variance of (Fz, τ₂)
+        # Plain floats, not arrays: this runs once per sample per robot.
+        self._variance: tuple[float, float] | None = None  # idle variance of (Fz, τ₂), None until learnt
         self._active = False
         self._start: tuple[int, float] | None = None
         self._last_above: tuple[int, float] | None = None
-        self._smoothed: np.ndarray | None = None
+        self._smoothed: tuple[float, float, float] | None = None
 
     @property
     def in_contact(self) -> bool:
@@ -87,16 +86,16 @@ class Segmenter:
     def thresholds(self) -> tuple[float, float]:
         """Current (|Fz| [N], |τ₂| [N·m]) start thresholds."""
         config = self.config
-        sigma = np.sqrt(np.nan_to_num(self._variance, nan=0.0))
+        sigma_fz, sigma_tau2 = (0.0, 0.0) if self._variance is None else map(math.sqrt, self._variance)
         fz = (
             config.fz_threshold_n
             if config.fz_threshold_n is not None
-            else max(config.k_sigma * sigma[0], config.fz_floor_n)
+            else max(config.k_sigma * sigma_fz, config.fz_floor_n)
         )
         tau2 = (
             config.tau2_threshold_nm
             if config.tau2_threshold_nm is not None
-            else max(config.k_sigma * sigma[1], config.tau2_floor_nm)
+            else max(config.k_sigma * sigma_tau2, config.tau2_floor_nm)
         )
         return fz, tau2
 
@@ -112,12 +111,12 @@ class Segmenter:
         k = self._k
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         self._t_prev = t
-        raw = np.array([fz, tau2, arm_level])
-        if self._smoothed is None:
-            self._smoothed = raw
-        else:
-            self._smoothed += (1.0 - math.exp(-2.0 * math.pi * config.smoothing_hz * dt)) * (raw - self._smoothed)
-        fz, tau2, arm_level = (float(x) for x in self._smoothed)
+        fz, tau2, arm_level = float(fz), float(tau2), float(arm_level)
+        if self._smoothed is not None:
+            a = 1.0 - math.exp(-2.0 * math.pi * config.smoothing_hz * dt)
+            s_fz, s_tau2, s_arm = self._smoothed
+            fz, tau2, arm_level = s_fz + a * (fz - s_fz), s_tau2 + a * (tau2 - s_tau2), s_arm + a * (arm_level - s_arm)
+        self._smoothed = (fz, tau2, arm_level)
         fz_on, tau2_on = self.thresholds()
         release = config.release_fraction
         above_start = abs(fz) > fz_on or abs(tau2) > tau2_on or arm_level > 1.0
@@ -147,9 +146,9 @@ class Segmenter:
         return segment
 
     def _learn_noise(self, dt: float, fz: float, tau2: float) -> None:
-        sample = np.array([fz * fz, tau2 * tau2])
-        if np.isnan(self._variance).any():
-            self._variance = sample
+        if self._variance is None:
+            self._variance = (fz * fz, tau2 * tau2)
             return
         weight = min(dt / self.config.noise_time_constant_s, 1.0)
-        self._variance = self._variance + weight * (sample - self._variance)
+        v_fz, v_tau2 = self._variance
+        self._variance = (v_fz + weight * (fz * fz - v_fz), v_tau2 + weight * (tau2 * tau2 - v_tau2))
