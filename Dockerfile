@@ -11,12 +11,13 @@ ARG BASE_IMAGE=python:3.11-slim
 
 # The dependencies, in a venv of their own: rebuilt only when the wheelhouse changes. pip sees only
 # the wheelhouse (scripts/container/build-wheelhouse), never an index: so no multi-GB CUDA torch from
-# PyPI, and no network needed.
+# PyPI, and no network needed. torch's C++ headers and test binaries (150 MB) are not needed to run.
 FROM ${BASE_IMAGE} AS deps
 ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_CACHE_DIR=1 PIP_ROOT_USER_ACTION=ignore
 COPY out/container/wheels /wheels
 RUN python3 -m venv /opt/digitact \
-    && /opt/digitact/bin/pip install --quiet --no-index --find-links /wheels /wheels/*.whl
+    && /opt/digitact/bin/pip install --quiet --no-index --find-links /wheels /wheels/*.whl \
+    && rm -rf /opt/digitact/lib/python3*/site-packages/torch/include /opt/digitact/lib/python3*/site-packages/torch/test
 
 # The project's own wheel, from the sources (.dockerignore lets in only the package, its metadata and
 # the wheelhouse, for the build requirements).
