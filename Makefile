@@ -21,9 +21,9 @@ lint: $(STAMP)
 	$(BIN)/python tools/make_model_files.py --check
 	$(BIN)/python tools/make_proto.py --check
 
+# Every benchmark (about 20 minutes), then the README's figures summary rewritten from their results.
 benchmarks: $(STAMP)
-	$(BIN)/python benchmarks/estimator.py
-	$(BIN)/python benchmarks/estimator_accuracy.py
+	$(BIN)/python benchmarks/run_all
 
 # Regenerate drake_models/*.sdf after editing the parameter table or tools/make_model_files.py.
 models: $(STAMP)

@@ -1,0 +1,151 @@
+"""Digit latency: from lift-off in a robot's stream to the digit event at a subscriber, p50/p99.
+
+The server runs in its own process; here ``--robots`` robots each replay, in real time at 1 kHz, a
+fast-physics session of ``--digits`` digits (batches of 10 samples, as a bridge would send), and a
+subscriber takes every digit event. Lift-off is the simulated finger's (the session's labels); each
+sample's send time is recorded, so a digit's latency is its event's arrival minus the send time of
+the lift-off sample. That includes the segmenter's hold (``merge_gap_s``: the touch must stay off that
+long before it is known to be over), which is also reported on its own: from the end of the hold to
+the event is what classification and transport cost. Prints a table, then one JSON object.
+
+    python benchmarks/digit_latency.py [--robots 10] [--digits 20]
+"""
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from digitact.clients.client import DigiTactClient
+from digitact.clients.replay import log_batches
+from digitact.clients.simulation.scenarios import home_pose
+from digitact.clients.simulation.sessions import SessionConfig, plan_session, session_labels, simulate_session
+from digitact.clients.simulation.writers import Variant, Writer
+from digitact.service.logs import validate_robot_log
+from digitact.service.models import RobotModel
+from digitact.service.recognition.recognizer import DigitEvent
+from digitact.service.recognition.segmentation import SegmenterConfig
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from service_throughput import free_port
+
+
+def session(q, digits: int, seed: int):
+    """A fast-physics session: its robot log (with noise) and the digits' true (lift-off time, digit)."""
+    rng = np.random.default_rng(seed)
+    order = [(int(d), Variant()) for d in rng.integers(0, 10, digits)]
+    plan = plan_session(Writer.random(f"w{seed}", rng), order, q, rng, config=SessionConfig(taps=0, motions=0))
+    raw = simulate_session(plan, fast=True)
+    tau = raw["tau_measured"] + rng.normal(0.0, 0.02, raw["tau_measured"].shape)
+    labels = session_labels(plan)
+    log = validate_robot_log({"t": raw["t"], "q": raw["q"], "v": raw["v"], "tau_measured": tau})
+    return log, labels["label_t_end"], labels["label_digit"]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--robots", type=int, default=10)
+    parser.add_argument("--digits", type=int, default=20, help="digits per robot")
+    args = parser.parse_args()
+    q = home_pose(RobotModel())
+    sessions = [session(q, args.digits, seed=200 + r) for r in range(args.robots)]
+    port = free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "digitact.cli", "serve", "--port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    target = f"127.0.0.1:{port}"
+    received: list[tuple[str, DigitEvent, float]] = []
+    sent: dict[str, list[tuple[float, float]]] = {}
+    stop = threading.Event()
+    try:
+        with DigiTactClient(target) as client:
+            client.wait_until_serving(120)
+
+            def listen():
+                for event in client.events(kinds=["digit"], stop=stop):
+                    received.append((event.robot_id, event.payload, time.perf_counter()))
+
+            listener = threading.Thread(target=listen, daemon=True)
+            listener.start()
+            time.sleep(0.5)
+
+            def stream(name, log):
+                record = sent[name] = []
+
+                def batches():
+                    for batch in log_batches(log, 10, speed=1.0):
+                        record.append((float(batch.t[-1]), time.perf_counter()))
+                        yield batch
+
+                for _ in client.stream_robot_state(name, batches(), reply="none"):
+                    pass
+
+            threads = [
+                threading.Thread(target=stream, args=(f"robot-{r}", log)) for r, (log, _, _) in enumerate(sessions)
+            ]
+            for thread in threads:
+                thread.start()
+            for thread in threads:
+                thread.join()
+            time.sleep(1.0)
+            stop.set()
+    finally:
+        server.terminate()
+        server.wait(30)
+    hold = SegmenterConfig().merge_gap_s
+    from_lift_off, from_hold, right, matched = [], [], 0, 0
+    for r, (_, t_end, digit) in enumerate(sessions):
+        name = f"robot-{r}"
+        t_sent = np.array([t for t, _ in sent[name]])
+        wall = np.array([w for _, w in sent[name]])
+
+        def wall_at(t, t_sent=t_sent, wall=wall):
+            # When the sample at robot time t left here: the send time of the batch that carried it.
+            return wall[min(int(np.searchsorted(t_sent, t)), wall.size - 1)]
+
+        for robot, event, arrived in received:
+            if robot != name:
+                continue
+            k = int(np.argmin(np.abs(t_end - event.t_end)))
+            if abs(t_end[k] - event.t_end) > 0.3:
+                continue
+            matched += 1
+            right += int(event.digit == digit[k])
+            from_lift_off.append((arrived - wall_at(t_end[k])) * 1e3)
+            from_hold.append((arrived - wall_at(event.t_end + hold)) * 1e3)
+    drawn = args.robots * args.digits
+    lift, held = np.array(from_lift_off), np.array(from_hold)
+    print(f"{drawn} digits drawn by {args.robots} robots streaming at 1 kHz in real time; {matched} events matched")
+    print(f"{'from':<34} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7}")
+    name = "lift-off (finger leaves the pad)"
+    print(f"{name:<34} {np.median(lift):7.1f} {np.percentile(lift, 99):7.1f} {lift.max():7.1f}")
+    print(f"{f'end of the {hold * 1e3:.0f} ms hold':<34} {np.median(held):7.1f} {np.percentile(held, 99):7.1f} "
+          f"{held.max():7.1f}")  # fmt: skip
+    print(f"digits right: {right}/{matched}")
+    result = {
+        "benchmark": "digit_latency",
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "date": time.strftime("%Y-%m-%d"),
+        "robots": args.robots,
+        "digits": matched,
+        "hold_ms": hold * 1e3,
+        "lift_off_p50_ms": float(np.median(lift)),
+        "lift_off_p99_ms": float(np.percentile(lift, 99)),
+        "after_hold_p50_ms": float(np.median(held)),
+        "after_hold_p99_ms": float(np.percentile(held, 99)),
+        "accuracy": right / max(matched, 1),
+    }
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
