@@ -113,11 +113,9 @@ class Robot(threading.Thread):
 
 def run_load(target: str, logs, n_robots: int, batch: int, seconds: float, server_pid: int) -> dict:
     clients = [DigiTactClient(target) for _ in range(max(1, n_robots // 8))]
+    messages = [messages_for(logs[r % len(logs)], batch, seconds, offset=997 * r) for r in range(n_robots)]
     start_at = time.perf_counter() + 1.0
-    robots = []
-    for r in range(n_robots):
-        messages = messages_for(logs[r % len(logs)], batch, seconds, offset=997 * r)
-        robots.append(Robot(clients[r % len(clients)], f"bench-{r}", messages, batch, start_at))
+    robots = [Robot(clients[r % len(clients)], f"bench-{r}", messages[r], batch, start_at) for r in range(n_robots)]
     cpu0, wall0 = cpu_seconds(server_pid), time.perf_counter()
     for robot in robots:
         robot.start()

@@ -49,7 +49,7 @@ def test_commands_round_trip_and_unknown_enums_are_refused():
 def test_estimates_carry_wrench_point_and_contact(link, state):
     wrench = np.array([0.1, -0.2, -3.0, 0.01, 0.02, -0.003])
     point = (0.01, -0.02) if link == 8 else (np.nan, np.nan)
-    estimate = ContactEstimate(1.25, np.arange(7.0), wrench, point, 0.05, link)
+    estimate = ContactEstimate(1.25, np.arange(7.0), wrench, 0.05, contact_point=point, contact_link=link)
     message = converters.estimate_to_proto(estimate)
     w = message.wrench
     np.testing.assert_allclose([w.fx, w.fy, w.fz, w.mx, w.my, w.mz], wrench)

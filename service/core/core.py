@@ -19,6 +19,7 @@ from digitact.service.core.session import REPLY_MODES, RobotSession
 from digitact.service.models import JOINT_NAMES, PAD_SURFACE_FRAME, RobotModel
 from digitact.service.recognition.default_model import default_model_dir
 from digitact.service.recognition.model import DigitModel
+from digitact.service.recognition.online import CHANNEL_NAMES
 from digitact.service.recognition.recognizer import DigitRecognizer
 from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
 
@@ -60,6 +61,9 @@ class DigiTactCore:
         self.model_source = self.config.model_dir or str(default_model_dir())
         self.digit_model = digit_model or DigitModel.load(self.model_source)
         self.robot_model = robot_model or RobotModel(self.config.robot_model)
+        # The first inference is several times slower than the rest (allocations, kernel choice): pay it here,
+        # not on a robot's first digit.
+        self.digit_model.predict(np.zeros((1, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32))
         limits = self.config.limits
         self.hub = EventHub(queue_size=limits.event_queue_size, max_subscribers=limits.max_subscribers)
         self.commands = CommandRouter(queue_size=limits.command_queue_size)

@@ -53,7 +53,8 @@ def _vectors(raw_samples, name: str, *, required: bool) -> np.ndarray | None:
             raise InvalidArgumentError(
                 f"samples[{i}].{name}", f"expected {NUM_JOINTS} values, got {length} ({problem})"
             )
-    array = np.array([getattr(sample, name) for sample in raw_samples], dtype=float)
+    # list() first: numpy reads a protobuf repeated field element by element, twice as slowly.
+    array = np.array([list(getattr(sample, name)) for sample in raw_samples], dtype=float)
     finite = np.isfinite(array)
     if not finite.all():
         i, j = np.argwhere(~finite)[0]

@@ -31,22 +31,55 @@ class EstimatorConfig:
             raise ValueError(f"mode must be one of {', '.join(ESTIMATOR_MODES)}; got {self.mode!r}")
 
 
-@dataclass(slots=True)
 class ContactEstimate:
-    """The estimate after one sample."""
+    """The estimate after one sample.
 
-    t: float
-    """Sample time [s], on the stream's clock."""
-    tau_ext: np.ndarray
-    """(7,) external joint torques [N·m], τ_ext = Jᵀ F_ext."""
-    wrench: np.ndarray
-    """(6,) [Fx, Fy, Fz, Mx, My, Mz] the finger applies to the pad [N, N·m], in ``touchpad_surface``."""
-    contact_point: tuple[float, float]
-    """(x, y) touch point on the pad [m], in ``touchpad_surface``; NaN when |Fz| is below threshold."""
-    residual: float
-    """|τ_ext − J_Pᵀ F_P| [N·m]: what a pad wrench cannot explain."""
-    contact_link: int
-    """-1 none, 1..7 an arm link (iiwa_link_j), 8 the pad (see isolation.PAD_CONTACT)."""
+    The touch point and the contact link are worked out when first read: the service sends only
+    some samples' estimates back, and this is made for every sample of every robot.
+    """
+
+    __slots__ = ("_link", "_point", "_source", "residual", "t", "tau_ext", "wrench")
+
+    def __init__(
+        self,
+        t: float,
+        tau_ext: np.ndarray,
+        wrench: np.ndarray,
+        residual: float,
+        *,
+        contact_point: tuple[float, float] | None = None,
+        contact_link: int | None = None,
+        source: "ContactEstimator | None" = None,
+    ) -> None:
+        self.t = t
+        """Sample time [s], on the stream's clock."""
+        self.tau_ext = tau_ext
+        """(7,) external joint torques [N·m], τ_ext = Jᵀ F_ext."""
+        self.wrench = wrench
+        """(6,) [Fx, Fy, Fz, Mx, My, Mz] the finger applies to the pad [N, N·m], in ``touchpad_surface``."""
+        self.residual = residual
+        """|τ_ext − J_Pᵀ F_P| [N·m]: what a pad wrench cannot explain."""
+        if (contact_point is None or contact_link is None) and source is None:
+            raise ValueError("give contact_point and contact_link, or the estimator that made the estimate")
+        self._point, self._link, self._source = contact_point, contact_link, source
+
+    @property
+    def contact_point(self) -> tuple[float, float]:
+        """(x, y) touch point on the pad [m], in ``touchpad_surface``; NaN when |Fz| is below threshold."""
+        if self._point is None:
+            threshold = self._source.config.wrench.touch_force_threshold_n
+            self._point = touch_point_from_wrench(self.wrench, threshold)
+        return self._point
+
+    @property
+    def contact_link(self) -> int:
+        """-1 none, 1..7 an arm link (iiwa_link_j), 8 the pad (see isolation.PAD_CONTACT)."""
+        if self._link is None:
+            source = self._source
+            self._link = isolate_contact(
+                self.tau_ext, self.wrench, self.residual, source.config.isolation, source._joint_threshold
+            )
+        return self._link
 
 
 class ContactEstimator:
@@ -89,10 +122,7 @@ class ContactEstimator:
                 raise ValueError("tau_measured is required in observer mode")
             tau_ext = self.observer.step(t, q, v, tau_measured)
         wrench, residual = self.wrench_solver.solve(q, tau_ext, context)
-        config = self.config
-        point = touch_point_from_wrench(wrench, config.wrench.touch_force_threshold_n)
-        link = isolate_contact(tau_ext, wrench, residual, config.isolation, self._joint_threshold)
-        return ContactEstimate(t, tau_ext, wrench, point, residual, link)
+        return ContactEstimate(t, tau_ext, wrench, residual, source=self)
 
 
 def estimate_log(estimator: ContactEstimator, log: RobotLog) -> dict[str, np.ndarray]:

@@ -206,12 +206,18 @@ def import_mat(path: str | Path) -> MatDataset:
 
 
 def _assemble(series: list[np.ndarray], labels: np.ndarray, series_name: str, label_name: str, variant: str):
+    short = [i for i, s in enumerate(series) if s.shape[0] < 2]
+    if short:
+        count = series[short[0]].shape[0]
+        raise MatImportError(f"series '{series_name}': item {short[0]} has {count} sample(s), at least 2 are needed")
     X = np.stack([resample_segment(np.arange(s.shape[0], dtype=float), s, SEGMENT_LENGTH) for s in series])
+    # Checked after the cast: values beyond float32's range (a corrupt file) would become Inf there.
+    X = X.astype(np.float32)
     if not np.isfinite(X).all():
-        raise MatImportError(f"series '{series_name}' holds NaN or Inf values")
+        raise MatImportError(f"series '{series_name}' holds NaN or Inf values (or values beyond ±3.4e38)")
     channels = CHANNEL_NAMES if X.shape[2] == 13 else WRENCH_NAMES
     return MatDataset(
-        X=X.astype(np.float32),
+        X=X,
         digit=labels,
         channels=channels,
         series_variable=series_name,
