@@ -1,5 +1,6 @@
 """Server lifecycle: bind (TLS, token), health NOT_SERVING → load the core → SERVING; graceful stop."""
 
+import gc
 import ipaddress
 import logging
 import os
@@ -151,6 +152,10 @@ class DigiTactServer:
         if config.metrics_port:
             self.metrics.serve_http(config.metrics_address, config.metrics_port, lambda: self.servicer.core)
         core = self._core_factory() if self._core_factory else DigiTactCore(config.service)
+        # Everything loaded so far (torch, Drake, the models) lives as long as the server: keep it out of
+        # the cyclic collector's full passes, which otherwise stall every stream for 100+ ms now and then.
+        gc.collect()
+        gc.freeze()
         self.servicer.core = core
         for name in ("", SERVICE_NAME):
             self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
