@@ -8,7 +8,7 @@ the lift-off sample. That includes the segmenter's hold (``merge_gap_s``: the to
 long before it is known to be over), which is also reported on its own: from the end of the hold to
 the event is what classification and transport cost. Prints a table, then one JSON object.
 
-    python benchmarks/digit_latency.py [--robots 10] [--digits 20]
+    python benchmarks/digit_latency.py [--robots 5] [--digits 40]
 """
 
 import argparse
@@ -51,8 +51,8 @@ def session(q, digits: int, seed: int):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--robots", type=int, default=10)
-    parser.add_argument("--digits", type=int, default=20, help="digits per robot")
+    parser.add_argument("--robots", type=int, default=5, help="robots streaming at once (default %(default)s)")
+    parser.add_argument("--digits", type=int, default=40, help="digits per robot (default %(default)s)")
     args = parser.parse_args()
     q = home_pose(RobotModel())
     sessions = [session(q, args.digits, seed=200 + r) for r in range(args.robots)]

@@ -314,3 +314,13 @@ def test_mutual_tls_refuses_a_client_without_a_certificate(tmp_path, core):
             assert bridge.info().version
     finally:
         server.stop(0)
+
+
+def test_the_readme_demo_command_passes(capsys):
+    """`make demo` runs `digitact demo`: server, simulated robot and task client in one process."""
+    from digitact.cli import main
+
+    assert main(["demo", "--fast", "--no-voice"]) == 0
+    out = capsys.readouterr().out
+    assert "transitions: 1 3 5 6 4 (expected 1 3 5 6 4)" in out and "digit 1 recognised" in out
+    assert "demo passed" in out

@@ -56,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
                 task_client, task_config(args, scenario.robot_id), speaker=Speaker(voice=not args.no_voice)
             )
             robot = SimRobot(scenario, robot_client, realtime=not args.fast or args.meshcat, meshcat=meshcat)
-            task_thread = threading.Thread(target=lambda: setattr(demo, "result", demo.run()), daemon=True)
+            outcome = {}
+            task_thread = threading.Thread(target=lambda: outcome.update(result=demo.run()), daemon=True)
             task_thread.start()
             time.sleep(0.5)  # the task's subscription is open before the robot's first sample
             print(f"sim-robot: {scenario.robot_id} streaming the {args.scenario!r} scenario")
@@ -66,17 +67,17 @@ def run(args: argparse.Namespace) -> int:
             task_thread.join(timeout=2.0)
     finally:
         server.stop(1.0)
-    result = getattr(demo, "result", None)
+    result = outcome.get("result")
     numbers = tuple(t.number for t in result.transitions) if result else ()
     digits = [f"{d.digit} ({d.confidence:.1%})" for d in result.digits] if result else []
     print(
         f"\nsim-robot: drew [{''.join(map(str, sim.digits_drawn))}], {sim.samples} samples, "
         f"{sim.sim_time_s:.1f} s simulated in {sim.wall_s:.1f} s"
     )
-    print(f"recognised: {', '.join(digits) or 'nothing'}; delivered: {', '.join(result.finished_tasks) or 'nothing'}")
+    delivered = ", ".join(result.finished_tasks) if result else ""
+    print(f"recognised: {', '.join(digits) or 'nothing'}; delivered: {delivered or 'nothing'}")
     print(f"transitions: {' '.join(map(str, numbers))} (expected {' '.join(map(str, EXPECTED_TRANSITIONS))})")
-    ok = (numbers == EXPECTED_TRANSITIONS and args.scenario == "fruit_delivery") or (
-        args.scenario != "fruit_delivery" and bool(numbers)
-    )
+    # The shipped scenario must take the task through the expected transitions; another one, through some.
+    ok = numbers == EXPECTED_TRANSITIONS if args.scenario == "fruit_delivery" else bool(numbers)
     print(f"demo {'passed' if ok else 'FAILED'} in {time.perf_counter() - started:.1f} s")
     return 0 if ok else 1
