@@ -50,9 +50,28 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def _stat(pid: int) -> list[str]:
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+
+
 def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    """CPU time of ``pid`` and its child processes (the server's session workers) [s]."""
+    pids = [pid]
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if int(_stat(int(entry.name))[1]) == pid:
+                    pids.append(int(entry.name))
+            except (OSError, ValueError, IndexError):
+                pass
+    total = 0.0
+    for p in pids:
+        try:
+            fields = _stat(p)
+        except OSError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
 
 
 def rss_mb(pid: int) -> float:
@@ -219,6 +238,7 @@ def main() -> None:
     parser.add_argument("--robots", default="1,2,4,8,12,16,24,32,48", help="N to try, in order")
     parser.add_argument("--batches", default="1,5,10,20", help="batch sizes compared at --batch-robots")
     parser.add_argument("--batch-robots", type=int, default=4, help="N for the batch-size comparison")
+    parser.add_argument("--workers", type=int, default=0, help="the server's session_workers (0: in its process)")
     args = parser.parse_args()
 
     model = RobotModel()
@@ -228,7 +248,8 @@ def main() -> None:
     config = Path(os.environ.get("TMPDIR", "/tmp")) / f"digitact-bench-{port}.yaml"
     metrics_port = free_port()
     config.write_text(
-        f"port: {port}\nmetrics_port: {metrics_port}\nmax_workers: 256\nservice:\n  limits:\n    max_robots: 256\n"
+        f"port: {port}\nmetrics_port: {metrics_port}\nmax_workers: 256\nsession_workers: {args.workers}\n"
+        "service:\n  limits:\n    max_robots: 256\n"
     )
     server = subprocess.Popen(
         [sys.executable, "-m", "digitact.cli", "serve", "--config", str(config)],
@@ -272,6 +293,7 @@ def main() -> None:
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "date": time.strftime("%Y-%m-%d"),
         "batch": args.batch,
+        "session_workers": args.workers,
         "largest_n": best,
         "runs": rows,
         "batch_comparison": batch_rows,

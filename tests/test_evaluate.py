@@ -1,4 +1,5 @@
-"""``digitact evaluate`` end to end at a tiny scale: every table cell and figure is produced."""
+"""``digitact evaluate`` end to end at a tiny scale: every table cell and figure is produced, and the
+Bi-LSTM vs CNN comparison on the writer not in training."""
 
 import re
 
@@ -21,6 +22,15 @@ def test_evaluate_writes_the_papers_tables_and_figures(tmp_path, capsys):
     ]
     assert len(table_rows) == 6
     assert all("%" in row for row in table_rows)
+    architectures = report.split("## Bi-LSTM vs CNN on writers not in training", 1)[1].split("## Figures")[0]
+    rows = [line for line in architectures.splitlines() if line.startswith(("| Bi-LSTM |", "| CNN |"))]
+    assert len(rows) == 2
+    for row in rows:
+        accuracies = [float(value) / 100 for value in re.findall(r"([\d.]+) %", row)]
+        assert len(accuracies) == 3 and all(0 <= value <= 1 for value in accuracies), row
+        assert re.search(r"\| [\d.]+ s \| [\d.]+ ms \|$", row), row
+    assert re.search(r"of the 20 held-out digits right|both networks read \d+ of the 20", architectures)
+    assert re.search(r"difference is (not )?clear \(exact McNemar test, p = [01]\.\d\d\)", architectures)
     for figure in ("confusion.png", "tsne.png", "digit4.png", "touch_paths.png"):
         assert (out / figure).stat().st_size > 5000, figure
     assert "wrote" in capsys.readouterr().out

@@ -12,7 +12,7 @@ from grpc_reflection.v1alpha.proto_reflection_descriptor_database import ProtoRe
 from service_helpers import EventCollector, fast_log, free_port
 
 from digitact.clients.client import DigiTactClient
-from digitact.clients.replay import replay_log
+from digitact.clients.replay import log_batches, replay_log
 from digitact.clients.scenarios import resolve_scenario
 from digitact.clients.sim_robot import SimRobot
 from digitact.clients.simulation.scenario_files import load_scenario, parse_scenario
@@ -324,3 +324,34 @@ def test_the_readme_demo_command_passes(capsys):
     out = capsys.readouterr().out
     assert "transitions: 1 3 5 6 4 (expected 1 3 5 6 4)" in out and "digit 1 recognised" in out
     assert "demo passed" in out
+
+
+def test_sessions_in_worker_processes_behave_the_same(logs):
+    """With session_workers the per-sample chain runs in other processes; what clients see is unchanged."""
+    server = DigiTactServer(ServerConfig(port=0, session_workers=1))
+    server.start()
+    try:
+        with DigiTactClient(server.target) as client:
+            collector = EventCollector(client, [], ["digit"])
+            threads = [
+                threading.Thread(target=replay_log, args=(client, name, logs[name]), kwargs={"speed": 0})
+                for name in "ab"
+            ]
+            for thread in threads:
+                thread.start()
+            time.sleep(0.5)
+            with pytest.raises(grpc.RpcError) as error:  # a duplicate while "a" streams
+                list(client.raw_stream([pb.RobotState(robot_id="a", samples=[pb.RobotSample(t=0.0, q=[0.0] * 7)])]))
+            assert error.value.code() == grpc.StatusCode.ALREADY_EXISTS
+            for thread in threads:
+                thread.join(60)
+            with pytest.raises(grpc.RpcError) as error:
+                list(client.raw_stream([pb.RobotState(robot_id="c", samples=[pb.RobotSample(t=0.0, q=[0.0] * 6)])]))
+            assert error.value.code() == grpc.StatusCode.INVALID_ARGUMENT and "samples[0].q" in error.value.details()
+            estimates = list(client.stream_robot_state("d", [next(iter(log_batches(logs["a"], 7, speed=0)))]))
+            assert len(estimates) == 7 and estimates[-1].t == pytest.approx(logs["a"].t[6])
+            events = collector.finish(1.0)
+            assert client.info().connected_robots == []
+    finally:
+        server.stop(0)
+    assert digits_of(events, "a") == [2, 5, 8] and digits_of(events, "b") == [0, 3, 6]

@@ -4,13 +4,16 @@ Experiment set 1: a network trained on one writer and one trained on three (same
 tested offline (70/30 split) and "online" on fresh digits by a writer in training and one not, in the
 home pose and in random poses. Experiment set 2: the multi-writer set augmented with reversed copies,
 or with copies rotated by ±90° — with the paper's formulas and with ours — tested on digits drawn
-normally, reversed, rotated ±90°, and at other angles (45°, 135°, 180°).
+normally, reversed, rotated ±90°, and at other angles (45°, 135°, 180°). Beside them, the issue's
+non-recurrent baseline: a 1-D CNN trained exactly as the multi-user Bi-LSTM, tested on the writer not in training.
 """
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import binomtest
 
 from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
 from digitact.clients.simulation.writers import Variant, parse_variant
@@ -53,12 +56,64 @@ def _dataset(out: Path, name: str, spec: DatasetSpec) -> dict[str, np.ndarray]:
     return arrays
 
 
-def _accuracy(model: DigitModel, data: dict, variant: str | None = None) -> tuple[float, int]:
+def _fit(data: dict, classifier: ClassifierConfig, training: TrainingConfig) -> DigitModel:
+    return DigitModel.fit(
+        data["X"], data["digit"], source_channels=tuple(data["channels"]), classifier=classifier, training=training
+    )
+
+
+def _correct(model: DigitModel, data: dict, variant: str | None = None) -> np.ndarray:
+    """Whether each test digit (of ``variant``, or all) is read right."""
     mask = np.ones(len(data["digit"]), bool) if variant is None else data["variant"] == variant
     if not mask.any():
-        return float("nan"), 0
-    predicted = model.predict(data["X"][mask], tuple(data["channels"]))[0]
-    return float((predicted == data["digit"][mask]).mean()), int(mask.sum())
+        return np.zeros(0, bool)
+    return model.predict(data["X"][mask], tuple(data["channels"]))[0] == data["digit"][mask]
+
+
+def _accuracy(model: DigitModel, data: dict, variant: str | None = None) -> tuple[float, int]:
+    correct = _correct(model, data, variant)
+    return (float(correct.mean()) if correct.size else float("nan")), int(correct.size)
+
+
+def _seconds_per_digit(model: DigitModel, tests: list[dict]) -> float:
+    """Median wall time to read one digit on its own, as the service does (after one warm-up call)."""
+    model.predict(tests[0]["X"][:1], tuple(tests[0]["channels"]))
+    times = []
+    for data in tests:
+        for case in data["X"]:
+            started = time.perf_counter()
+            model.predict(case[None], tuple(data["channels"]))
+            times.append(time.perf_counter() - started)
+    return float(np.median(times))
+
+
+def _compare_architectures(models: dict[str, DigitModel], tests: dict) -> dict:
+    """Accuracy per held-out condition, training and inference time of each model, and an exact McNemar
+    test of the first two on the pooled held-out digits (the same digits for both: a paired test)."""
+    held_out = {where: test for (where, trained), test in tests.items() if not trained}
+    rows, pooled = {}, {}
+    for name, model in models.items():
+        correct = {where: _correct(model, test) for where, test in held_out.items()}
+        pooled[name] = np.concatenate(list(correct.values()))
+        rows[name] = {
+            **{f"{where}/untrained": float(c.mean()) for where, c in correct.items()},
+            "all/untrained": float(pooled[name].mean()),
+            "parameters": sum(p.numel() for p in model.network.parameters()),
+            "training_seconds": model.summary["training_seconds"],
+            "seconds_per_digit": _seconds_per_digit(model, list(held_out.values())),
+        }
+    first, second = pooled.values()
+    only_first, only_second = int((first & ~second).sum()), int((second & ~first).sum())
+    discordant = only_first + only_second
+    p_value = binomtest(only_first, discordant).pvalue if discordant else 1.0
+    return {
+        "rows": rows,
+        "digits": len(first),
+        "per_condition": {f"{where}/untrained": len(test["digit"]) for where, test in held_out.items()},
+        "right": {name: int(correct.sum()) for name, correct in pooled.items()},
+        "only_right": dict(zip(models, (only_first, only_second), strict=True)),
+        "p_value": float(p_value),
+    }
 
 
 def run_experiments(out: Path, scale: ExperimentScale, *, seed: int = 0, progress=print) -> dict:
@@ -96,24 +151,22 @@ def run_experiments(out: Path, scale: ExperimentScale, *, seed: int = 0, progres
     variant_test = test_set("test_variants_trained", trained=True, poses="home", variants=variants)
 
     classifier = ClassifierConfig()  # the paper's: Bi-LSTM, 23 hidden, wrench
+    training = TrainingConfig(epochs=scale.epochs, seed=seed)
     results: dict = {"table1": {}, "table2": {}, "scale": scale.__dict__}
     for name, data in (("Single-user", train_single), ("Multi-user", train_multi)):
         progress(f"training {name}")
-        model = DigitModel.fit(
-            data["X"],
-            data["digit"],
-            source_channels=tuple(data["channels"]),
-            classifier=classifier,
-            training=TrainingConfig(epochs=scale.epochs, seed=seed),
-        )
+        model = _fit(data, classifier, training)
         row = {"size": len(data["digit"]), "offline": model.summary["offline_test_accuracy"]}
         for (where, trained), test in tests.items():
             row[f"{where}/{'trained' if trained else 'untrained'}"] = _accuracy(model, test)[0]
         results["table1"][name] = row
         if name == "Multi-user":
             results["multi_model"] = model
+    progress("training Multi-user, CNN")
+    cnn = _fit(train_multi, replace(classifier, architecture="cnn"), training)
+    results["architectures"] = _compare_architectures({"Bi-LSTM": results["multi_model"], "CNN": cnn}, tests)
     for formulas in ("paper", "physical"):
-        for kind, training in (
+        for kind, augmented in (
             ("rev. aug.", TrainingConfig(epochs=scale.epochs, seed=seed, augment=formulas, reversed_copies=True)),
             (
                 "rot. aug.",
@@ -122,13 +175,7 @@ def run_experiments(out: Path, scale: ExperimentScale, *, seed: int = 0, progres
         ):
             name = f"Multi-user, {kind} ({'paper' if formulas == 'paper' else 'ours'})"
             progress(f"training {name}")
-            model = DigitModel.fit(
-                train_multi["X"],
-                train_multi["digit"],
-                source_channels=tuple(train_multi["channels"]),
-                classifier=classifier,
-                training=training,
-            )
+            model = _fit(train_multi, classifier, augmented)
             row = {
                 "size": model.summary["augmented_train_cases"] + model.summary["test_cases"],
                 "offline": model.summary["offline_test_accuracy"],

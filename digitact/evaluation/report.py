@@ -37,6 +37,50 @@ def _touch_examples(data: dict) -> list[tuple[int, np.ndarray, np.ndarray]]:
     return examples
 
 
+def _architecture_section(comparison: dict, size: int, scale: dict) -> list[str]:
+    """The Bi-LSTM beside the CNN baseline on the writer not in training, and which wins, how clearly."""
+    rows, counts, n = comparison["rows"], comparison["per_condition"], comparison["digits"]
+    right, only, p_value = comparison["right"], comparison["only_right"], comparison["p_value"]
+    lines = [
+        "",
+        "## Bi-LSTM vs CNN on writers not in training",
+        "",
+        f"Both trained on Table 1's multi-user set ({size} digits, 70/30 split, no augmentation, {scale['epochs']} "
+        'epochs, same seed); the CNN is the 1-D baseline `ClassifierConfig(architecture="cnn")` on the same wrench. '
+        f"Tested on a writer not in training: {counts['home/untrained']} digits in the home pose, "
+        f"{counts['poses/untrained']} in random poses (the variant test set has a trained writer only, so no "
+        "reversed or rotated digits here). Time per digit: median wall time to read one digit on its own, as the "
+        "service does; training time: the whole fit; both on this machine.",
+        "",
+        "| Network | Parameters | Online (home), untrained | Online (var. poses), untrained | Both "
+        "| Training time | Time per digit |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, row in rows.items():
+        lines.append(
+            f"| {name} | {row['parameters']} | {_pct(row['home/untrained'])} | {_pct(row['poses/untrained'])} | "
+            f"{_pct(row['all/untrained'])} | {row['training_seconds']:.1f} s | "
+            f"{row['seconds_per_digit'] * 1e3:.2f} ms |"
+        )
+    if right["Bi-LSTM"] == right["CNN"]:
+        verdict = f"both networks read {right['CNN']} of the {n} held-out digits right"
+    else:
+        winner, loser = sorted(right, key=right.get, reverse=True)
+        verdict = f"the {winner} reads {right[winner]} of the {n} held-out digits right, the {loser} {right[loser]}"
+    clear = p_value < 0.05
+    if clear and right["CNN"] > right["Bi-LSTM"]:
+        decision = "the CNN wins clearly on held-out writers and is a candidate for the default"
+    else:
+        decision = "the Bi-LSTM stays the default"
+    lines += [
+        "",
+        f"On these digits {verdict}; they disagree on {only['Bi-LSTM'] + only['CNN']} (only the Bi-LSTM right on "
+        f"{only['Bi-LSTM']}, only the CNN on {only['CNN']}), so the difference is {'' if clear else 'not '}clear "
+        f"(exact McNemar test, p = {p_value:.2f}): {decision}.",
+    ]
+    return lines
+
+
 def write_report(results: dict, out: Path) -> Path:
     """Writes out/report.md and its PNGs; returns the report's path."""
     out = Path(out)
@@ -75,6 +119,7 @@ def write_report(results: dict, out: Path) -> Path:
             + " | ".join(_pct(row.get(c)) for c in angle_columns)
             + " |"
         )
+    lines += _architecture_section(results["architectures"], results["table1"]["Multi-user"]["size"], scale)
     model, test = results["multi_model"], results["test_sets"][("poses", False)]
     predicted = model.predict(test["X"], tuple(test["channels"]))[0]
     confusion_matrix_png(

@@ -18,6 +18,7 @@ from digitact.service.api.auth import TokenInterceptor
 from digitact.service.api.generated import digitact_pb2, digitact_pb2_grpc
 from digitact.service.api.metrics import ServiceMetrics
 from digitact.service.api.servicer import DigiTactServicer
+from digitact.service.api.workers import SessionWorkers
 from digitact.service.core.config import ServerConfig
 from digitact.service.core.core import DigiTactCore
 
@@ -156,6 +157,8 @@ class DigiTactServer:
         # the cyclic collector's full passes, which otherwise stall every stream for 100+ ms now and then.
         gc.collect()
         gc.freeze()
+        if config.session_workers > 0:
+            self.servicer.workers = SessionWorkers(config.service, config.session_workers, core.hub)
         self.servicer.core = core
         for name in ("", SERVICE_NAME):
             self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
@@ -171,6 +174,8 @@ class DigiTactServer:
         if self.servicer.core is not None:
             self.servicer.core.shutdown()
         self._server.stop(grace).wait()
+        if self.servicer.workers is not None:
+            self.servicer.workers.close()
         self._stopped.set()
         log.info("stopped")
 

@@ -12,6 +12,7 @@ from digitact.service.api.errors import status_for
 from digitact.service.api.generated import digitact_pb2 as pb
 from digitact.service.api.generated import digitact_pb2_grpc
 from digitact.service.api.metrics import ServiceMetrics
+from digitact.service.api.workers import RemoteSession, SessionWorkers
 from digitact.service.core.errors import InvalidArgumentError, UnavailableError
 
 __all__ = ["DigiTactServicer"]
@@ -64,6 +65,8 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
 
     def __init__(self, metrics: ServiceMetrics | None = None) -> None:
         self.core = None
+        self.workers: SessionWorkers | None = None
+        """Session worker processes, when the server runs sessions outside its own process."""
         self.metrics = metrics or ServiceMetrics()
 
     def _core(self):
@@ -79,7 +82,9 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
         try:
             for message in request_iterator:
                 if session is None:
-                    session = core.open_session(message.robot_id, converters.reply_mode_from_proto(message.reply))
+                    reply_mode = converters.reply_mode_from_proto(message.reply)
+                    factory = self.workers.open if self.workers else None
+                    session = core.open_session(message.robot_id, reply_mode, factory=factory)
                     log.info("robot connected", extra={"robot_id": session.robot_id, "peer": context.peer()})
                 elif message.robot_id and message.robot_id != session.robot_id:
                     raise InvalidArgumentError(
@@ -96,13 +101,15 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
                         continue
                 started = time.perf_counter()
                 try:
-                    estimates = session.feed(message.samples)
+                    if isinstance(session, RemoteSession):
+                        replies = session.feed_message(message)
+                    else:
+                        replies = [converters.estimate_to_proto(e) for e in session.feed(message.samples)]
                 except InvalidArgumentError:
                     self.metrics.observe_bad_message()
                     raise
                 self.metrics.observe_message(len(message.samples), time.perf_counter() - started)
-                for estimate in estimates:
-                    yield converters.estimate_to_proto(estimate)
+                yield from replies
         except Exception as error:
             reason = str(error)
             raise

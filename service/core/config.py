@@ -80,6 +80,9 @@ class ServerConfig:
     """Server threads: each open stream holds one."""
     grace_s: float = 5.0
     """On SIGTERM/SIGINT, how long open streams may take to finish [s]."""
+    session_workers: int = 0
+    """Processes to run robot sessions in (0: in the server process). Each loads the models (~0.4 GB);
+    more than the machine's cores gains nothing."""
     service: ServiceConfig = field(default_factory=ServiceConfig)
 
 

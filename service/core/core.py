@@ -72,8 +72,12 @@ class DigiTactCore:
 
     # --- robot streams -----------------------------------------------------------------------
 
-    def open_session(self, robot_id: str, reply_mode: str = "each_sample") -> RobotSession:
-        """A new session for ``robot_id``; AlreadyExistsError while that robot streams elsewhere."""
+    def open_session(self, robot_id: str, reply_mode: str = "each_sample", *, factory=None) -> RobotSession:
+        """A new session for ``robot_id``; AlreadyExistsError while that robot streams elsewhere.
+
+        ``factory(robot_id, reply_mode)``, when given, makes the session instead (one that runs in a
+        session worker process); the id bookkeeping and limits are the same.
+        """
         check_robot_id(robot_id)
         if reply_mode not in REPLY_MODES:
             raise InvalidArgumentError("reply", f"unknown mode {reply_mode!r}")
@@ -85,13 +89,7 @@ class DigiTactCore:
             # Reserve the id before the (slower) recognizer is built, so a racing duplicate is refused.
             self._sessions[robot_id] = None  # type: ignore[assignment]
         try:
-            recognizer = DigitRecognizer(self.robot_model, self.digit_model, self.config.recognizer)
-            session = RobotSession(
-                robot_id,
-                recognizer,
-                self.hub,
-                max_samples_per_message=self.config.limits.max_samples_per_message,
-            )
+            session = factory(robot_id, reply_mode) if factory else self._local_session(robot_id)
         except BaseException:
             with self._lock:
                 del self._sessions[robot_id]
@@ -100,6 +98,12 @@ class DigiTactCore:
         with self._lock:
             self._sessions[robot_id] = session
         return session
+
+    def _local_session(self, robot_id: str) -> RobotSession:
+        recognizer = DigitRecognizer(self.robot_model, self.digit_model, self.config.recognizer)
+        return RobotSession(
+            robot_id, recognizer, self.hub, max_samples_per_message=self.config.limits.max_samples_per_message
+        )
 
     def close_session(self, session: RobotSession, reason: str = "") -> None:
         """Ends a session (its pending events flushed); the robot id is free again."""

@@ -23,6 +23,10 @@ class InvalidArgumentError(DomainError):
         self.field = field
         self.problem = problem
 
+    def __reduce__(self):
+        # Rebuilt from (field, problem), not from the message: errors cross process boundaries (session workers).
+        return (type(self), (self.field, self.problem))
+
 
 class AlreadyExistsError(DomainError):
     """E.g. a second state stream for a robot that is already streaming."""
