@@ -1,8 +1,9 @@
 """``digitact evaluate``: the paper's experiments (Tables 1–2) on simulated writers, as a markdown report.
 
 Simulates the training and test sets (cached in OUT/data), trains the paper's networks, and writes
-OUT/report.md with the two tables, extra rotation angles, a confusion matrix, a t-SNE plot, the digit-4
-force and moment profiles per writer, and touch paths recovered from joint torques.
+OUT/report.md with the two tables, extra rotation angles, the Bi-LSTM beside a 1-D CNN baseline on a writer
+not in training, a confusion matrix, a t-SNE plot, the digit-4 force and moment profiles per writer, and touch
+paths recovered from joint torques.
 ``--scale small`` (default) runs in minutes; ``--scale paper`` uses the paper's sizes and 500 epochs.
 """
 

@@ -1,4 +1,5 @@
-"""The evaluation report: the paper's Tables 1–2 from ``run_experiments``, and the figures, as markdown."""
+"""The evaluation report: the paper's Tables 1–2 from ``run_experiments``, the Bi-LSTM vs CNN comparison, and
+the figures, as markdown."""
 
 from pathlib import Path
 
