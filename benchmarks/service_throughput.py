@@ -236,7 +236,7 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=10, help="samples per message (default %(default)s)")
     parser.add_argument("--seconds", type=float, default=8.0, help="length of each run [s]")
     parser.add_argument("--robots", default="1,2,4,8,12,16,24,32,48", help="N to try, in order")
-    parser.add_argument("--batches", default="1,5,10,20", help="batch sizes compared at --batch-robots")
+    parser.add_argument("--batches", default="1,5,10,20", help="batch sizes compared at --batch-robots (none: skip)")
     parser.add_argument("--batch-robots", type=int, default=4, help="N for the batch-size comparison")
     parser.add_argument("--workers", type=int, default=0, help="the server's session_workers (0: in its process)")
     args = parser.parse_args()
@@ -277,7 +277,7 @@ def main() -> None:
                 break
             best = n
         batch_rows = []
-        for batch in [int(x) for x in args.batches.split(",")] if args.batches else []:
+        for batch in [int(x) for x in args.batches.split(",")] if args.batches not in ("", "none") else []:
             row = run_load(target, logs, args.batch_robots, batch, args.seconds, server.pid, metrics_port)
             batch_rows.append(row)
             print(format_row(row), flush=True)
