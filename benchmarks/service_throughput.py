@@ -121,8 +121,9 @@ def histogram_percentile(before: dict, after: dict, q: float) -> float:
     return float("nan")
 
 
-def messages_for(log, batch: int, seconds: float, offset: int) -> list[pb.RobotState]:
-    """The robot's messages: the log cycled (time keeps rising), starting ``offset`` samples in."""
+def messages_for(log, batch: int, seconds: float, offset: int, layout: str = "block") -> list[pb.RobotState]:
+    """The robot's messages: the log cycled (time keeps rising), starting ``offset`` samples in; ``layout``
+    ``block`` (one columnar SampleBlock per message) or ``samples`` (a RobotSample per sample)."""
     n_total = int(seconds * RATE_HZ)
     n = log.num_samples
     k = (offset + np.arange(n_total)) % n
@@ -130,6 +131,16 @@ def messages_for(log, batch: int, seconds: float, offset: int) -> list[pb.RobotS
     q, v, tau = log.q[k], log.v[k], log.tau_measured[k]
     out = []
     for k0 in range(0, n_total, batch):
+        if layout == "block":
+            k1 = min(k0 + batch, n_total)
+            block = pb.SampleBlock(
+                t=t[k0:k1].tolist(),
+                q=q[k0:k1].ravel().tolist(),
+                v=v[k0:k1].ravel().tolist(),
+                tau_measured=tau[k0:k1].ravel().tolist(),
+            )
+            out.append(pb.RobotState(block=block))
+            continue
         samples = [
             pb.RobotSample(t=float(t[i]), q=q[i].tolist(), v=v[i].tolist(), tau_measured=tau[i].tolist())
             for i in range(k0, min(k0 + batch, n_total))
@@ -163,7 +174,8 @@ class Robot(threading.Thread):
             if i == 0:
                 message.robot_id = self.robot_id
                 message.reply = pb.ESTIMATE_REPLY_LAST_SAMPLE
-            self.sent_at[message.samples[-1].t] = time.perf_counter()
+            last_t = message.block.t[-1] if message.HasField("block") else message.samples[-1].t
+            self.sent_at[last_t] = time.perf_counter()
             yield message
 
     def run(self):
@@ -177,9 +189,11 @@ class Robot(threading.Thread):
             self.error = error
 
 
-def run_load(target: str, logs, n_robots: int, batch: int, seconds: float, server_pid: int, metrics_port: int) -> dict:
+def run_load(
+    target: str, logs, n_robots: int, batch: int, seconds: float, server_pid: int, metrics_port: int, layout: str
+) -> dict:
     clients = [DigiTactClient(target) for _ in range(max(1, n_robots // 8))]
-    messages = [messages_for(logs[r % len(logs)], batch, seconds, offset=997 * r) for r in range(n_robots)]
+    messages = [messages_for(logs[r % len(logs)], batch, seconds, 997 * r, layout) for r in range(n_robots)]
     start_at = time.perf_counter() + 1.0
     robots = [Robot(clients[r % len(clients)], f"bench-{r}", messages[r], batch, start_at) for r in range(n_robots)]
     cpu0, wall0 = cpu_seconds(server_pid), time.perf_counter()
@@ -201,6 +215,7 @@ def run_load(target: str, logs, n_robots: int, batch: int, seconds: float, serve
     return {
         "robots": n_robots,
         "batch": batch,
+        "layout": layout,
         "samples_per_s": n_robots * RATE_HZ,
         "p50_ms": float(np.percentile(latencies, 50)) if latencies.size else float("nan"),
         "p90_ms": float(np.percentile(latencies, 90)) if latencies.size else float("nan"),
@@ -239,6 +254,7 @@ def main() -> None:
     parser.add_argument("--batches", default="1,5,10,20", help="batch sizes compared at --batch-robots (none: skip)")
     parser.add_argument("--batch-robots", type=int, default=4, help="N for the batch-size comparison")
     parser.add_argument("--workers", type=int, default=0, help="the server's session_workers (0: in its process)")
+    parser.add_argument("--layout", choices=("block", "samples"), default="block", help="how a message holds samples")
     args = parser.parse_args()
 
     model = RobotModel()
@@ -264,7 +280,7 @@ def main() -> None:
         print(HEADER)
         best = 0
         for n in [int(x) for x in args.robots.split(",")]:
-            row = run_load(target, logs, n, args.batch, args.seconds, server.pid, metrics_port)
+            row = run_load(target, logs, n, args.batch, args.seconds, server.pid, metrics_port, args.layout)
             rows.append(row)
             print(format_row(row), flush=True)
             ok = (
@@ -278,7 +294,7 @@ def main() -> None:
             best = n
         batch_rows = []
         for batch in [int(x) for x in args.batches.split(",")] if args.batches not in ("", "none") else []:
-            row = run_load(target, logs, args.batch_robots, batch, args.seconds, server.pid, metrics_port)
+            row = run_load(target, logs, args.batch_robots, batch, args.seconds, server.pid, metrics_port, args.layout)
             batch_rows.append(row)
             print(format_row(row), flush=True)
     finally:
@@ -294,6 +310,7 @@ def main() -> None:
         "date": time.strftime("%Y-%m-%d"),
         "batch": args.batch,
         "session_workers": args.workers,
+        "layout": args.layout,
         "largest_n": best,
         "runs": rows,
         "batch_comparison": batch_rows,

@@ -26,7 +26,7 @@ from digitact.service.api.generated import digitact_pb2_grpc
 from digitact.service.core.commands import Command, CommandStatus
 from digitact.service.core.fanout import PublishedEvent
 
-__all__ = ["DigiTactClient", "ReceivedEvent", "RobotSampleBatch", "samples_to_proto"]
+__all__ = ["DigiTactClient", "ReceivedEvent", "RobotSampleBatch", "block_to_proto", "samples_to_proto"]
 
 log = logging.getLogger("digitact.client")
 
@@ -60,6 +60,16 @@ class RobotSampleBatch:
     v: np.ndarray | None = None
     tau_measured: np.ndarray | None = None
     tau_ext: np.ndarray | None = None
+
+
+def block_to_proto(batch: RobotSampleBatch) -> pb.SampleBlock:
+    """The batch as one columnar SampleBlock (cheaper to build and to read than per-sample messages)."""
+    block = pb.SampleBlock(t=np.asarray(batch.t, float).tolist(), q=np.asarray(batch.q, float).ravel().tolist())
+    for name in ("v", "tau_measured", "tau_ext"):
+        value = getattr(batch, name)
+        if value is not None:
+            getattr(block, name).extend(np.asarray(value, float).ravel().tolist())
+    return block
 
 
 def samples_to_proto(batch: RobotSampleBatch) -> list[pb.RobotSample]:
@@ -156,9 +166,11 @@ class DigiTactClient:
         messages: Iterable[RobotSampleBatch | list[CommandStatus]],
         *,
         reply: str = "each_sample",
+        columnar: bool = True,
     ) -> Iterator[pb.WrenchEstimate]:
         """Sends each batch (or list of command statuses) as one RobotState; yields the estimates back.
 
+        ``columnar``: batches go as one SampleBlock (default), else as per-sample RobotSample messages.
         Raises grpc.RpcError with the server's status (e.g. INVALID_ARGUMENT naming the field).
         """
         reply_value = {name: value for value, name in converters.REPLY_MODES.items()}[reply]
@@ -166,7 +178,9 @@ class DigiTactClient:
         def requests():
             for i, item in enumerate(messages):
                 message = pb.RobotState(robot_id=robot_id if i == 0 else "", reply=reply_value if i == 0 else 0)
-                if isinstance(item, RobotSampleBatch):
+                if isinstance(item, RobotSampleBatch) and columnar:
+                    message.block.CopyFrom(block_to_proto(item))
+                elif isinstance(item, RobotSampleBatch):
                     message.samples.extend(samples_to_proto(item))
                 else:
                     message.command_status.extend(converters.command_status_to_proto(s) for s in item)

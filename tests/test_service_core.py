@@ -176,3 +176,22 @@ def test_move_commands_are_checked(core):
     core.send_command(Command("mover", "m3", "move_to", (0.0,) * 7, 1.0))
     assert inbox.get(0).command_id == "m3"
     core.close_command_inbox(inbox)
+
+
+def test_a_columnar_block_gives_the_same_batch_as_per_sample_messages():
+    from digitact.service.api.generated import digitact_pb2 as pb
+    from digitact.service.core.samples import validate_block
+
+    rng = np.random.default_rng(0)
+    t, q, tau = np.arange(4) * 1e-3, rng.normal(size=(4, 7)), rng.normal(size=(4, 7))
+    block = pb.SampleBlock(t=t.tolist(), q=q.ravel().tolist(), tau_measured=tau.ravel().tolist())
+    options = {"need_tau_measured": True, "need_tau_ext": False, "max_samples": 10}
+    from_block = validate_block(block, None, **options)
+    from_samples = check([sample(t=t[k], q=q[k], tau_measured=tau[k]) for k in range(4)])
+    for name in ("t", "q", "tau_measured"):
+        np.testing.assert_array_equal(getattr(from_block, name), getattr(from_samples, name))
+    assert from_block.v is None
+    with pytest.raises(InvalidArgumentError, match=r"block.t: 4 samples in one message, the limit is 3"):
+        validate_block(block, None, **(options | {"max_samples": 3}))
+    with pytest.raises(InvalidArgumentError, match=r"block.t\[0\]: time went backwards"):
+        validate_block(block, 0.5, **options)

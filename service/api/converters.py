@@ -80,6 +80,15 @@ def event_kinds_to_proto(kinds) -> list[int]:
     return [values[kind] for kind in kinds]
 
 
+def block_of(message: pb.RobotState) -> pb.SampleBlock | None:
+    """The message's columnar block, or None when it carries per-sample messages."""
+    return message.block if message.HasField("block") else None
+
+
+def sample_count(message: pb.RobotState) -> int:
+    return len(message.block.t) if message.HasField("block") else len(message.samples)
+
+
 def estimate_to_proto(estimate: ContactEstimate) -> pb.WrenchEstimate:
     w = estimate.wrench
     x, y = estimate.contact_point

@@ -97,18 +97,19 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
                             for i, status in enumerate(message.command_status)
                         ]
                     )
-                    if not message.samples:
+                    if not message.samples and not message.HasField("block"):
                         continue
                 started = time.perf_counter()
                 try:
                     if isinstance(session, RemoteSession):
                         replies = session.feed_message(message)
                     else:
-                        replies = [converters.estimate_to_proto(e) for e in session.feed(message.samples)]
+                        estimates = session.feed(message.samples, block=converters.block_of(message))
+                        replies = [converters.estimate_to_proto(e) for e in estimates]
                 except InvalidArgumentError:
                     self.metrics.observe_bad_message()
                     raise
-                self.metrics.observe_message(len(message.samples), time.perf_counter() - started)
+                self.metrics.observe_message(converters.sample_count(message), time.perf_counter() - started)
                 yield from replies
         except Exception as error:
             reason = str(error)

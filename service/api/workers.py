@@ -12,7 +12,7 @@ import logging
 import multiprocessing
 import threading
 
-from digitact.service.api.converters import estimate_to_proto
+from digitact.service.api.converters import block_of, estimate_to_proto, sample_count
 from digitact.service.api.generated import digitact_pb2 as pb
 from digitact.service.core.config import ServiceConfig
 from digitact.service.core.errors import DomainError, UnavailableError
@@ -54,7 +54,8 @@ def _worker_main(conn, config: ServiceConfig) -> None:
                 result = session.session_id
             elif op == "feed":
                 robot_id, data = args
-                estimates = sessions[robot_id].feed(pb.RobotState.FromString(data).samples)
+                message = pb.RobotState.FromString(data)
+                estimates = sessions[robot_id].feed(message.samples, block=block_of(message))
                 result = [estimate_to_proto(e).SerializeToString() for e in estimates]
             elif op == "status":
                 robot_id, statuses = args
@@ -151,7 +152,7 @@ class RemoteSession:
     def feed_message(self, message: pb.RobotState) -> list[pb.WrenchEstimate]:
         """The message's estimates (as the reply mode asks), computed in the worker."""
         replies = self._workers.call(self._worker, "feed", self.robot_id, message.SerializeToString())
-        self.samples_in += len(message.samples)
+        self.samples_in += sample_count(message)
         return [pb.WrenchEstimate.FromString(data) for data in replies]
 
     def report_command_status(self, statuses) -> None:

@@ -11,7 +11,7 @@ import numpy as np
 from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.models import NUM_JOINTS
 
-__all__ = ["SampleBatch", "validate_samples"]
+__all__ = ["SampleBatch", "validate_block", "validate_samples"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,4 +94,53 @@ def validate_samples(
         v=_vectors(raw_samples, "v", required=False),
         tau_measured=_vectors(raw_samples, "tau_measured", required=need_tau_measured),
         tau_ext=_vectors(raw_samples, "tau_ext", required=need_tau_ext),
+    )
+
+
+def _block_vectors(block, name: str, n: int, *, required: bool) -> np.ndarray | None:
+    values = getattr(block, name)
+    if len(values) == 0:
+        if required:
+            raise InvalidArgumentError(f"block.{name}", f"required, expected {n} x {NUM_JOINTS} values, got none")
+        return None
+    if len(values) != n * NUM_JOINTS:
+        raise InvalidArgumentError(
+            f"block.{name}", f"{len(values)} values for {n} samples, expected {n} x {NUM_JOINTS} = {n * NUM_JOINTS}"
+        )
+    array = np.array(list(values), dtype=float).reshape(n, NUM_JOINTS)
+    finite = np.isfinite(array)
+    if not finite.all():
+        i, j = np.argwhere(~finite)[0]
+        raise InvalidArgumentError(
+            f"block.{name}[{i * NUM_JOINTS + j}]", f"not a finite number (sample {i}, joint {j + 1})"
+        )
+    return array
+
+
+def validate_block(
+    block, last_t: float | None, *, need_tau_measured: bool, need_tau_ext: bool, max_samples: int
+) -> SampleBatch:
+    """Checks a columnar block of samples (``t`` (n,), joint vectors flattened n × 7), as validate_samples."""
+    n = len(block.t)
+    if n == 0:
+        raise InvalidArgumentError("block.t", "empty: a block carries at least one sample")
+    if n > max_samples:
+        raise InvalidArgumentError("block.t", f"{n} samples in one message, the limit is {max_samples}")
+    t = np.array(list(block.t), dtype=float)
+    if not np.isfinite(t).all():
+        i = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise InvalidArgumentError(f"block.t[{i}]", f"not a finite number ({t[i]})")
+    previous = np.concatenate([[-np.inf if last_t is None else last_t], t[:-1]])
+    backwards = t <= previous
+    if backwards.any():
+        i = int(np.flatnonzero(backwards)[0])
+        raise InvalidArgumentError(
+            f"block.t[{i}]", f"time went backwards or stood still ({t[i]!r} after {previous[i]!r})"
+        )
+    return SampleBatch(
+        t=t,
+        q=_block_vectors(block, "q", n, required=True),
+        v=_block_vectors(block, "v", n, required=False),
+        tau_measured=_block_vectors(block, "tau_measured", n, required=need_tau_measured),
+        tau_ext=_block_vectors(block, "tau_ext", n, required=need_tau_ext),
     )

@@ -4,8 +4,9 @@ import uuid
 from dataclasses import dataclass
 
 from digitact.service.core.commands import CommandStatus
+from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.core.fanout import EventHub
-from digitact.service.core.samples import validate_samples
+from digitact.service.core.samples import validate_block, validate_samples
 from digitact.service.estimation.estimator import ContactEstimate
 from digitact.service.recognition.recognizer import DigitEvent, DigitRecognizer, NumberEvent, TouchEvent
 
@@ -63,13 +64,17 @@ class RobotSession:
         self._need_tau_ext = passthrough
         self.publish(RobotConnection(True))
 
-    def feed(self, raw_samples) -> list[ContactEstimate]:
-        """Checks a message's samples (all or nothing), runs them, publishes the events that came due.
+    def feed(self, raw_samples=(), *, block=None) -> list[ContactEstimate]:
+        """Checks a message's samples — per-sample objects, or one columnar ``block`` — (all or nothing),
+        runs them, publishes the events that came due.
 
         Returns the estimates the reply mode asks for. InvalidArgumentError names the bad field.
         """
-        batch = validate_samples(
-            raw_samples,
+        if block is not None and len(raw_samples):
+            raise InvalidArgumentError("block", "a message carries samples or a block, not both")
+        check = validate_block if block is not None else validate_samples
+        batch = check(
+            block if block is not None else raw_samples,
             self._last_t,
             need_tau_measured=self._need_tau_measured,
             need_tau_ext=self._need_tau_ext,

@@ -104,17 +104,33 @@ class RobotSample(_message.Message):
     tau_ext: _containers.RepeatedScalarFieldContainer[float]
     def __init__(self, t: _Optional[float] = ..., q: _Optional[_Iterable[float]] = ..., v: _Optional[_Iterable[float]] = ..., tau_measured: _Optional[_Iterable[float]] = ..., tau_ext: _Optional[_Iterable[float]] = ...) -> None: ...
 
+class SampleBlock(_message.Message):
+    __slots__ = ("t", "q", "v", "tau_measured", "tau_ext")
+    T_FIELD_NUMBER: _ClassVar[int]
+    Q_FIELD_NUMBER: _ClassVar[int]
+    V_FIELD_NUMBER: _ClassVar[int]
+    TAU_MEASURED_FIELD_NUMBER: _ClassVar[int]
+    TAU_EXT_FIELD_NUMBER: _ClassVar[int]
+    t: _containers.RepeatedScalarFieldContainer[float]
+    q: _containers.RepeatedScalarFieldContainer[float]
+    v: _containers.RepeatedScalarFieldContainer[float]
+    tau_measured: _containers.RepeatedScalarFieldContainer[float]
+    tau_ext: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, t: _Optional[_Iterable[float]] = ..., q: _Optional[_Iterable[float]] = ..., v: _Optional[_Iterable[float]] = ..., tau_measured: _Optional[_Iterable[float]] = ..., tau_ext: _Optional[_Iterable[float]] = ...) -> None: ...
+
 class RobotState(_message.Message):
-    __slots__ = ("robot_id", "samples", "reply", "command_status")
+    __slots__ = ("robot_id", "samples", "block", "reply", "command_status")
     ROBOT_ID_FIELD_NUMBER: _ClassVar[int]
     SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    BLOCK_FIELD_NUMBER: _ClassVar[int]
     REPLY_FIELD_NUMBER: _ClassVar[int]
     COMMAND_STATUS_FIELD_NUMBER: _ClassVar[int]
     robot_id: str
     samples: _containers.RepeatedCompositeFieldContainer[RobotSample]
+    block: SampleBlock
     reply: EstimateReply
     command_status: _containers.RepeatedCompositeFieldContainer[CommandStatus]
-    def __init__(self, robot_id: _Optional[str] = ..., samples: _Optional[_Iterable[_Union[RobotSample, _Mapping]]] = ..., reply: _Optional[_Union[EstimateReply, str]] = ..., command_status: _Optional[_Iterable[_Union[CommandStatus, _Mapping]]] = ...) -> None: ...
+    def __init__(self, robot_id: _Optional[str] = ..., samples: _Optional[_Iterable[_Union[RobotSample, _Mapping]]] = ..., block: _Optional[_Union[SampleBlock, _Mapping]] = ..., reply: _Optional[_Union[EstimateReply, str]] = ..., command_status: _Optional[_Iterable[_Union[CommandStatus, _Mapping]]] = ...) -> None: ...
 
 class Wrench(_message.Message):
     __slots__ = ("fx", "fy", "fz", "mx", "my", "mz")
