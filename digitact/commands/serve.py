@@ -7,6 +7,9 @@ loopback needs TLS and a bearer token.
 """
 
 import argparse
+import logging
+import os
+import sys
 
 from digitact.commands.common import CommandError
 from digitact.service.api.log_format import configure_logging
@@ -62,4 +65,10 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(str(error)) from error
     except ModelFileError as error:
         raise CommandError(f"model: {error}") from error
-    return 0
+    # The server has stopped gracefully. Skip the interpreter's teardown: destroying gRPC's and torch's
+    # native threads there sometimes aborts the process ("terminate called without an active exception",
+    # seen on SIGTERM), which would turn a clean stop into exit code -6.
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)

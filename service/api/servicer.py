@@ -111,8 +111,12 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
                     raise
                 self.metrics.observe_message(converters.sample_count(message), time.perf_counter() - started)
                 yield from replies
+        except grpc.RpcError:
+            # The request stream broke under us: the client cancelled or its connection dropped. Nobody is
+            # left to tell; end quietly.
+            reason = "client went away"
         except Exception as error:
-            reason = str(error)
+            reason = str(error) or type(error).__name__
             raise
         finally:
             if session is not None:

@@ -62,6 +62,20 @@ def _vectors(raw_samples, name: str, *, required: bool) -> np.ndarray | None:
     return array
 
 
+def _times(values, last_t: float | None, field) -> np.ndarray:
+    """Sample times as an array, finite and strictly increasing after ``last_t``; ``field(i)`` names sample i."""
+    t = np.array(values, dtype=float)
+    if not np.isfinite(t).all():
+        i = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise InvalidArgumentError(field(i), f"not a finite number ({t[i]})")
+    previous = np.concatenate([[-np.inf if last_t is None else last_t], t[:-1]])
+    backwards = t <= previous
+    if backwards.any():
+        i = int(np.flatnonzero(backwards)[0])
+        raise InvalidArgumentError(field(i), f"time went backwards or stood still ({t[i]!r} after {previous[i]!r})")
+    return t
+
+
 def validate_samples(
     raw_samples, last_t: float | None, *, need_tau_measured: bool, need_tau_ext: bool, max_samples: int
 ) -> SampleBatch:
@@ -77,17 +91,7 @@ def validate_samples(
         raise InvalidArgumentError("samples", "empty: a message carries at least one sample")
     if n > max_samples:
         raise InvalidArgumentError("samples", f"{n} samples in one message, the limit is {max_samples}")
-    t = np.array([sample.t for sample in raw_samples], dtype=float)
-    if not np.isfinite(t).all():
-        i = int(np.flatnonzero(~np.isfinite(t))[0])
-        raise InvalidArgumentError(f"samples[{i}].t", f"not a finite number ({t[i]})")
-    previous = np.concatenate([[-np.inf if last_t is None else last_t], t[:-1]])
-    backwards = t <= previous
-    if backwards.any():
-        i = int(np.flatnonzero(backwards)[0])
-        raise InvalidArgumentError(
-            f"samples[{i}].t", f"time went backwards or stood still ({t[i]!r} after {previous[i]!r})"
-        )
+    t = _times([sample.t for sample in raw_samples], last_t, lambda i: f"samples[{i}].t")
     return SampleBatch(
         t=t,
         q=_vectors(raw_samples, "q", required=True),
@@ -126,17 +130,7 @@ def validate_block(
         raise InvalidArgumentError("block.t", "empty: a block carries at least one sample")
     if n > max_samples:
         raise InvalidArgumentError("block.t", f"{n} samples in one message, the limit is {max_samples}")
-    t = np.array(list(block.t), dtype=float)
-    if not np.isfinite(t).all():
-        i = int(np.flatnonzero(~np.isfinite(t))[0])
-        raise InvalidArgumentError(f"block.t[{i}]", f"not a finite number ({t[i]})")
-    previous = np.concatenate([[-np.inf if last_t is None else last_t], t[:-1]])
-    backwards = t <= previous
-    if backwards.any():
-        i = int(np.flatnonzero(backwards)[0])
-        raise InvalidArgumentError(
-            f"block.t[{i}]", f"time went backwards or stood still ({t[i]!r} after {previous[i]!r})"
-        )
+    t = _times(list(block.t), last_t, lambda i: f"block.t[{i}]")
     return SampleBatch(
         t=t,
         q=_block_vectors(block, "q", n, required=True),
