@@ -26,9 +26,7 @@ import numpy as np
 from digitact.clients.client import DigiTactClient
 from digitact.clients.replay import log_batches
 from digitact.clients.simulation.scenarios import home_pose
-from digitact.clients.simulation.sessions import SessionConfig, plan_session, session_labels, simulate_session
-from digitact.clients.simulation.writers import Variant, Writer
-from digitact.service.logs import validate_robot_log
+from digitact.clients.simulation.sessions import fast_session_log
 from digitact.service.models import RobotModel
 from digitact.service.recognition.recognizer import DigitEvent
 from digitact.service.recognition.segmentation import SegmenterConfig
@@ -39,13 +37,8 @@ from service_throughput import free_port
 
 def session(q, digits: int, seed: int):
     """A fast-physics session: its robot log (with noise) and the digits' true (lift-off time, digit)."""
-    rng = np.random.default_rng(seed)
-    order = [(int(d), Variant()) for d in rng.integers(0, 10, digits)]
-    plan = plan_session(Writer.random(f"w{seed}", rng), order, q, rng, config=SessionConfig(taps=0, motions=0))
-    raw = simulate_session(plan, fast=True)
-    tau = raw["tau_measured"] + rng.normal(0.0, 0.02, raw["tau_measured"].shape)
-    labels = session_labels(plan)
-    log = validate_robot_log({"t": raw["t"], "q": raw["q"], "v": raw["v"], "tau_measured": tau})
+    order = np.random.default_rng(seed).integers(0, 10, digits).tolist()
+    log, labels = fast_session_log(q, order, seed)
     return log, labels["label_t_end"], labels["label_digit"]
 
 

@@ -31,11 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from service_helpers import fast_log
-
 from digitact.clients.client import DigiTactClient
 from digitact.clients.simulation.scenarios import home_pose
+from digitact.clients.simulation.sessions import fast_session_log
 from digitact.service.api.generated import digitact_pb2 as pb
 from digitact.service.models import RobotModel
 
@@ -259,7 +257,7 @@ def main() -> None:
 
     model = RobotModel()
     q = home_pose(model)
-    logs = [fast_log(q, [d, (d + 3) % 10, (d + 6) % 10], seed=100 + d) for d in range(4)]
+    logs = [fast_session_log(q, [d, (d + 3) % 10, (d + 6) % 10], seed=100 + d)[0] for d in range(4)]
     port = free_port()
     config = Path(os.environ.get("TMPDIR", "/tmp")) / f"digitact-bench-{port}.yaml"
     metrics_port = free_port()

@@ -21,13 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from service_helpers import fast_log
 from service_throughput import free_port, rss_mb
 
 from digitact.clients.client import DigiTactClient, RobotSampleBatch
 from digitact.clients.simulation.scenarios import home_pose
+from digitact.clients.simulation.sessions import fast_session_log
 from digitact.service.models import RobotModel
 
 RATE_HZ = 1000.0
@@ -57,7 +56,7 @@ def main() -> None:
     parser.add_argument("--every", type=float, default=10.0, help="seconds between memory readings")
     args = parser.parse_args()
     q = home_pose(RobotModel())
-    logs = [fast_log(q, [r % 10, (r + 4) % 10, (r + 7) % 10], seed=300 + r) for r in range(args.robots)]
+    logs = [fast_session_log(q, [r % 10, (r + 4) % 10, (r + 7) % 10], seed=300 + r)[0] for r in range(args.robots)]
     port = free_port()
     server = subprocess.Popen(
         [sys.executable, "-m", "digitact.cli", "serve", "--port", str(port)],

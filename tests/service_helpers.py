@@ -7,9 +7,8 @@ import time
 import numpy as np
 
 from digitact.clients.client import DigiTactClient
-from digitact.clients.simulation.sessions import SessionConfig, plan_session, simulate_session
-from digitact.clients.simulation.writers import Variant, Writer
-from digitact.service.logs import RobotLog, validate_robot_log
+from digitact.clients.simulation.sessions import fast_session_log
+from digitact.service.logs import RobotLog
 
 
 def free_port() -> int:
@@ -20,12 +19,7 @@ def free_port() -> int:
 
 def fast_log(q_home: np.ndarray, digits: list[int], seed: int, *, noise_nm: float = 0.02) -> RobotLog:
     """A fast-physics session of ``digits`` drawn at ``q_home``, with sensor noise."""
-    rng = np.random.default_rng(seed)
-    writer = Writer.random(f"writer{seed}", rng)
-    plan = plan_session(writer, [(d, Variant()) for d in digits], q_home, rng, config=SessionConfig(taps=0, motions=0))
-    log = simulate_session(plan, fast=True)
-    tau = log["tau_measured"] + rng.normal(0.0, noise_nm, log["tau_measured"].shape)
-    return validate_robot_log({"t": log["t"], "q": log["q"], "v": log["v"], "tau_measured": tau})
+    return fast_session_log(q_home, digits, seed, noise_nm=noise_nm)[0]
 
 
 class EventCollector:

@@ -27,6 +27,7 @@ __all__ = [
     "SessionConfig",
     "SessionPlan",
     "TouchEvent",
+    "fast_session_log",
     "plan_session",
     "session_labels",
     "simulate_session",
@@ -358,3 +359,19 @@ def session_labels(plan: SessionPlan) -> dict[str, np.ndarray]:
         "pose_name": np.array(plan.pose_name),
         "pose_q": np.asarray(plan.q_pose, float),
     }
+
+
+def fast_session_log(q_pose: np.ndarray, digits: list[int], seed: int, *, noise_nm: float = 0.02):
+    """A quick robot log to stream: one random writer drawing ``digits`` (standard) at ``q_pose`` on the fast
+    path, no taps or motions, with white torque noise of ``noise_nm`` [N·m]. Returns (RobotLog, labels)."""
+    from digitact.clients.simulation.writers import Variant, Writer
+    from digitact.service.logs import validate_robot_log
+
+    rng = np.random.default_rng(seed)
+    writer = Writer.random(f"writer{seed}", rng)
+    order = [(int(d), Variant()) for d in digits]
+    plan = plan_session(writer, order, q_pose, rng, config=SessionConfig(taps=0, motions=0))
+    log = simulate_session(plan, fast=True)
+    tau = log["tau_measured"] + rng.normal(0.0, noise_nm, log["tau_measured"].shape)
+    robot_log = validate_robot_log({"t": log["t"], "q": log["q"], "v": log["v"], "tau_measured": tau})
+    return robot_log, session_labels(plan)
