@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from digitact.clients.client import DigiTactClient
+from digitact.clients.client import DigiTactClient, RobotSampleBatch, block_to_proto, samples_to_proto
 from digitact.clients.simulation.scenarios import home_pose
 from digitact.clients.simulation.sessions import fast_session_log
 from digitact.service.api.generated import digitact_pb2 as pb
@@ -129,21 +129,12 @@ def messages_for(log, batch: int, seconds: float, offset: int, layout: str = "bl
     q, v, tau = log.q[k], log.v[k], log.tau_measured[k]
     out = []
     for k0 in range(0, n_total, batch):
+        k1 = min(k0 + batch, n_total)
+        rows = RobotSampleBatch(t[k0:k1], q[k0:k1], v[k0:k1], tau[k0:k1])
         if layout == "block":
-            k1 = min(k0 + batch, n_total)
-            block = pb.SampleBlock(
-                t=t[k0:k1].tolist(),
-                q=q[k0:k1].ravel().tolist(),
-                v=v[k0:k1].ravel().tolist(),
-                tau_measured=tau[k0:k1].ravel().tolist(),
-            )
-            out.append(pb.RobotState(block=block))
-            continue
-        samples = [
-            pb.RobotSample(t=float(t[i]), q=q[i].tolist(), v=v[i].tolist(), tau_measured=tau[i].tolist())
-            for i in range(k0, min(k0 + batch, n_total))
-        ]
-        out.append(pb.RobotState(samples=samples))
+            out.append(pb.RobotState(block=block_to_proto(rows)))
+        else:
+            out.append(pb.RobotState(samples=samples_to_proto(rows)))
     return out
 
 

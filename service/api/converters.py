@@ -33,6 +33,7 @@ EVENT_KINDS = {
     pb.EVENT_KIND_COMMAND_STATUS: "command_status",
     pb.EVENT_KIND_ROBOT: "robot",
 }
+EVENT_KIND_VALUES = {name: value for value, name in EVENT_KINDS.items()}
 TOUCH_KINDS = {
     "contact_start": pb.TOUCH_KIND_CONTACT_START,
     "contact_end": pb.TOUCH_KIND_CONTACT_END,
@@ -76,8 +77,7 @@ def event_kinds_from_proto(values) -> list[str]:
 
 
 def event_kinds_to_proto(kinds) -> list[int]:
-    values = {name: value for value, name in EVENT_KINDS.items()}
-    return [values[kind] for kind in kinds]
+    return [EVENT_KIND_VALUES[kind] for kind in kinds]
 
 
 def block_of(message: pb.RobotState) -> pb.SampleBlock | None:
@@ -216,7 +216,6 @@ def event_from_proto(message: pb.Event) -> PublishedEvent:
         payload = RobotConnection(message.robot.connected, message.robot.reason)
     else:
         raise InvalidArgumentError("kind", "event carries no payload")
-    kind = {"digit": "digit", "number": "number", "touch": "touch", "command_status": "command_status"}.get(
-        which, "robot"
-    )
+    # The oneof's field names are the event kinds (fanout.EVENT_KINDS).
+    kind = which
     return PublishedEvent(message.robot_id, message.session_id, message.sequence, kind, payload, message.published_at)

@@ -55,10 +55,15 @@ def _vectors(raw_samples, name: str, *, required: bool) -> np.ndarray | None:
             )
     # list() first: numpy reads a protobuf repeated field element by element, twice as slowly.
     array = np.array([list(getattr(sample, name)) for sample in raw_samples], dtype=float)
+    return _finite(array, lambda i, j: (f"samples[{i}].{name}[{j}]", f"not a finite number ({array[i, j]})"))
+
+
+def _finite(array: np.ndarray, error_at) -> np.ndarray:
+    """``array`` (n, 7) if all finite; else InvalidArgumentError(*error_at(i, j)) for the first bad value."""
     finite = np.isfinite(array)
     if not finite.all():
-        i, j = np.argwhere(~finite)[0]
-        raise InvalidArgumentError(f"samples[{i}].{name}[{j}]", f"not a finite number ({array[i, j]})")
+        i, j = (int(x) for x in np.argwhere(~finite)[0])
+        raise InvalidArgumentError(*error_at(i, j))
     return array
 
 
@@ -112,13 +117,9 @@ def _block_vectors(block, name: str, n: int, *, required: bool) -> np.ndarray | 
             f"block.{name}", f"{len(values)} values for {n} samples, expected {n} x {NUM_JOINTS} = {n * NUM_JOINTS}"
         )
     array = np.array(list(values), dtype=float).reshape(n, NUM_JOINTS)
-    finite = np.isfinite(array)
-    if not finite.all():
-        i, j = np.argwhere(~finite)[0]
-        raise InvalidArgumentError(
-            f"block.{name}[{i * NUM_JOINTS + j}]", f"not a finite number (sample {i}, joint {j + 1})"
-        )
-    return array
+    return _finite(
+        array, lambda i, j: (f"block.{name}[{i * NUM_JOINTS + j}]", f"not a finite number (sample {i}, joint {j + 1})")
+    )
 
 
 def validate_block(
