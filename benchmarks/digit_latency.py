@@ -1,12 +1,15 @@
 """Digit latency: from lift-off in a robot's stream to the digit event at a subscriber, p50/p99.
 
-The server runs in its own process; here ``--robots`` robots each replay, in real time at 1 kHz, a
-fast-physics session of ``--digits`` digits (batches of 10 samples, as a bridge would send), and a
-subscriber takes every digit event. Lift-off is the simulated finger's (the session's labels); each
+The server, the robots (threads of this process) and a subscriber run in three processes: ``--robots``
+robots each replay, in real time at 1 kHz, a fast-physics session of ``--digits`` digits (batches of 10 samples, as
+a bridge would send), and a subscriber process stamps every digit event as it arrives (the monotonic
+clock is the same in every process). Lift-off is the simulated finger's (the session's labels); each
 sample's send time is recorded, so a digit's latency is its event's arrival minus the send time of
-the lift-off sample. That includes the segmenter's hold (``merge_gap_s``: the touch must stay off that
-long before it is known to be over), which is also reported on its own: from the end of the hold to
-the event is what classification and transport cost. Prints a table, then one JSON object.
+the lift-off sample. That includes the detection window and the segmenter's hold (``merge_gap_s``:
+the touch must stay off that long before it is known to be over); from the end of the hold to the
+event (classification and transport) is also reported on its own. A probe process that only sleeps
+in 10 ms steps runs beside and reports how late this machine wakes it. Prints a table, then one
+JSON object.
 
     python benchmarks/digit_latency.py [--robots 5] [--digits 40]
 """
@@ -28,11 +31,37 @@ from digitact.clients.replay import log_batches
 from digitact.clients.simulation.scenarios import home_pose
 from digitact.clients.simulation.sessions import fast_session_log
 from digitact.service.models import RobotModel
-from digitact.service.recognition.recognizer import DigitEvent
 from digitact.service.recognition.segmentation import SegmenterConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from service_throughput import free_port
+from service_throughput import free_port, start_probe
+
+SUBSCRIBER = """
+import json, sys, time
+from digitact.clients.client import DigiTactClient
+with DigiTactClient(sys.argv[1]) as client:
+    client.wait_until_serving(120)
+    print("ready", flush=True)
+    for event in client.events(kinds=["digit"]):
+        arrived = time.perf_counter()
+        print(json.dumps([event.robot_id, event.payload.t_end, event.payload.digit, arrived]), flush=True)
+"""
+
+
+def start_subscriber(target: str) -> tuple[subprocess.Popen, list[tuple[str, float, int, float]]]:
+    """A subscriber in its own process; its (robot, t_end, digit, arrival) lines land in the returned list."""
+    process = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, target], stdout=subprocess.PIPE, text=True)
+    received: list[tuple[str, float, int, float]] = []
+    if process.stdout.readline().strip() != "ready":
+        raise RuntimeError("the subscriber process did not start")
+
+    def read() -> None:
+        for line in process.stdout:
+            robot, t_end, digit, arrived = json.loads(line)
+            received.append((robot, t_end, digit, arrived))
+
+    threading.Thread(target=read, daemon=True).start()
+    return process, received
 
 
 def session(q, digits: int, seed: int):
@@ -56,20 +85,14 @@ def main() -> None:
         stderr=subprocess.DEVNULL,
     )
     target = f"127.0.0.1:{port}"
-    received: list[tuple[str, DigitEvent, float]] = []
     sent: dict[str, list[tuple[float, float]]] = {}
-    stop = threading.Event()
+    subscriber = probe = None
     try:
         with DigiTactClient(target) as client:
             client.wait_until_serving(120)
-
-            def listen():
-                for event in client.events(kinds=["digit"], stop=stop):
-                    received.append((event.robot_id, event.payload, time.perf_counter()))
-
-            listener = threading.Thread(target=listen, daemon=True)
-            listener.start()
+            subscriber, received = start_subscriber(target)
             time.sleep(0.5)
+            probe = start_probe(max(log.t[-1] for log, _, _ in sessions))
 
             def stream(name, log):
                 record = sent[name] = []
@@ -90,10 +113,12 @@ def main() -> None:
             for thread in threads:
                 thread.join()
             time.sleep(1.0)
-            stop.set()
+        _, probe_p99 = (float(x) for x in probe.communicate(timeout=60)[0].split())
     finally:
-        server.terminate()
-        server.wait(30)
+        for process in (subscriber, probe, server):
+            if process is not None and process.poll() is None:
+                process.terminate()
+                process.wait(30)
     hold = SegmenterConfig().merge_gap_s
     from_lift_off, from_hold, right, matched = [], [], 0, 0
     for r, (_, t_end, digit) in enumerate(sessions):
@@ -105,16 +130,16 @@ def main() -> None:
             # When the sample at robot time t left here: the send time of the batch that carried it.
             return wall[min(int(np.searchsorted(t_sent, t)), wall.size - 1)]
 
-        for robot, event, arrived in received:
+        for robot, event_t_end, event_digit, arrived in received:
             if robot != name:
                 continue
-            k = int(np.argmin(np.abs(t_end - event.t_end)))
-            if abs(t_end[k] - event.t_end) > 0.3:
+            k = int(np.argmin(np.abs(t_end - event_t_end)))
+            if abs(t_end[k] - event_t_end) > 0.3:
                 continue
             matched += 1
-            right += int(event.digit == digit[k])
+            right += int(event_digit == digit[k])
             from_lift_off.append((arrived - wall_at(t_end[k])) * 1e3)
-            from_hold.append((arrived - wall_at(event.t_end + hold)) * 1e3)
+            from_hold.append((arrived - wall_at(event_t_end + hold)) * 1e3)
     drawn = args.robots * args.digits
     lift, held = np.array(from_lift_off), np.array(from_hold)
     print(f"{drawn} digits drawn by {args.robots} robots streaming at 1 kHz in real time; {matched} events matched")
@@ -123,7 +148,7 @@ def main() -> None:
     print(f"{name:<34} {np.median(lift):7.1f} {np.percentile(lift, 99):7.1f} {lift.max():7.1f}")
     print(f"{f'end of the {hold * 1e3:.0f} ms hold':<34} {np.median(held):7.1f} {np.percentile(held, 99):7.1f} "
           f"{held.max():7.1f}")  # fmt: skip
-    print(f"digits right: {right}/{matched}")
+    print(f"digits right: {right}/{matched}; this machine woke a sleeping probe up to {probe_p99:.1f} ms late (p99)")
     result = {
         "benchmark": "digit_latency",
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
@@ -136,6 +161,7 @@ def main() -> None:
         "after_hold_p50_ms": float(np.median(held)),
         "after_hold_p99_ms": float(np.percentile(held, 99)),
         "accuracy": right / max(matched, 1),
+        "probe_p99_ms": probe_p99,
     }
     print(json.dumps(result))
 

@@ -47,6 +47,30 @@ def test_innovation_reduces_to_inertia_times_acceleration_plus_h():
     )
 
 
+def test_inverse_dynamics_path_matches_the_mass_matrix_balance(model):
+    """With v measured, the observer's one Newton–Euler pass per sample equals the momentum balance
+    built from Drake's mass matrix, bias term and gravity on a moving arm."""
+    rng = np.random.default_rng(3)
+    observer = MomentumObserver(model)
+    context = model.create_context()
+    gain = observer.config.gain
+    r, previous = np.zeros(7), None
+    t = 0.0
+    for _ in range(50):
+        t += rng.uniform(0.0005, 0.002)
+        q, v, tau = Q + rng.normal(0.0, 0.3, 7), rng.normal(0.0, 1.0, 7), rng.normal(0.0, 20.0, 7)
+        model.plant.SetPositions(context, q)
+        model.plant.SetVelocities(context, v)
+        M = model.plant.CalcMassMatrix(context)
+        h = model.plant.CalcBiasTerm(context) - tau - model.plant.CalcGravityGeneralizedForces(context)
+        if previous is not None:
+            t_prev, M_prev, v_prev, h_prev = previous
+            innovation = momentum_innovation(M, M_prev, v, v_prev, h, h_prev, t - t_prev, "hold")
+            r = r + smoothing_factor(gain, t - t_prev) * (innovation - r)
+        previous = (t, M, v, h)
+        np.testing.assert_allclose(observer.step(t, q, v, tau), r, rtol=1e-9, atol=1e-9)
+
+
 def test_config_rejects_nonsense():
     with pytest.raises(ValueError, match="quadrature"):
         MomentumObserverConfig(quadrature="simpson")

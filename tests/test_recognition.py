@@ -8,6 +8,7 @@ import torch
 
 from digitact.cli import main
 from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
+from digitact.service.recognition.augmentation import rotate_physical
 from digitact.service.recognition.baseline import SlidingBaseline
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network
 from digitact.service.recognition.model import DigitModel, ModelFileError, TrainingConfig, split_cases
@@ -34,16 +35,19 @@ def test_segments_match_known_boundaries(rate):
     found = [s for k in range(t.size) if (s := segmenter.step(t[k], fz[k], 0.0)) is not None]
     assert len(found) == 3
     for segment, (start, end) in zip(found, truth, strict=True):
-        # Within the detection filter's lag plus one sample.
-        assert abs(segment.t_start - start) < 0.04 and abs(segment.t_end - end) < 0.04
+        # Within the detection window plus one sample.
+        tolerance = SegmenterConfig().smoothing_window_s + 1.0 / rate + 1e-9
+        assert abs(segment.t_start - start) <= tolerance and abs(segment.t_end - end) <= tolerance
     assert found[2].duration < SegmenterConfig().min_duration_s  # the 50 ms blip is no digit
 
 
 def test_short_gaps_merge_and_long_touches_are_cut():
-    t, fz = synthetic_stream([(1.0, 2.0), (2.05, 3.0)])
+    # A 15 ms lift is bridged; a 60 ms one (shorter than a double tap's pause) ends the touch.
+    t, fz = synthetic_stream([(1.0, 2.0), (2.015, 3.0), (3.06, 4.0)])
     segmenter = Segmenter()
     found = [s for k in range(t.size) if (s := segmenter.step(t[k], fz[k], 0.0)) is not None]
-    assert len(found) == 1 and found[0].t_end == pytest.approx(3.0, abs=0.03)
+    assert len(found) == 2
+    assert found[0].t_end == pytest.approx(3.0, abs=0.01) and found[1].t_start == pytest.approx(3.06, abs=0.01)
     t, fz = synthetic_stream([(1.0, 9.5)], seconds=10.0)
     segmenter = Segmenter(SegmenterConfig(max_duration_s=3.0))
     found = [s for k in range(t.size) if (s := segmenter.step(t[k], fz[k], 0.0)) is not None]
@@ -137,6 +141,41 @@ def test_split_is_stratified():
     train, test = split_cases(y, 0.3, seed=1)
     assert len(test) == 30 and sorted(np.bincount(y[test])) == [3] * 10
     assert not set(train) & set(test)
+
+
+def pressed_series(n: int, seed: int = 0) -> np.ndarray:
+    """Random 13-channel series with a firm press everywhere (so every sample has a touch point)."""
+    X = np.random.default_rng(seed).normal(size=(n, 100, 13)).astype(np.float32)
+    X[..., 9] = -2.0 + 0.1 * X[..., 9]
+    return X
+
+
+def test_rotation_averaging_makes_the_model_blind_to_its_own_rotation_steps(tmp_path):
+    config = ClassifierConfig(hidden=8)
+    model = DigitModel(config, build_network(config), np.zeros(6), np.ones(6))
+    X = pressed_series(4)
+    turned = X.copy()
+    turned[..., 7:13] = rotate_physical(X[..., 7:13], 60.0)
+    # As drawn, a random network tells the two apart; averaged over 6 rotations 60° apart it cannot.
+    assert not np.allclose(model.predict_proba(turned), model.predict_proba(X), atol=1e-3)
+    model.inference_rotations = 6
+    np.testing.assert_allclose(model.predict_proba(turned), model.predict_proba(X), atol=1e-4)
+    model.save(tmp_path / "m")
+    assert DigitModel.load(tmp_path / "m").inference_rotations == 6
+    for bad in (0, 2.5, True, 1000):
+        with pytest.raises(ValueError, match="inference_rotations must be an integer"):
+            model.inference_rotations = bad
+    document = json.loads((tmp_path / "m" / "model.json").read_text())
+    document["inference_rotations"] = -3
+    (tmp_path / "m" / "model.json").write_text(json.dumps(document))
+    with pytest.raises(ModelFileError, match="model.json.*inference_rotations"):
+        DigitModel.load(tmp_path / "m")
+    # Rotating a digit changes its wrench but not, knowably, its joint torques.
+    joint = ClassifierConfig(hidden=8, channels="wrench+tau")
+    with pytest.raises(ValueError, match="'wrench' or 'touch' model"):
+        DigitModel(joint, build_network(joint), np.zeros(13), np.ones(13), inference_rotations=4)
+    with pytest.raises(ValueError, match="'wrench' or 'touch' model"):
+        DigitModel.fit(X, np.arange(4) % 2, classifier=joint, training=TrainingConfig(epochs=1, inference_rotations=4))
 
 
 def test_model_files_round_trip_and_bad_files_say_what_is_wrong(tmp_path):

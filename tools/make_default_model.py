@@ -2,17 +2,20 @@
 
 1. Training data: 30 simulated writers (user1..user30) × 5 of each digit, standard only, at 6 random
    poses within the paper's ranges, fast physics (seed 1000).
-2. Held-out data: 4 writers never seen in training (user101..) drawing every digit 3 times standard,
+2. Held-out data: 12 writers never seen in training (user101..) drawing every digit 3 times standard,
    reversed, rotated +90, −90, 45, 135 and 180 degrees for real, at 4 other random poses, fast physics;
-   and 2 more (user201..) once each, in the full Drake world with real contact.
+   and 6 more (user201..) once each at 3 other poses, in the full Drake world with real contact.
 3. Train: Bi-LSTM (64 hidden per direction) on the wrench, the paper's optimizer settings (Adam 0.002,
    500 epochs, 70/30 split), with our physical augmentation: a reversed copy of half the cases and a
    fresh random rotation (±180°) of every case in every epoch.
-4. Write the model into service/recognition/default_model/ with REPORT.md and confusion.png.
+4. Classify at 6 rotations 60° apart and average (``inference_rotations``), and
+5. write the model into service/recognition/default_model/ with REPORT.md and confusion.png; the
+   report also scores the same network without rotation averaging.
 
-Datasets are cached in out/default_model_work/ (delete it to regenerate).
+Datasets are cached in out/default_model_work/ (delete it to regenerate). ``--evaluate-only`` keeps
+the shipped network and rewrites its settings and report (minutes instead of half an hour).
 
-    python tools/make_default_model.py [--epochs 500]
+    python tools/make_default_model.py [--epochs 500] [--inference-rotations 6] [--evaluate-only]
 """
 
 import argparse
@@ -36,7 +39,7 @@ TEST_VARIANTS = "standard,reversed,rot+90,rot-90,rot:45,rot:135,rot:180"
 DATASETS = {
     "train": DatasetSpec(users=30, per_digit=5, poses="random:6", physics="fast", seed=1000, first_user=1),
     "held-out writers, fast physics": DatasetSpec(
-        users=4,
+        users=12,
         per_digit=3,
         variants=[parse_variant(v) for v in TEST_VARIANTS.split(",")],
         poses="random:4",
@@ -45,10 +48,10 @@ DATASETS = {
         first_user=101,
     ),
     "held-out writers, full physics": DatasetSpec(
-        users=2,
+        users=6,
         per_digit=1,
         variants=[parse_variant(v) for v in TEST_VARIANTS.split(",")],
-        poses="random:2",
+        poses="random:3",
         physics="full",
         seed=3000,
         first_user=201,
@@ -71,15 +74,11 @@ def report_progress(epoch: int, loss: float) -> None:
         print(f"epoch {epoch} loss {loss:.4f}", flush=True)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--epochs", type=int, default=500)
-    args = parser.parse_args()
-    torch.set_num_threads(2)
-    train, train_meta = dataset("train")
+def train_model(train: dict, epochs: int) -> DigitModel:
+    """The default network, trained on the ``train`` dataset with the recipe in the module docstring."""
     classifier = ClassifierConfig(architecture="bilstm", channels="wrench", hidden=64)
     training = TrainingConfig(
-        epochs=args.epochs,
+        epochs=epochs,
         augment="physical",
         reversed_copies=True,
         random_rotation=True,
@@ -93,9 +92,27 @@ def main() -> None:
         source_channels=tuple(train["channels"]),
         classifier=classifier,
         training=training,
-        progress=lambda e, loss: print(f"epoch {e} loss {loss:.4f}", flush=True) if e % 50 == 0 else None,
+        progress=report_progress,
     )
     print(f"trained in {time.perf_counter() - started:.0f} s", flush=True)
+    return model
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--epochs", type=int, default=500)
+    parser.add_argument("--inference-rotations", type=int, default=6)
+    parser.add_argument("--evaluate-only", action="store_true", help="keep the shipped network, rewrite the report")
+    args = parser.parse_args()
+    torch.set_num_threads(2)
+    train, train_meta = dataset("train")
+    if args.evaluate_only:
+        model = DigitModel.load(default_model_dir())
+        args.epochs = model.summary["training"]["epochs"]
+    else:
+        model = train_model(train, args.epochs)
+    model.inference_rotations = args.inference_rotations
+    model.summary["training"]["inference_rotations"] = args.inference_rotations
 
     lines = [
         "# The default digit model",
@@ -108,6 +125,8 @@ def main() -> None:
         f"- network: Bi-LSTM, 64 hidden per direction, wrench input; {args.epochs} epochs, Adam 0.002;",
         "  physical augmentation (reversal, random rotation ±180°)",
         f"- training time: {model.summary['training_seconds']:.0f} s on this machine (2 cores)",
+        f"- inference: the mean of the class probabilities at {args.inference_rotations} rotations "
+        f"{360 / args.inference_rotations:.0f}° apart (the digit as drawn is one of them)",
         "",
         "| held-out set | " + " | ".join(TEST_VARIANTS.replace("rot:", "rot ").split(",")) + " | segmented |",
         "|---|" + "---|" * (len(TEST_VARIANTS.split(",")) + 1),
@@ -115,19 +134,22 @@ def main() -> None:
     scores = {}
     for name in [n for n in DATASETS if n != "train"]:
         data, meta = dataset(name)
+        for rotations in sorted({args.inference_rotations, 1}, reverse=True):
+            model.inference_rotations = rotations
+            predicted = model.predict(data["X"], tuple(data["channels"]))[0]
+            row = []
+            for text in TEST_VARIANTS.split(","):
+                variant = parse_variant(text).name
+                mask = data["variant"] == variant
+                accuracy = float((predicted[mask] == data["digit"][mask]).mean()) if mask.any() else float("nan")
+                if rotations == args.inference_rotations:
+                    scores[f"{name}/{variant}"] = accuracy
+                row.append(f"{accuracy * 100:.1f} % ({int(mask.sum())})")
+            label = name if rotations == args.inference_rotations else f"{name}, as drawn only"
+            segmented = f"{meta['cases']}/{meta['digits_drawn']} ({meta['spurious']} spurious)"
+            lines.append(f"| {label} | " + " | ".join(row) + f" | {segmented} |")
+        model.inference_rotations = args.inference_rotations
         predicted = model.predict(data["X"], tuple(data["channels"]))[0]
-        row = []
-        for text in TEST_VARIANTS.split(","):
-            variant = parse_variant(text).name
-            mask = data["variant"] == variant
-            accuracy = float((predicted[mask] == data["digit"][mask]).mean()) if mask.any() else float("nan")
-            scores[f"{name}/{variant}"] = accuracy
-            row.append(f"{accuracy * 100:.1f} % ({int(mask.sum())})")
-        lines.append(
-            f"| {name} | "
-            + " | ".join(row)
-            + f" | {meta['cases']}/{meta['digits_drawn']} ({meta['spurious']} spurious) |"
-        )
         if "fast" in name:
             standard = data["variant"] == "standard"
             confusion_matrix_png(

@@ -36,6 +36,12 @@ def register(subparsers) -> None:
     parser.add_argument("--rotations", default="", help="comma-separated angles [deg] of rotated copies, e.g. 90,-90")
     parser.add_argument("--random-rotation", action="store_true", help="a fresh random angle per case and epoch")
     parser.add_argument("--rotation-range", type=float, default=180.0, help="random angles within ± this [deg]")
+    parser.add_argument(
+        "--inference-rotations",
+        type=int,
+        default=1,
+        help="classify at this many rotations over 360° and average (for --random-rotation models)",
+    )
     parser.set_defaults(run=run)
 
 
@@ -76,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
             rotation_angles_deg=rotations,
             random_rotation=args.random_rotation,
             rotation_range_deg=args.rotation_range,
+            inference_rotations=args.inference_rotations,
         )
         if (args.reversed or rotations or args.random_rotation) and args.augment == "none":
             raise ValueError("--reversed, --rotations and --random-rotation need --augment paper or physical")

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.multibody.tree import MultibodyForces
 
 from digitact.service.models import NUM_JOINTS, RobotModel
 
@@ -130,6 +131,11 @@ class MomentumObserver:
     of the true external torque: r_k = r_{k−1} + α_k (innovation_k − r_{k−1}),
     α_k = 1 − exp(−K·dt_k), with dt_k from the stream's own timestamps.
 
+    With v measured and the ``hold`` quadrature the innovation M_{k−1}Δv/dt + h_{k−1} is exactly
+    the inverse dynamics at the previous sample for the mean acceleration Δv/dt, minus the torques
+    then measured: one O(n) Newton–Euler pass (``CalcInverseDynamics``) instead of the mass matrix
+    and bias term, the hot path of every robot stream.
+
     Streams without v (KUKA FRI sends none): v is the backward difference of q
     through a first-order filter (``velocity_cutoff_hz``), and h = Cv − τ − τ_g
     goes through the same filter. Filtering both alike keeps the balance
@@ -145,6 +151,7 @@ class MomentumObserver:
         self._context = model.create_context()
         self._velocity = FirstOrderFilter(self.config.velocity_cutoff_hz)
         self._bias = FirstOrderFilter(self.config.velocity_cutoff_hz)
+        self._no_forces = MultibodyForces(self._plant)  # applied forces for inverse dynamics: none
         self.reset()
 
     @property
@@ -160,6 +167,7 @@ class MomentumObserver:
         self._v_prev = np.zeros(NUM_JOINTS)
         self._M_prev = np.zeros((NUM_JOINTS, NUM_JOINTS))
         self._h_prev = np.zeros(NUM_JOINTS)
+        self._tau_prev = np.zeros(NUM_JOINTS)
         self._r = np.zeros(NUM_JOINTS)
         self._velocity.reset()
         self._bias.reset()
@@ -178,6 +186,8 @@ class MomentumObserver:
             if not dt > 0:
                 raise ValueError(f"t must increase: {t!r} after {self._t_prev!r}")
         estimate_velocity = v is None
+        if not estimate_velocity and self.config.quadrature == "hold":
+            return self._step_inverse_dynamics(t, dt, q, v, tau_measured)
         if estimate_velocity:
             difference = np.zeros(NUM_JOINTS) if self._q_prev is None else (q - self._q_prev) / dt
             v = self._velocity.step(dt, difference)
@@ -195,4 +205,19 @@ class MomentumObserver:
             )
             self._r = self._r + smoothing_factor(self.config.gain, dt) * (innovation - self._r)
         self._t_prev, self._v_prev, self._M_prev, self._h_prev = t, v, M, h
+        return self._r
+
+    def _step_inverse_dynamics(
+        self, t: float, dt: float, q: np.ndarray, v: np.ndarray, tau_measured: np.ndarray
+    ) -> np.ndarray:
+        """``step`` for measured v and the ``hold`` quadrature (the context still holds the last sample)."""
+        plant, context = self._plant, self._context
+        if self._t_prev is not None:
+            # τ_ID(q_{k−1}, v_{k−1}, Δv/dt) = M Δv/dt + C v − τ_g at the previous sample.
+            inverse_dynamics = plant.CalcInverseDynamics(context, (v - self._v_prev) / dt, self._no_forces)
+            innovation = inverse_dynamics - plant.CalcGravityGeneralizedForces(context) - self._tau_prev
+            self._r = self._r + smoothing_factor(self.config.gain, dt) * (innovation - self._r)
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, v)
+        self._t_prev, self._v_prev, self._tau_prev = t, v, tau_measured
         return self._r

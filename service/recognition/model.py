@@ -62,12 +62,31 @@ class TrainingConfig:
     """Random rotations are drawn uniformly within ±this [deg]."""
     reject_threshold: float = 0.6
     """Below this softmax confidence a digit is reported as rejected ("please draw it again")."""
+    inference_rotations: int = 1
+    """The trained model classifies each series at this many rotations spread evenly over 360° and
+    averages the probabilities (1: as drawn). Only for wrench or touch models trained with
+    ``random_rotation``: averaging evens out the orientations the network learnt less well."""
 
     def __post_init__(self) -> None:
         if self.augment not in AUGMENTATIONS:
             raise ValueError(f"augment must be one of {AUGMENTATIONS}, got {self.augment!r}")
+        check_inference_rotations(self.inference_rotations)
         if self.epochs < 1 or self.batch_size < 1 or not 0 <= self.test_fraction < 1:
             raise ValueError("epochs and batch_size must be ≥ 1 and test_fraction within [0, 1)")
+
+
+MAX_INFERENCE_ROTATIONS = 36
+
+
+def check_inference_rotations(value: object, channels: str = "wrench") -> int:
+    """``value`` as a count of inference rotations for a model on ``channels``; ValueError naming the
+    field if it is not one."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_INFERENCE_ROTATIONS:
+        raise ValueError(f"inference_rotations must be an integer in 1..{MAX_INFERENCE_ROTATIONS}, got {value!r}")
+    if value > 1 and channels == "wrench+tau":
+        # Rotating a digit changes its wrench; the joint torques that would follow depend on the pose.
+        raise ValueError("inference_rotations > 1 needs a 'wrench' or 'touch' model, not 'wrench+tau'")
+    return value
 
 
 def split_cases(y: np.ndarray, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -122,6 +141,7 @@ class DigitModel:
         std: np.ndarray,
         *,
         reject_threshold: float = 0.6,
+        inference_rotations: int = 1,
         summary: dict | None = None,
     ) -> None:
         self.config = config
@@ -129,7 +149,17 @@ class DigitModel:
         self.mean_ = np.asarray(mean, np.float32)
         self.std_ = np.asarray(std, np.float32)
         self.reject_threshold = reject_threshold
+        self.inference_rotations = inference_rotations
         self.summary = summary or {}
+
+    @property
+    def inference_rotations(self) -> int:
+        """Rotations each series is classified at, probabilities averaged (TrainingConfig's field)."""
+        return self._inference_rotations
+
+    @inference_rotations.setter
+    def inference_rotations(self, value: int) -> None:
+        self._inference_rotations = check_inference_rotations(value, self.config.channels)
 
     # --- use ---------------------------------------------------------------------------------
 
@@ -139,8 +169,24 @@ class DigitModel:
         return CHANNEL_NAMES if self.config.channels == "wrench+tau" else WRENCH_NAMES
 
     def predict_proba(self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES) -> np.ndarray:
-        """(n, 10) class probabilities for series ``X`` (n, T, c) whose channels are ``source_channels``."""
-        inputs = _model_inputs(np.asarray(X, np.float32), self.config, tuple(source_channels))
+        """(n, 10) class probabilities for series ``X`` (n, T, c) whose channels are ``source_channels``.
+
+        With ``inference_rotations`` K > 1 the mean over the series rotated by 0, 360/K, … degrees
+        (our physical rotation), run as one batch of K·n."""
+        X = np.asarray(X, np.float32)
+        source = tuple(source_channels)
+        rotations = self.inference_rotations
+        if rotations == 1:
+            return self._probabilities(X, source)
+        W = X[..., _wrench_view(source)]
+        n = len(W)
+        angles = np.repeat(360.0 / rotations * np.arange(rotations), n)
+        stacked = np.broadcast_to(W, (rotations, *W.shape)).reshape(rotations * n, *W.shape[1:])
+        p = self._probabilities(rotate_physical(stacked, angles).astype(np.float32), WRENCH_NAMES)
+        return p.reshape(rotations, n, -1).mean(axis=0)
+
+    def _probabilities(self, X: np.ndarray, source: tuple[str, ...]) -> np.ndarray:
+        inputs = _model_inputs(X, self.config, source)
         tensor = torch.from_numpy(((inputs - self.mean_) / self.std_).astype(np.float32))
         with torch.inference_mode():
             return torch.softmax(self.network(tensor), dim=1).numpy()
@@ -169,6 +215,7 @@ class DigitModel:
         """
         classifier = classifier or ClassifierConfig()
         training = training or TrainingConfig()
+        check_inference_rotations(training.inference_rotations, classifier.channels)  # before, not after, training
         torch.manual_seed(training.seed)
         rng = np.random.default_rng(training.seed)
         started = time.perf_counter()
@@ -219,7 +266,14 @@ class DigitModel:
             loss_value = total / len(order)
             if progress is not None:
                 progress(epoch + 1, loss_value)
-        model = DigitModel(classifier, network, mean, std, reject_threshold=training.reject_threshold)
+        model = DigitModel(
+            classifier,
+            network,
+            mean,
+            std,
+            reject_threshold=training.reject_threshold,
+            inference_rotations=training.inference_rotations,
+        )
         train_accuracy = float((model.predict(X[train], source)[0] == y[train]).mean())
         test_accuracy = float((model.predict(X[test], source)[0] == y[test]).mean()) if len(test) else math.nan
         model.summary = {
@@ -251,6 +305,7 @@ class DigitModel:
             "input_channels": list(_input_names(self.config.channels)),
             "classes": list(range(self.config.classes)),
             "reject_threshold": self.reject_threshold,
+            "inference_rotations": self.inference_rotations,
             "input_mean": self.mean_.tolist(),
             "input_std": self.std_.tolist(),
             "summary": self.summary,
@@ -276,6 +331,7 @@ class DigitModel:
                 )
             config = ClassifierConfig(**document["classifier"])
             reject = float(document["reject_threshold"])
+            rotations = check_inference_rotations(document.get("inference_rotations", 1))
         except ModelFileError:
             raise
         except (ValueError, KeyError, TypeError) as error:
@@ -297,7 +353,18 @@ class DigitModel:
             network.load_state_dict(state)
         except RuntimeError as error:
             raise ModelFileError(f"{weights_path}: weights do not match model.json's network ({error})") from error
-        return DigitModel(config, network, mean, std, reject_threshold=reject, summary=document.get("summary", {}))
+        try:
+            return DigitModel(
+                config,
+                network,
+                mean,
+                std,
+                reject_threshold=reject,
+                inference_rotations=rotations,
+                summary=document.get("summary", {}),
+            )
+        except ValueError as error:
+            raise ModelFileError(f"{meta_path}: {error}") from error
 
 
 def _model_inputs(X: np.ndarray, config: ClassifierConfig, source: tuple[str, ...]) -> np.ndarray:

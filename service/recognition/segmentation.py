@@ -1,7 +1,7 @@
 """Threshold segmentation of touches, as the paper's rule with hysteresis and timing guards.
 
-A touch starts when the baseline-corrected |τ₂| or |Fz| exceeds its
-threshold, and ends when both stay below a lower one (hysteresis) for longer
+A touch starts when the baseline-corrected |τ₂| or |Fz| (averaged over a short
+window) exceeds its threshold, and ends when both stay below a lower one (hysteresis) for longer
 than a short gap (so a finger that lightens for an instant does not split a
 digit). Touches shorter than a minimum are not digits (taps); a touch is cut
 at a maximum duration. Thresholds are k·σ of the idle noise, learnt while
@@ -9,9 +9,13 @@ nothing touches, and never below a floor; each can be overridden.
 """
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 __all__ = ["Segment", "Segmenter", "SegmenterConfig"]
+
+RESUM_EVERY = 1000
+"""Samples between exact recomputations of the detection window's running sums."""
 
 
 @dataclass
@@ -30,19 +34,34 @@ class SegmenterConfig:
     """Fixed |τ₂| start threshold [N·m], instead of the learnt one."""
     release_fraction: float = 0.5
     """A touch ends below this fraction of the start threshold (hysteresis)."""
-    merge_gap_s: float = 0.1
-    """Drops below the end threshold shorter than this do not end a touch [s] (shorter than the
-    pause between the two taps of a double tap)."""
+    merge_gap_s: float = 0.01
+    """Drops below the end threshold shorter than this do not end a touch [s]; a digit is known to be
+    over this long after lift-off. The paper's users draw each digit without lifting the finger and
+    its segmenter ends a touch as soon as the signal falls below the threshold; this bridges a press
+    that lightens for an instant (with the detection window, lifts up to ~20 ms). Raise it for writers
+    who lift briefly mid-stroke, at that much more latency; keep it well under the pause between the
+    two taps of a double tap (~100 ms)."""
     min_duration_s: float = 0.3
     """Shorter touches are reported as taps, not digits [s]."""
     max_duration_s: float = 6.0
     """A touch is cut here [s]."""
     noise_time_constant_s: float = 2.0
     """Memory of the idle-noise estimate [s]."""
-    smoothing_hz: float = 15.0
-    """Cut-off of the first-order filter on the detection signals [Hz]: a digit's force changes over
-    tenths of a second, sensor noise over milliseconds, so this cuts the noise ~3× (sharper touch
-    boundaries, lower thresholds) for ~10 ms of delay."""
+    smoothing_window_s: float = 0.01
+    """The detection signals are the mean over this window [s] (at least the newest sample): a digit's
+    force changes over tenths of a second, sensor noise over milliseconds. A moving average cuts
+    white noise as √(samples) and, unlike a first-order filter of the same noise cut (~25 Hz
+    bandwidth, which takes ~30 ms to fall from a 3 N press to the release level), has fully let go
+    of a press one window after lift-off."""
+
+    def __post_init__(self) -> None:
+        for name in ("merge_gap_s", "smoothing_window_s", "noise_time_constant_s"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be ≥ 0, got {getattr(self, name)!r}")
+        if not 0 < self.release_fraction <= 1:
+            raise ValueError(f"release_fraction must be in (0, 1], got {self.release_fraction!r}")
+        if not self.max_duration_s > self.min_duration_s >= 0:
+            raise ValueError("min_duration_s must be ≥ 0 and below max_duration_s")
 
 
 @dataclass(frozen=True)
@@ -76,7 +95,10 @@ class Segmenter:
         self._active = False
         self._start: tuple[int, float] | None = None
         self._last_above: tuple[int, float] | None = None
-        self._smoothed: tuple[float, float, float] | None = None
+        # The detection window: (t, fz, τ₂, arm level) per sample, and the running sums of the three.
+        self._window: deque[tuple[float, float, float, float]] = deque()
+        self._sums = [0.0, 0.0, 0.0]
+        self._until_resum = RESUM_EVERY
 
     @property
     def in_contact(self) -> bool:
@@ -105,18 +127,13 @@ class Segmenter:
         ``arm_level``: the largest corrected |τ_j| over the joints in units of each joint's
         contact threshold (≥ 1: some joint feels a contact), so that touches the paper's rule
         cannot see (a tap on link 1 moves no τ₂ and no Fz) are still segmented. The signals are
-        smoothed (``smoothing_hz``) before the thresholds and the noise estimate."""
+        averaged over ``smoothing_window_s`` before the thresholds and the noise estimate."""
         config = self.config
         self._k += 1
         k = self._k
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         self._t_prev = t
-        fz, tau2, arm_level = float(fz), float(tau2), float(arm_level)
-        if self._smoothed is not None:
-            a = 1.0 - math.exp(-2.0 * math.pi * config.smoothing_hz * dt)
-            s_fz, s_tau2, s_arm = self._smoothed
-            fz, tau2, arm_level = s_fz + a * (fz - s_fz), s_tau2 + a * (tau2 - s_tau2), s_arm + a * (arm_level - s_arm)
-        self._smoothed = (fz, tau2, arm_level)
+        fz, tau2, arm_level = self._smooth(t, float(fz), float(tau2), float(arm_level))
         fz_on, tau2_on = self.thresholds()
         release = config.release_fraction
         above_start = abs(fz) > fz_on or abs(tau2) > tau2_on or arm_level > 1.0
@@ -137,6 +154,27 @@ class Segmenter:
         if t - self._last_above[1] > config.merge_gap_s:
             return self._finish(self._last_above)
         return None
+
+    def _smooth(self, t: float, fz: float, tau2: float, arm_level: float) -> tuple[float, float, float]:
+        """Means of the three signals over the detection window ending at ``t``."""
+        window, sums = self._window, self._sums
+        window.append((t, fz, tau2, arm_level))
+        sums[0] += fz
+        sums[1] += tau2
+        sums[2] += arm_level
+        start = t - self.config.smoothing_window_s
+        while len(window) > 1 and window[0][0] <= start:
+            _, old_fz, old_tau2, old_arm = window.popleft()
+            sums[0] -= old_fz
+            sums[1] -= old_tau2
+            sums[2] -= old_arm
+        self._until_resum -= 1
+        if self._until_resum <= 0:
+            # Running sums drift by rounding (and a huge value leaving can take small ones with it).
+            self._until_resum = RESUM_EVERY
+            sums[:] = [math.fsum(sample[i] for sample in window) for i in (1, 2, 3)]
+        n = len(window)
+        return sums[0] / n, sums[1] / n, sums[2] / n
 
     def _finish(self, end: tuple[int, float], *, cut: bool = False) -> Segment:
         assert self._start is not None
