@@ -48,10 +48,14 @@ def main() -> None:
     DigitModel.fit(X, y, classifier=config, training=training)
     ten_epochs_s = time.perf_counter() - started
     torch.set_num_threads(1)
+    as_drawn = load_default_model()
+    as_drawn.inference_rotations = 1  # the same network without rotation averaging
     figures = {
         "default_training_s_measured": ten_epochs_s / 10 * shipped.summary["training"]["epochs"],
         "default_batch1_ms": per_digit_ms(shipped, 1),
         "default_batch32_ms": per_digit_ms(shipped, 32),
+        "inference_rotations": shipped.inference_rotations,
+        "default_as_drawn_batch1_ms": per_digit_ms(as_drawn, 1),
         "cnn_batch1_ms": per_digit_ms(cnn, 1),
         "cnn_batch32_ms": per_digit_ms(cnn, 32),
         "default_training_s_recorded": float(shipped.summary.get("training_seconds", float("nan"))),
@@ -59,7 +63,9 @@ def main() -> None:
     }
     print(
         f"default model ({config.architecture}, hidden {config.hidden}, {config.channels}): "
-        f"{figures['default_batch1_ms']:.3f} ms/digit alone, {figures['default_batch32_ms']:.3f} ms/digit in 32s"
+        f"{figures['default_batch1_ms']:.3f} ms/digit alone, {figures['default_batch32_ms']:.3f} ms/digit in 32s, "
+        f"averaging {shipped.inference_rotations} rotations; {figures['default_as_drawn_batch1_ms']:.3f} ms/digit "
+        "alone without"
     )
     print(
         f"CNN baseline: {figures['cnn_batch1_ms']:.3f} ms/digit alone, {figures['cnn_batch32_ms']:.3f} ms/digit in 32s"

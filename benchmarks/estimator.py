@@ -3,10 +3,11 @@
 Runs over a simulated stroke on the pad (the arm holds its pose, as while a
 person writes) and over the arm moving freely (the Jacobian changes every
 sample), and times in the same run the Drake calls the estimator needs:
-SetPositions, SetVelocities, mass matrix, bias term, gravity and the pad
-Jacobian. Every sample is timed on its own; figures are medians over all
-samples of all passes (≥ 18 000 per case). Prints a table, then one JSON
-object on the last line.
+SetPositions, SetVelocities, inverse dynamics and gravity (the observer) and the
+pad Jacobian. Every sample is timed on its own; figures are medians over all
+samples of all passes (≥ 18 000 per case). The service feeds a message's samples
+as one block (``estimate_block``): that is timed per block of 10 and divided by 10.
+Prints a table, then one JSON object on the last line.
 
     python benchmarks/estimator.py [--repeats R]
 """
@@ -16,7 +17,7 @@ import json
 import time
 
 import numpy as np
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
 from digitact.clients.simulation.scenarios import home_pose, simulate_free_motion, simulate_pad_stroke
 from digitact.service.estimation.estimator import ContactEstimator
@@ -51,18 +52,36 @@ def time_estimator(model: RobotModel, log: dict, repeats: int) -> np.ndarray:
     return _per_sample_us(step, len(t), repeats)
 
 
+def time_estimator_blocks(model: RobotModel, log: dict, repeats: int, block: int = 10) -> np.ndarray:
+    """Per-sample durations [µs] of ContactEstimator.estimate_block over ``log`` in blocks of ``block``
+    samples (each block timed, divided by its length)."""
+    t, q, v, tau = log["t"], log["q"], log["v"], log["tau_measured"]
+    estimator = ContactEstimator(model)
+    starts = range(0, len(t) - block + 1, block)
+    clock = time.perf_counter_ns
+    durations = []
+    for _ in range(repeats):
+        estimator.reset()
+        for start in starts:
+            part = slice(start, start + block)
+            began = clock()
+            estimator.estimate_block(t[part], q[part], v[part], tau[part])
+            durations.append((clock() - began) / block)
+    return np.array(durations) / 1e3
+
+
 def time_bare_drake(model: RobotModel, log: dict, repeats: int) -> np.ndarray:
     """Per-sample durations [µs] of only the Drake calls the estimator makes."""
     q, v = log["q"], log["v"]
     plant, context, frame, world = model.plant, model.create_context(), model.pad_surface_frame, model.world_frame
     origin = np.zeros(3)
     kv = JacobianWrtVariable.kV
+    no_forces, acceleration = MultibodyForces(plant), np.zeros(7)
 
     def step(k: int) -> None:
         plant.SetPositions(context, q[k])
         plant.SetVelocities(context, v[k])
-        plant.CalcMassMatrix(context)
-        plant.CalcBiasTerm(context)
+        plant.CalcInverseDynamics(context, acceleration, no_forces)
         plant.CalcGravityGeneralizedForces(context)
         plant.CalcJacobianSpatialVelocity(context, kv, frame, origin, world, frame)
 
@@ -81,18 +100,23 @@ def main() -> None:
         time_estimator(model, log, 1)  # warm-up
         estimator_us = time_estimator(model, log, args.repeats)
         bare_us = time_bare_drake(model, log, args.repeats)
+        block_us = time_estimator_blocks(model, log, args.repeats)
         figures[name] = {
             "samples": estimator_us.size,
             "per_sample_us": round(float(np.median(estimator_us)), 2),
+            "block_per_sample_us": round(float(np.median(block_us)), 2),
             "bare_drake_us": round(float(np.median(bare_us)), 2),
             "ratio": round(float(np.median(estimator_us) / np.median(bare_us)), 3),
             "p99_us": round(float(np.percentile(estimator_us, 99)), 2),
         }
-    print(f"{'case':34s} {'samples':>8s} {'estimator us':>13s} {'p99 us':>7s} {'bare Drake us':>14s} {'ratio':>6s}")
+    print(
+        f"{'case':34s} {'samples':>8s} {'estimator us':>13s} {'p99 us':>7s} {'in blocks of 10':>16s} "
+        f"{'bare Drake us':>14s} {'ratio':>6s}"
+    )
     for name, f in figures.items():
         print(
             f"{name:34s} {f['samples']:8d} {f['per_sample_us']:13.2f} {f['p99_us']:7.2f} "
-            f"{f['bare_drake_us']:14.2f} {f['ratio']:6.2f}"
+            f"{f['block_per_sample_us']:16.2f} {f['bare_drake_us']:14.2f} {f['ratio']:6.2f}"
         )
     holding, moving = figures["holding pose, stroke on the pad"], figures["arm moving freely"]
     print(
@@ -101,6 +125,8 @@ def main() -> None:
                 "per_sample_us": holding["per_sample_us"],
                 "bare_drake_us": holding["bare_drake_us"],
                 "ratio": holding["ratio"],
+                "block_per_sample_us": holding["block_per_sample_us"],
+                "moving_block_per_sample_us": moving["block_per_sample_us"],
                 "moving_per_sample_us": moving["per_sample_us"],
                 "moving_bare_drake_us": moving["bare_drake_us"],
                 "moving_ratio": moving["ratio"],

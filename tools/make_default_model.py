@@ -21,6 +21,7 @@ the shipped network and rewrites its settings and report (minutes instead of hal
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,7 @@ import torch
 from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
 from digitact.clients.simulation.writers import parse_variant
 from digitact.evaluation.figures import confusion_matrix_png
+from digitact.service.atomic_files import write_atomically
 from digitact.service.recognition.classifiers import ClassifierConfig
 from digitact.service.recognition.default_model import default_model_dir
 from digitact.service.recognition.model import DigitModel, TrainingConfig
@@ -102,12 +104,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--epochs", type=int, default=500)
     parser.add_argument("--inference-rotations", type=int, default=6)
+    parser.add_argument("--train-writers", type=int, default=30, help="simulated writers in the training set")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads for training")
+    parser.add_argument("--out", type=Path, default=None, help="model folder (default: the shipped one)")
     parser.add_argument("--evaluate-only", action="store_true", help="keep the shipped network, rewrite the report")
     args = parser.parse_args()
-    torch.set_num_threads(2)
-    train, train_meta = dataset("train")
+    torch.set_num_threads(args.threads)
+    if args.train_writers != DATASETS["train"].users:
+        DATASETS[f"train {args.train_writers}"] = replace(DATASETS["train"], users=args.train_writers)
+        train, train_meta = dataset(f"train {args.train_writers}")
+    else:
+        train, train_meta = dataset("train")
+    out = args.out or default_model_dir()
     if args.evaluate_only:
-        model = DigitModel.load(default_model_dir())
+        model = DigitModel.load(out)
         args.epochs = model.summary["training"]["epochs"]
     else:
         model = train_model(train, args.epochs)
@@ -120,7 +130,8 @@ def main() -> None:
         "Written by `python tools/make_default_model.py` (see its docstring for the recipe). Accuracy on writers",
         "that were never in training, at poses never in training, every variant drawn for real in the simulation.",
         "",
-        f"- training data: {train_meta['cases']} digits of 30 writers at 6 random poses (standard only);",
+        f"- training data: {train_meta['cases']} digits of {args.train_writers} writers at 6 random poses "
+        "(standard only);",
         f"  offline accuracy on the held-out 30 %: {model.summary['offline_test_accuracy'] * 100:.1f} %",
         f"- network: Bi-LSTM, 64 hidden per direction, wrench input; {args.epochs} epochs, Adam 0.002;",
         "  physical augmentation (reversal, random rotation ±180°)",
@@ -132,7 +143,7 @@ def main() -> None:
         "|---|" + "---|" * (len(TEST_VARIANTS.split(",")) + 1),
     ]
     scores = {}
-    for name in [n for n in DATASETS if n != "train"]:
+    for name in [n for n in DATASETS if not n.startswith("train")]:
         data, meta = dataset(name)
         for rotations in sorted({args.inference_rotations, 1}, reverse=True):
             model.inference_rotations = rotations
@@ -155,13 +166,13 @@ def main() -> None:
             confusion_matrix_png(
                 data["digit"][standard],
                 predicted[standard],
-                default_model_dir() / "confusion.png",
+                out / "confusion.png",
                 "held-out writers, random poses, standard",
             )
     lines += ["", "![Confusion matrix, held-out writers, standard digits](confusion.png)", ""]
     model.summary["held_out_accuracy"] = scores
-    model.save(default_model_dir(), extra={"dataset": "tools/make_default_model.py"})
-    (default_model_dir() / "REPORT.md").write_text("\n".join(lines))
+    model.save(out, extra={"dataset": "tools/make_default_model.py"})
+    write_atomically(out / "REPORT.md", lambda handle: handle.write("\n".join(lines).encode()))
     print("\n".join(lines))
 
 

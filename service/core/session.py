@@ -80,19 +80,16 @@ class RobotSession:
             need_tau_ext=self._need_tau_ext,
             max_samples=self._max_samples,
         )
-        each = self.reply_mode == "each_sample"
-        estimates = []
-        step, publish = self.recognizer.step, self.publish
-        for row in batch.rows():
-            for event in step(*row):
-                publish(event)
-            if each:
-                estimates.append(self.recognizer.last_estimate)
+        block, events = self.recognizer.step_block(batch.t, batch.q, batch.v, batch.tau_measured, batch.tau_ext)
+        for event in events:
+            self.publish(event)
         self._last_t = float(batch.t[-1])
         self.samples_in += len(batch)
+        if self.reply_mode == "each_sample":
+            return [block.estimate(k) for k in range(len(block))]
         if self.reply_mode == "last_sample":
-            estimates.append(self.recognizer.last_estimate)
-        return estimates
+            return [self.recognizer.last_estimate]
+        return []
 
     def report_command_status(self, statuses: list[CommandStatus]) -> None:
         for status in statuses:

@@ -10,7 +10,14 @@ from digitact.service.estimation.wrench import PadWrenchConfig, PadWrenchSolver,
 from digitact.service.logs import RobotLog
 from digitact.service.models import RobotModel
 
-__all__ = ["ESTIMATOR_MODES", "ContactEstimate", "ContactEstimator", "EstimatorConfig", "estimate_log"]
+__all__ = [
+    "ESTIMATOR_MODES",
+    "ContactEstimate",
+    "ContactEstimator",
+    "EstimateBlock",
+    "EstimatorConfig",
+    "estimate_log",
+]
 
 ESTIMATOR_MODES = ("observer", "passthrough")
 
@@ -82,6 +89,39 @@ class ContactEstimate:
         return self._link
 
 
+class EstimateBlock:
+    """The estimates of n consecutive samples, as arrays (``estimate(k)`` gives one as a ContactEstimate)."""
+
+    __slots__ = ("_source", "raw", "residual", "t")
+
+    def __init__(self, t: np.ndarray, raw: np.ndarray, residual: np.ndarray, source: "ContactEstimator") -> None:
+        self.t = t
+        """(n,) sample times [s]."""
+        self.raw = raw
+        """(n, 13) [τ_ext (7) | pad wrench (6)] per sample: the online chain's input, in one array."""
+        self.residual = residual
+        """(n,) what a pad wrench cannot explain [N·m]."""
+        self._source = source
+
+    def __len__(self) -> int:
+        return self.t.shape[0]
+
+    @property
+    def tau_ext(self) -> np.ndarray:
+        """(n, 7) external joint torques [N·m]."""
+        return self.raw[:, :7]
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """(n, 6) pad wrenches [N, N·m], in ``touchpad_surface``."""
+        return self.raw[:, 7:]
+
+    def estimate(self, k: int) -> ContactEstimate:
+        """Sample ``k``'s estimate."""
+        raw = self.raw[k]
+        return ContactEstimate(float(self.t[k]), raw[:7], raw[7:], float(self.residual[k]), source=self._source)
+
+
 class ContactEstimator:
     """Turns one robot's samples into contact estimates (one instance per robot stream)."""
 
@@ -112,17 +152,41 @@ class ContactEstimator:
         arrays, already validated (finite, right length); they are kept until
         the next step, so pass fresh arrays.
         """
+        _check_mode(self, tau_measured, tau_ext)
         context = self.observer.context
         if self._passthrough:
-            if tau_ext is None:
-                raise ValueError("tau_ext is required in passthrough mode")
             self.model.plant.SetPositions(context, q)
         else:
-            if tau_measured is None:
-                raise ValueError("tau_measured is required in observer mode")
             tau_ext = self.observer.step(t, q, v, tau_measured)
         wrench, residual = self.wrench_solver.solve(q, tau_ext, context)
         return ContactEstimate(t, tau_ext, wrench, residual, source=self)
+
+    def estimate_block(
+        self,
+        t: np.ndarray,
+        q: np.ndarray,
+        v: np.ndarray | None = None,
+        tau_measured: np.ndarray | None = None,
+        tau_ext: np.ndarray | None = None,
+    ) -> EstimateBlock:
+        """``step`` for n consecutive samples: t (n,), the others (n, 7) (validated, as for ``step``).
+
+        The same estimates as n calls of ``step``, at a fraction of the interpreter's cost per sample
+        (the observer's filter and the wrench fit run on whole arrays)."""
+        _check_mode(self, tau_measured, tau_ext)
+        if not self._passthrough:
+            tau_ext = self.observer.step_block(t, q, v, tau_measured)
+        else:
+            self.model.plant.SetPositions(self.observer.context, q[-1])
+        wrench, residual = self.wrench_solver.solve_block(q, tau_ext)
+        return EstimateBlock(t, np.hstack([tau_ext, wrench]), residual, self)
+
+
+def _check_mode(estimator: "ContactEstimator", tau_measured, tau_ext) -> None:
+    if estimator._passthrough and tau_ext is None:
+        raise ValueError("tau_ext is required in passthrough mode")
+    if not estimator._passthrough and tau_measured is None:
+        raise ValueError("tau_measured is required in observer mode")
 
 
 def estimate_log(estimator: ContactEstimator, log: RobotLog) -> dict[str, np.ndarray]:

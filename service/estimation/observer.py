@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.multibody.tree import MultibodyForces
 
+from digitact.service.filters import first_order_run
 from digitact.service.models import NUM_JOINTS, RobotModel
 
 __all__ = [
@@ -168,6 +169,7 @@ class MomentumObserver:
         self._M_prev = np.zeros((NUM_JOINTS, NUM_JOINTS))
         self._h_prev = np.zeros(NUM_JOINTS)
         self._tau_prev = np.zeros(NUM_JOINTS)
+        self._fast_path: bool | None = None  # which update ran last (they keep different history)
         self._r = np.zeros(NUM_JOINTS)
         self._velocity.reset()
         self._bias.reset()
@@ -186,7 +188,10 @@ class MomentumObserver:
             if not dt > 0:
                 raise ValueError(f"t must increase: {t!r} after {self._t_prev!r}")
         estimate_velocity = v is None
-        if not estimate_velocity and self.config.quadrature == "hold":
+        fast_path = not estimate_velocity and self.config.quadrature == "hold"
+        if self._switched(fast_path):
+            dt = 0.0
+        if fast_path:
             return self._step_inverse_dynamics(t, dt, q, v, tau_measured)
         if estimate_velocity:
             difference = np.zeros(NUM_JOINTS) if self._q_prev is None else (q - self._q_prev) / dt
@@ -207,6 +212,15 @@ class MomentumObserver:
         self._t_prev, self._v_prev, self._M_prev, self._h_prev = t, v, M, h
         return self._r
 
+    def _switched(self, fast_path: bool) -> bool:
+        """Records which update runs; a stream that starts or stops sending v restarts the observer
+        (the two updates keep different history)."""
+        switched = self._fast_path is not None and self._fast_path != fast_path
+        if switched:
+            self.reset()
+        self._fast_path = fast_path
+        return switched
+
     def _step_inverse_dynamics(
         self, t: float, dt: float, q: np.ndarray, v: np.ndarray, tau_measured: np.ndarray
     ) -> np.ndarray:
@@ -221,3 +235,42 @@ class MomentumObserver:
         plant.SetVelocities(context, v)
         self._t_prev, self._v_prev, self._tau_prev = t, v, tau_measured
         return self._r
+
+    def step_block(self, t: np.ndarray, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
+        """``step`` for n samples at once: t (n,), q, v (None: estimated), tau_measured (n, 7) →
+        τ̂_ext (n, 7) after each sample. The same numbers as n calls of ``step``; with v measured and
+        the ``hold`` quadrature the filter runs over the whole block at once."""
+        n = len(t)
+        fast_path = v is not None and self.config.quadrature == "hold"
+        if fast_path:
+            self._switched(True)
+        previous_t = [] if self._t_prev is None else [self._t_prev]
+        dt = np.diff(np.concatenate([previous_t, t]))
+        if not (dt > 0).all():
+            j = int(np.flatnonzero(~(dt > 0))[0])
+            times = previous_t + t.tolist()
+            raise ValueError(f"t must increase: {times[j + 1]!r} after {times[j]!r}")
+        if v is None or self.config.quadrature != "hold":
+            out = np.empty((n, NUM_JOINTS))
+            for k in range(n):
+                out[k] = self.step(float(t[k]), q[k], None if v is None else v[k], tau_measured[k])
+            return out
+        plant, context, no_forces = self._plant, self._context, self._no_forces
+        first = 0 if previous_t else 1  # the first sample after a reset has no innovation
+        innovation = np.empty((n - first, NUM_JOINTS))
+        acceleration = np.diff(np.vstack([self._v_prev[None], v]), axis=0)[first:] / dt[:, None]
+        state = np.hstack([q, v])
+        for k in range(n):
+            if k >= first:
+                # τ_ID at the previous sample (the context's state) for the mean acceleration since.
+                innovation[k - first] = plant.CalcInverseDynamics(
+                    context, acceleration[k - first], no_forces
+                ) - plant.CalcGravityGeneralizedForces(context)
+            plant.SetPositionsAndVelocities(context, state[k])
+        innovation -= np.vstack([self._tau_prev[None], tau_measured[:-1]])[first:]
+        out = np.empty((n, NUM_JOINTS))
+        out[:first] = self._r
+        out[first:] = first_order_run(self._r, innovation, -np.expm1(-self.config.gain * dt))
+        self._t_prev, self._v_prev, self._tau_prev = float(t[-1]), v[-1], tau_measured[-1]
+        self._r = out[-1].copy()
+        return out

@@ -92,6 +92,11 @@ def touch_point_from_wrench(wrench: np.ndarray, force_threshold: float) -> tuple
     return (-float(wrench[4]) / fz, float(wrench[3]) / fz)
 
 
+def _squared_distance(a: np.ndarray, b: np.ndarray) -> float:
+    d = a - b
+    return float(d @ d)
+
+
 class PadWrenchSolver:
     """Fits the pad wrench that best explains τ_ext: minimises |τ_ext − J_Pᵀ F_P| (damped).
 
@@ -107,13 +112,7 @@ class PadWrenchSolver:
         self._refresh_tolerance2 = self.config.jacobian_refresh_rad**2
         self._q_cached: np.ndarray | None = None
         self._fit = np.zeros((13, 7))
-
-    def jacobian(self, context: Context) -> np.ndarray:
-        """(6, 7) A with τ = Aᵀ F_P for F_P = [F; M] at the pad surface origin, expressed in the pad frame."""
-        J = self._plant.CalcJacobianSpatialVelocity(
-            context, JacobianWrtVariable.kV, self._frame, np.zeros(3), self._world, self._frame
-        )
-        return J[self._row_order]
+        self._scratch: Context | None = None  # for refreshes at a q no caller's context holds
 
     def _refresh(self, q: np.ndarray, context: Context) -> None:
         A = pad_jacobian(self.model, context)
@@ -129,19 +128,47 @@ class PadWrenchSolver:
         self._fit = np.vstack([pinv, np.eye(A.shape[1]) - A.T @ pinv])
         self._q_cached = q.copy()
 
-    def solve(self, q: np.ndarray, tau_ext: np.ndarray, context: Context) -> tuple[np.ndarray, float]:
+    def solve(self, q: np.ndarray, tau_ext: np.ndarray, context: Context | None = None) -> tuple[np.ndarray, float]:
         """(F_P (6,), residual [N·m]) for external torques ``tau_ext`` (7,) at positions ``q``.
 
-        ``context`` must hold the positions ``q``. The residual |τ_ext − Aᵀ F_P| is
-        the part of τ_ext that no pad wrench explains (a touch elsewhere on the arm).
+        ``context``, if given, must hold the positions ``q`` (its kinematics are reused when the fit
+        is refreshed). The residual |τ_ext − Aᵀ F_P| is the part of τ_ext that no pad wrench
+        explains (a touch elsewhere on the arm).
         """
         cached = self._q_cached
         if cached is None:
-            self._refresh(q, context)
+            self._refresh(q, context or self._context_at(q))
         else:
             moved = q - cached
             if moved @ moved > self._refresh_tolerance2:
-                self._refresh(q, context)
+                self._refresh(q, context or self._context_at(q))
         out = self._fit @ tau_ext
         unexplained = out[6:]
         return out[:6], math.sqrt(unexplained @ unexplained)
+
+    def solve_block(self, q: np.ndarray, tau_ext: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``solve`` for n samples at once: q, tau_ext (n, 7) → (wrenches (n, 6), residuals (n,)).
+
+        The same refresh rule sample by sample; between refreshes one matrix product does them all.
+        """
+        n = len(q)
+        out = np.empty((n, 13))
+        start = 0
+        while start < n:
+            cached = self._q_cached
+            if cached is None or _squared_distance(q[start], cached) > self._refresh_tolerance2:
+                self._refresh(q[start], self._context_at(q[start]))
+            # Sample `start` is within the tolerance now; the fit holds up to the next one beyond it.
+            moved = q[start + 1 :] - self._q_cached
+            beyond = np.flatnonzero(np.einsum("ij,ij->i", moved, moved) > self._refresh_tolerance2)
+            stop = start + 1 + int(beyond[0]) if beyond.size else n
+            out[start:stop] = tau_ext[start:stop] @ self._fit.T
+            start = stop
+        unexplained = out[:, 6:]
+        return out[:, :6], np.sqrt(np.einsum("ij,ij->i", unexplained, unexplained))
+
+    def _context_at(self, q: np.ndarray) -> Context:
+        if self._scratch is None:
+            self._scratch = self.model.create_context()
+        self.model.plant.SetPositions(self._scratch, q)
+        return self._scratch

@@ -7,13 +7,15 @@ a ``Touch`` with where it was (pad or arm link, by isolating the corrected
 signals) and whether it is long enough to be a digit.
 """
 
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from digitact.service.estimation.estimator import ContactEstimate, ContactEstimator, EstimatorConfig
+from digitact.service.estimation.estimator import ContactEstimate, ContactEstimator, EstimateBlock, EstimatorConfig
 from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT, isolate_contact
+from digitact.service.filters import first_order_run
 from digitact.service.logs import RobotLog
 from digitact.service.models import NUM_JOINTS, RobotModel
 from digitact.service.recognition.baseline import BaselineConfig, SlidingBaseline
@@ -60,6 +62,7 @@ class OnlinePipeline:
         self.baseline = SlidingBaseline(len(CHANNEL_NAMES), self.config.baseline)
         self.segmenter = Segmenter(self.config.segmenter)
         self._joint_threshold = np.asarray(self.config.estimator.isolation.joint_threshold_nm, float)
+        self._joint_threshold2 = self._joint_threshold**2
         self.reset()
 
     def reset(self) -> None:
@@ -67,11 +70,11 @@ class OnlinePipeline:
         self.estimator.reset()
         self.baseline.reset()
         self.segmenter.reset()
-        self._k = -1
         self._touch_t: list[float] = []
         self._touch_x: list[np.ndarray] = []
         self._touch_links: Counter = Counter()
         self._joint_variance: np.ndarray | None = None
+        self._level2 = self._joint_threshold2
         self._noise_t: float | None = None
 
     def step(
@@ -83,22 +86,34 @@ class OnlinePipeline:
         tau_ext: np.ndarray | None = None,
     ) -> tuple[ContactEstimate, Touch | None]:
         """The sample's estimate, and the touch that ended with it (or None)."""
-        self._k += 1
         estimate = self.estimator.step(t, q, v, tau_measured, tau_ext)
-        raw = np.concatenate([estimate.tau_ext, estimate.wrench])
+        return estimate, self.advance(t, q, np.concatenate([estimate.tau_ext, estimate.wrench]))
+
+    def estimate_block(
+        self,
+        t: np.ndarray,
+        q: np.ndarray,
+        v: np.ndarray | None = None,
+        tau_measured: np.ndarray | None = None,
+        tau_ext: np.ndarray | None = None,
+    ) -> EstimateBlock:
+        """The estimates of n samples at once (``ContactEstimator.estimate_block``); pass each sample's
+        ``raw`` row to ``advance`` next, in order."""
+        return self.estimator.estimate_block(t, q, v, tau_measured, tau_ext)
+
+    def advance(self, t: float, q: np.ndarray, raw: np.ndarray) -> Touch | None:
+        """Baseline, segmentation and touch bookkeeping for one estimated sample: ``raw`` (13,) is
+        [τ_ext | pad wrench] at time ``t`` [s] and positions ``q``. Returns the touch that ended."""
         was_touching = self.segmenter.in_contact
         corrected = self.baseline.step(t, raw, frozen=was_touching)
         if not self.baseline.ready:
             # Nothing to compare against yet (stream start): no touch can be told from an offset.
-            return estimate, None
+            return None
         tau = corrected[:NUM_JOINTS]
         if not self.segmenter.in_contact:
             self._learn_joint_noise(t, tau)
-        # Each joint's contact threshold, raised to k·σ of its idle noise where that is higher (a low
-        # sample rate passes more of the sensors' noise through the observer).
-        sigma = np.sqrt(self._joint_variance) if self._joint_variance is not None else 0.0
-        level = np.maximum(self._joint_threshold, self.config.segmenter.k_sigma * sigma)
-        arm_level = float(np.max(np.abs(tau) / level))
+        # max_j |τ_j| / level_j, from squares (level² is kept up to date by the noise estimate).
+        arm_level = math.sqrt(float((tau * tau / self._level2).max()))
         ended = self.segmenter.step(t, corrected[FZ], corrected[TAU2], arm_level)
         if self.segmenter.in_contact or ended is not None:
             if not was_touching:
@@ -110,7 +125,37 @@ class OnlinePipeline:
             # Too long for a touch: more likely the signal's level moved (a payload, a drift).
             # Start a new baseline from here rather than stay frozen on the old one.
             self.baseline.reset()
-        return estimate, (self._finish(ended) if ended is not None else None)
+        return self._finish(ended) if ended is not None else None
+
+    def advance_idle(self, t: np.ndarray, raw: np.ndarray) -> int | None:
+        """``advance`` for the samples of a block while nothing touches, on whole arrays: stops before
+        the first sample that would start a touch (run that one through ``advance``).
+
+        t (n,), raw (n, 13) as for ``advance``. Returns how many samples it took (0..n), or None when
+        the block cannot run this way (a touch is on, the baseline or a noise estimate is not ready,
+        the block is too long for the baseline's guard): ``advance`` them one by one."""
+        if self.segmenter.in_contact or self._joint_variance is None or self._noise_t is None:
+            return None
+        baseline = self.baseline.preview_unfrozen(t, raw)
+        if baseline is None:
+            return None
+        corrected = baseline.corrected
+        tau = corrected[:, :NUM_JOINTS]
+        weights = np.minimum(
+            np.diff(np.concatenate([[self._noise_t], t])) / self.config.segmenter.noise_time_constant_s, 1.0
+        )
+        variance = first_order_run(self._joint_variance, tau * tau, weights)
+        level2 = np.maximum(self._joint_threshold2, self.config.segmenter.k_sigma**2 * variance)
+        arm_level = np.sqrt((tau * tau / level2).max(axis=1))
+        segments = self.segmenter.preview_idle(t, corrected[:, FZ], corrected[:, TAU2], arm_level)
+        if segments is None:
+            return None
+        m = segments.starts
+        if m:
+            self.baseline.commit(baseline, m)
+            self.segmenter.commit_idle(segments, m)
+            self._joint_variance, self._level2, self._noise_t = variance[m - 1], level2[m - 1], float(t[m - 1])
+        return m
 
     def current_touch_link(self) -> int:
         """Where the touch in progress is so far (most samples), or NO_CONTACT when none is or it is unclear."""
@@ -122,13 +167,17 @@ class OnlinePipeline:
         self._noise_t = t
         if self._joint_variance is None:
             self._joint_variance = tau * tau
-            return
-        weight = min(dt / self.config.segmenter.noise_time_constant_s, 1.0)
-        self._joint_variance = self._joint_variance + weight * (tau * tau - self._joint_variance)
+        else:
+            weight = min(dt / self.config.segmenter.noise_time_constant_s, 1.0)
+            self._joint_variance = self._joint_variance + weight * (tau * tau - self._joint_variance)
+        # Each joint's contact threshold, raised to k·σ of its idle noise where that is higher (a low
+        # sample rate passes more of the sensors' noise through the observer); squared.
+        self._level2 = np.maximum(self._joint_threshold2, self.config.segmenter.k_sigma**2 * self._joint_variance)
 
     def _isolate(self, q: np.ndarray, corrected: np.ndarray) -> int:
         tau = corrected[:NUM_JOINTS]
-        wrench, residual = self.estimator.wrench_solver.solve(q, tau, self.estimator.observer.context)
+        # No context: after a block the observer's holds the block's last sample, not this one.
+        wrench, residual = self.estimator.wrench_solver.solve(q, tau)
         return isolate_contact(tau, wrench, residual, self.config.estimator.isolation, self._joint_threshold)
 
     def _finish(self, segment: Segment) -> Touch:

@@ -16,7 +16,9 @@ series is the window after touch-down, its tail after lift-off dropped.
 
 from dataclasses import dataclass, field
 
-from digitact.service.estimation.estimator import ContactEstimate
+import numpy as np
+
+from digitact.service.estimation.estimator import ContactEstimate, EstimateBlock
 from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT
 from digitact.service.models import RobotModel
 from digitact.service.recognition.model import DigitModel
@@ -24,6 +26,10 @@ from digitact.service.recognition.online import CHANNEL_NAMES, OnlinePipeline, P
 from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
 
 __all__ = ["DigitEvent", "DigitRecognizer", "NumberEvent", "RecognizerConfig", "TouchEvent", "recognize_log"]
+
+
+BLOCK_MIN_SAMPLES = 4
+"""Shorter blocks go through ``step`` sample by sample."""
 
 
 @dataclass
@@ -129,6 +135,81 @@ class DigitRecognizer:
         """Feeds one sample; returns the events that became due with it (its estimate: ``last_estimate``)."""
         was_touching = self.pipeline.segmenter.in_contact
         self.last_estimate, touch = self.pipeline.step(t, q, v, tau_measured, tau_ext)
+        return self._events(t, was_touching, touch)
+
+    def step_block(
+        self,
+        t: np.ndarray,
+        q: np.ndarray,
+        v: np.ndarray | None = None,
+        tau_measured: np.ndarray | None = None,
+        tau_ext: np.ndarray | None = None,
+    ) -> tuple[EstimateBlock, list[Event]]:
+        """``step`` for n consecutive samples (t (n,), the others (n, 7)): their estimates, and the
+        events that became due, in order. ``last_estimate`` is the last sample's."""
+        pipeline = self.pipeline
+        segmenter, advance = pipeline.segmenter, pipeline.advance
+        if len(t) < BLOCK_MIN_SAMPLES:
+            return self._step_each(t, q, v, tau_measured, tau_ext)
+        block = pipeline.estimate_block(t, q, v, tau_measured, tau_ext)
+        raw = block.raw
+        times = t.tolist()
+        events: list[Event] = []
+        n, k = len(times), 0
+        idle_runs = True
+        while k < n:
+            if idle_runs and not segmenter.in_contact:
+                # Nothing touches: run on arrays up to the next touch or the next event due.
+                stop = self._next_due(t, k)
+                taken = pipeline.advance_idle(t[k:stop], raw[k:stop]) if stop > k else 0
+                if taken is None:
+                    idle_runs = False  # not this block (stream start, a gap): sample by sample
+                else:
+                    k += taken
+                    if k >= n:
+                        break
+            was_touching = segmenter.in_contact
+            touch = advance(times[k], q[k], raw[k])
+            if touch is not None or segmenter.in_contact != was_touching or self._waiting():
+                events += self._events(times[k], was_touching, touch)
+            k += 1
+        self.last_estimate = block.estimate(n - 1)
+        return block, events
+
+    def _next_due(self, t: np.ndarray, k: int) -> int:
+        """The first index ≥ k at which a waiting tap or number comes due if nothing touches (len(t) if none)."""
+        due = len(t)
+        if self._pending_tap is not None:
+            late = np.flatnonzero(t[k:] - self._pending_tap.segment.t_start > self.config.double_tap_window_s)
+            due = min(due, k + int(late[0])) if late.size else due
+        if self._number:
+            late = np.flatnonzero(t[k:] - self._number[-1].t_end > self.config.number_gap_s)
+            due = min(due, k + int(late[0])) if late.size else due
+        return due
+
+    def _step_each(self, t, q, v, tau_measured, tau_ext) -> tuple[EstimateBlock, list[Event]]:
+        """``step_block`` sample by sample (cheaper for a few samples than the array set-up)."""
+        events: list[Event] = []
+        raw = np.empty((len(t), 13))
+        residual = np.empty(len(t))
+        for k, t_k in enumerate(t.tolist()):
+            events += self.step(
+                t_k,
+                q[k],
+                None if v is None else v[k],
+                None if tau_measured is None else tau_measured[k],
+                None if tau_ext is None else tau_ext[k],
+            )
+            estimate = self.last_estimate
+            raw[k, :7], raw[k, 7:], residual[k] = estimate.tau_ext, estimate.wrench, estimate.residual
+        return EstimateBlock(t, raw, residual, self.pipeline.estimator), events
+
+    def _waiting(self) -> bool:
+        """Whether an event may come due without a touch ending (a tap or a number waiting)."""
+        return self._pending_tap is not None or bool(self._number)
+
+    def _events(self, t: float, was_touching: bool, touch: Touch | None) -> list[Event]:
+        """The events due after a sample at ``t`` that ended ``touch`` (or None)."""
         events: list[Event] = []
         if self.config.report_contacts:
             if not was_touching and self.pipeline.segmenter.in_contact:

@@ -12,7 +12,11 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-__all__ = ["Segment", "Segmenter", "SegmenterConfig"]
+import numpy as np
+
+from digitact.service.filters import first_order_run
+
+__all__ = ["IdlePreview", "Segment", "Segmenter", "SegmenterConfig"]
 
 RESUM_EVERY = 1000
 """Samples between exact recomputations of the detection window's running sums."""
@@ -80,6 +84,16 @@ class Segment:
         return self.t_end - self.t_start
 
 
+class IdlePreview:
+    """What ``step`` would do over n samples while no touch is on: ``starts`` is the index of the first
+    sample that would start one (n if none); ``commit`` applies the samples before it."""
+
+    __slots__ = ("history", "lows", "starts", "t", "variance")
+
+    def __init__(self, t, history, lows, variance, starts) -> None:
+        self.t, self.history, self.lows, self.variance, self.starts = t, history, lows, variance, starts
+
+
 class Segmenter:
     """Per-sample touch detection on the corrected Fz and τ₂. ``step`` returns a Segment when one ends."""
 
@@ -99,6 +113,7 @@ class Segmenter:
         self._window: deque[tuple[float, float, float, float]] = deque()
         self._sums = [0.0, 0.0, 0.0]
         self._until_resum = RESUM_EVERY
+        self._update_thresholds()
 
     @property
     def in_contact(self) -> bool:
@@ -107,6 +122,10 @@ class Segmenter:
 
     def thresholds(self) -> tuple[float, float]:
         """Current (|Fz| [N], |τ₂| [N·m]) start thresholds."""
+        return self._on
+
+    def _update_thresholds(self) -> None:
+        # Only the idle-noise estimate moves them: worked out when it changes, not per sample.
         config = self.config
         sigma_fz, sigma_tau2 = (0.0, 0.0) if self._variance is None else map(math.sqrt, self._variance)
         fz = (
@@ -119,7 +138,7 @@ class Segmenter:
             if config.tau2_threshold_nm is not None
             else max(config.k_sigma * sigma_tau2, config.tau2_floor_nm)
         )
-        return fz, tau2
+        self._on = (fz, tau2)
 
     def step(self, t: float, fz: float, tau2: float, arm_level: float = 0.0) -> Segment | None:
         """Feeds one sample of corrected Fz [N] and τ₂ [N·m]; returns the touch that just ended, if any.
@@ -134,7 +153,7 @@ class Segmenter:
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         fz, tau2, arm_level = self._smooth(t, float(fz), float(tau2), float(arm_level))
-        fz_on, tau2_on = self.thresholds()
+        fz_on, tau2_on = self._on
         release = config.release_fraction
         above_start = abs(fz) > fz_on or abs(tau2) > tau2_on or arm_level > 1.0
         above_release = abs(fz) > release * fz_on or abs(tau2) > release * tau2_on or arm_level > release
@@ -176,6 +195,63 @@ class Segmenter:
         n = len(window)
         return sums[0] / n, sums[1] / n, sums[2] / n
 
+    def preview_idle(
+        self, t: np.ndarray, fz: np.ndarray, tau2: np.ndarray, arm_level: np.ndarray
+    ) -> IdlePreview | None:
+        """What ``step`` would do for n samples (arrays), without changing anything, if no touch is on
+        and none starts before ``starts``. None when a touch is on or the noise is not learnt yet."""
+        if self._active or self._variance is None or self._t_prev is None:
+            return None
+        config = self.config
+        n = len(t)
+        window = self._window
+        # The detection window over the samples still in it and the block: means by cumulative sums.
+        history = np.empty((len(window) + n, 4))
+        if window:
+            history[: len(window)] = window
+        history[len(window) :, 0], history[len(window) :, 1] = t, fz
+        history[len(window) :, 2], history[len(window) :, 3] = tau2, arm_level
+        sums = np.vstack([np.zeros(3), np.cumsum(history[:, 1:], axis=0)])
+        highs = np.arange(len(window) + 1, len(window) + n + 1)
+        lows = np.minimum(np.searchsorted(history[:, 0], t - config.smoothing_window_s, side="right"), highs - 1)
+        means = (sums[highs] - sums[lows]) / (highs - lows)[:, None]
+        # The idle-noise estimate each sample's thresholds come from (the one before it).
+        dt = np.diff(np.concatenate([[self._t_prev], t]))
+        weights = np.minimum(dt / config.noise_time_constant_s, 1.0)
+        variance = first_order_run(np.array(self._variance), means[:, :2] ** 2, weights)
+        before = np.vstack([np.array(self._variance)[None], variance[:-1]])
+        k = config.k_sigma
+        fz_on = (
+            np.full(n, config.fz_threshold_n)
+            if config.fz_threshold_n is not None
+            else np.maximum(k * np.sqrt(before[:, 0]), config.fz_floor_n)
+        )
+        tau2_on = (
+            np.full(n, config.tau2_threshold_nm)
+            if config.tau2_threshold_nm is not None
+            else np.maximum(k * np.sqrt(before[:, 1]), config.tau2_floor_nm)
+        )
+        above = (np.abs(means[:, 0]) > fz_on) | (np.abs(means[:, 1]) > tau2_on) | (means[:, 2] > 1.0)
+        hits = np.flatnonzero(above)
+        return IdlePreview(t, history, lows, variance, int(hits[0]) if hits.size else n)
+
+    def commit_idle(self, preview: IdlePreview, m: int) -> None:
+        """Applies the first ``m`` ≤ ``preview.starts`` samples of ``preview`` (nothing may step between)."""
+        if m <= 0:
+            return
+        if m > preview.starts:
+            raise ValueError(f"commit_idle: sample {preview.starts} starts a touch, cannot commit {m}")
+        first_kept = int(preview.lows[m - 1])
+        end = len(preview.history) - len(preview.t) + m
+        kept = preview.history[first_kept:end]
+        self._window = deque(map(tuple, kept.tolist()))
+        self._sums = [math.fsum(kept[:, i]) for i in (1, 2, 3)]
+        self._until_resum = RESUM_EVERY
+        self._k += m
+        self._t_prev = float(preview.t[m - 1])
+        self._variance = (float(preview.variance[m - 1, 0]), float(preview.variance[m - 1, 1]))
+        self._update_thresholds()
+
     def _finish(self, end: tuple[int, float], *, cut: bool = False) -> Segment:
         assert self._start is not None
         segment = Segment(start=self._start[0], end=end[0], t_start=self._start[1], t_end=end[1], cut=cut)
@@ -186,7 +262,8 @@ class Segmenter:
     def _learn_noise(self, dt: float, fz: float, tau2: float) -> None:
         if self._variance is None:
             self._variance = (fz * fz, tau2 * tau2)
-            return
-        weight = min(dt / self.config.noise_time_constant_s, 1.0)
-        v_fz, v_tau2 = self._variance
-        self._variance = (v_fz + weight * (fz * fz - v_fz), v_tau2 + weight * (tau2 * tau2 - v_tau2))
+        else:
+            weight = min(dt / self.config.noise_time_constant_s, 1.0)
+            v_fz, v_tau2 = self._variance
+            self._variance = (v_fz + weight * (fz * fz - v_fz), v_tau2 + weight * (tau2 * tau2 - v_tau2))
+        self._update_thresholds()
