@@ -1,5 +1,7 @@
 """The .mat importer on files written here in several plausible layouts (v5 and v7.3)."""
 
+import re
+
 import h5py
 import numpy as np
 import pytest
@@ -111,3 +113,43 @@ def test_import_mat_command(tmp_path, capsys):
     assert main(["import-mat", str(tmp_path / "garbage.mat"), "-o", str(tmp_path / "g.npz")]) == 2
     err = capsys.readouterr().err
     assert "not a readable MATLAB file" in err and err.count("\n") == 1
+
+
+def learnable_series(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(series (n, 100, 13), labels): each digit a press with its own in-plane force pattern, plus noise."""
+    rng = np.random.default_rng(seed)
+    labels = np.arange(n) % 10
+    s = np.linspace(0.0, 1.0, 100)
+    series = rng.normal(0.0, 0.05, (n, 100, 13))
+    for i, digit in enumerate(labels):
+        direction = 2 * np.pi * digit / 10 + np.pi * s * (digit % 2)  # straight or curving strokes
+        series[i, :, 7] += np.cos(direction)  # Fx
+        series[i, :, 8] += np.sin(direction)  # Fy
+        series[i, :, 9] -= 2.0  # Fz: the press
+    return series, labels
+
+
+def test_evaluate_runs_on_imported_recordings(tmp_path, capsys):
+    """Recordings in .mat files → import-mat → evaluate --dataset: Table 2's networks, scored offline and
+    on a second recording, without simulating anything."""
+    for name, seed in (("DigitsUser1.mat", 1), ("DigitsUser2.mat", 2)):
+        series, labels = learnable_series(60, seed)
+        scipy.io.savemat(tmp_path / name, {"X": series, "Y": labels[:, None].astype(float)})
+        assert main(["import-mat", str(tmp_path / name), "-o", str(tmp_path / name.removesuffix(".mat"))]) == 0
+    out = tmp_path / "report"
+    arguments = ["evaluate", "--dataset", str(tmp_path / "DigitsUser1"), "--epochs", "25", "-o", str(out)]
+    assert main([*arguments, "--test", f"other writer={tmp_path / 'DigitsUser2'}"]) == 0
+    report = (out / "report.md").read_text()
+    rows = [line for line in report.splitlines() if line.startswith("| ") and " %" in line]
+    assert [row.split(" | ")[0] for row in rows] == [
+        "| Multi-user",
+        "| rev. aug. (paper)",
+        "| rev. aug. (ours)",
+        "| rot. aug. (paper)",
+        "| rot. aug. (ours)",
+    ]
+    plain = [float(value) / 100 for value in re.findall(r"([\d.]+) %", rows[0])]
+    assert len(plain) == 2 and min(plain) > 0.5  # offline and the other recording, far above chance (10 %)
+    assert "other writer (60)" in report and (out / "confusion.png").stat().st_size > 5000
+    assert main([*arguments, "--test", "no-equals-sign"]) == 2
+    assert "NAME=DATASET" in capsys.readouterr().err
