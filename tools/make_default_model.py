@@ -1,19 +1,19 @@
 """Train the shipped default digit model and write its report.
 
-1. Training data: 30 simulated writers (user1..user30) × 5 of each digit, standard only, at 6 random
+1. Training data: 60 simulated writers (user1..user60) × 5 of each digit, standard only, at 6 random
    poses within the paper's ranges, fast physics (seed 1000).
 2. Held-out data: 12 writers never seen in training (user101..) drawing every digit 3 times standard,
    reversed, rotated +90, −90, 45, 135 and 180 degrees for real, at 4 other random poses, fast physics;
    and 6 more (user201..) once each at 3 other poses, in the full Drake world with real contact.
 3. Train: Bi-LSTM (64 hidden per direction) on the wrench, the paper's optimizer settings (Adam 0.002,
-   500 epochs, 70/30 split), with our physical augmentation: a reversed copy of half the cases and a
-   fresh random rotation (±180°) of every case in every epoch.
+   70/30 split; 250 epochs, twice the paper's data per epoch), with our physical augmentation: a
+   reversed copy of half the cases and a fresh random rotation (±180°) of every case in every epoch.
 4. Classify at 6 rotations 60° apart and average (``inference_rotations``), and
 5. write the model into service/recognition/default_model/ with REPORT.md and confusion.png; the
    report also scores the same network without rotation averaging.
 
 Datasets are cached in out/default_model_work/ (delete it to regenerate). ``--evaluate-only`` keeps
-the shipped network and rewrites its settings and report (minutes instead of half an hour).
+the shipped network and rewrites its settings and report (a minute instead of ten).
 
     python tools/make_default_model.py [--epochs 500] [--inference-rotations 6] [--evaluate-only]
 """
@@ -39,7 +39,7 @@ REPO = Path(__file__).resolve().parents[1]
 WORK = REPO / "out" / "default_model_work"
 TEST_VARIANTS = "standard,reversed,rot+90,rot-90,rot:45,rot:135,rot:180"
 DATASETS = {
-    "train": DatasetSpec(users=30, per_digit=5, poses="random:6", physics="fast", seed=1000, first_user=1),
+    "train, 60 writers": DatasetSpec(users=60, per_digit=5, poses="random:6", physics="fast", seed=1000, first_user=1),
     "held-out writers, fast physics": DatasetSpec(
         users=12,
         per_digit=3,
@@ -102,25 +102,24 @@ def train_model(train: dict, epochs: int) -> DigitModel:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--epochs", type=int, default=500)
+    parser.add_argument("--epochs", type=int, default=250)
     parser.add_argument("--inference-rotations", type=int, default=6)
-    parser.add_argument("--train-writers", type=int, default=30, help="simulated writers in the training set")
+    parser.add_argument("--train-writers", type=int, default=60, help="simulated writers in the training set")
     parser.add_argument("--threads", type=int, default=2, help="torch threads for training")
     parser.add_argument("--out", type=Path, default=None, help="model folder (default: the shipped one)")
     parser.add_argument("--evaluate-only", action="store_true", help="keep the shipped network, rewrite the report")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    if args.train_writers != DATASETS["train"].users:
-        DATASETS[f"train {args.train_writers}"] = replace(DATASETS["train"], users=args.train_writers)
-        train, train_meta = dataset(f"train {args.train_writers}")
-    else:
-        train, train_meta = dataset("train")
+    name = f"train, {args.train_writers} writers"
+    DATASETS.setdefault(name, replace(DATASETS["train, 60 writers"], users=args.train_writers))
+    train, train_meta = dataset(name)
     out = args.out or default_model_dir()
     if args.evaluate_only:
         model = DigitModel.load(out)
         args.epochs = model.summary["training"]["epochs"]
     else:
         model = train_model(train, args.epochs)
+        model.save(out, extra={"dataset": "tools/make_default_model.py"})  # kept even if the report fails
     model.inference_rotations = args.inference_rotations
     model.summary["training"]["inference_rotations"] = args.inference_rotations
 
