@@ -50,12 +50,18 @@ def main() -> None:
     torch.set_num_threads(1)
     as_drawn = load_default_model()
     as_drawn.inference_rotations = 1  # the same network without rotation averaging
+    by_rotations = {}
+    for rotations in (1, 2, 3, 4, 6):
+        as_drawn.inference_rotations = rotations
+        by_rotations[str(rotations)] = round(per_digit_ms(as_drawn, 1), 4)
+    as_drawn.inference_rotations = 1
     figures = {
         "default_training_s_measured": ten_epochs_s / 10 * shipped.summary["training"]["epochs"],
         "default_batch1_ms": per_digit_ms(shipped, 1),
         "default_batch32_ms": per_digit_ms(shipped, 32),
         "inference_rotations": shipped.inference_rotations,
         "default_as_drawn_batch1_ms": per_digit_ms(as_drawn, 1),
+        "batch1_ms_by_inference_rotations": by_rotations,
         "cnn_batch1_ms": per_digit_ms(cnn, 1),
         "cnn_batch32_ms": per_digit_ms(cnn, 32),
         "default_training_s_recorded": float(shipped.summary.get("training_seconds", float("nan"))),
@@ -74,6 +80,7 @@ def main() -> None:
         f"default model training: {figures['default_training_s_measured']:.0f} s for {figures['default_epochs']} "
         f"epochs (10 timed here, scaled); {figures['default_training_s_recorded']:.0f} s recorded in model.json"
     )
+    print(f"batch 1 by inference rotations: {by_rotations} (ms per digit)")
     print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in figures.items()}))
 
 

@@ -243,6 +243,7 @@ def main() -> None:
     parser.add_argument("--batches", default="1,5,10,20", help="batch sizes compared at --batch-robots (none: skip)")
     parser.add_argument("--batch-robots", type=int, default=4, help="N for the batch-size comparison")
     parser.add_argument("--workers", type=int, default=0, help="the server's session_workers (0: in its process)")
+    parser.add_argument("--model", help="digit model folder for the server (default: the shipped one)")
     parser.add_argument("--layout", choices=("block", "samples"), default="block", help="how a message holds samples")
     args = parser.parse_args()
 
@@ -257,7 +258,15 @@ def main() -> None:
         "service:\n  limits:\n    max_robots: 256\n"
     )
     server = subprocess.Popen(
-        [sys.executable, "-m", "digitact.cli", "serve", "--config", str(config)],
+        [
+            sys.executable,
+            "-m",
+            "digitact.cli",
+            "serve",
+            "--config",
+            str(config),
+            *(["--model", args.model] if args.model else []),
+        ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )

@@ -30,6 +30,9 @@ __all__ = ["DigitEvent", "DigitRecognizer", "NumberEvent", "RecognizerConfig", "
 
 BLOCK_MIN_SAMPLES = 4
 """Shorter blocks go through ``step`` sample by sample."""
+IDLE_RUN_MIN_SAMPLES = 20
+"""Idle stretches shorter than this go through ``advance`` sample by sample: for fewer samples the arrays
+cost more than they save (``benchmarks/chain.py``)."""
 
 
 @dataclass
@@ -158,10 +161,10 @@ class DigitRecognizer:
         n, k = len(times), 0
         idle_runs = True
         while k < n:
-            if idle_runs and not segmenter.in_contact:
+            if idle_runs and not segmenter.in_contact and n - k >= IDLE_RUN_MIN_SAMPLES:
                 # Nothing touches: run on arrays up to the next touch or the next event due.
                 stop = self._next_due(t, k)
-                taken = pipeline.advance_idle(t[k:stop], raw[k:stop]) if stop > k else 0
+                taken = pipeline.advance_idle(t[k:stop], raw[k:stop]) if stop - k >= IDLE_RUN_MIN_SAMPLES else 0
                 if taken is None:
                     idle_runs = False  # not this block (stream start, a gap): sample by sample
                 else:
