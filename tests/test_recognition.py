@@ -168,7 +168,7 @@ def test_rotation_averaging_makes_the_model_blind_to_its_own_rotation_steps(tmp_
     document = json.loads((tmp_path / "m" / "model.json").read_text())
     document["inference_rotations"] = -3
     (tmp_path / "m" / "model.json").write_text(json.dumps(document))
-    with pytest.raises(ModelFileError, match="model.json.*inference_rotations"):
+    with pytest.raises(ModelFileError, match=r"model\.json.*inference_rotations"):
         DigitModel.load(tmp_path / "m")
     # Rotating a digit changes its wrench but not, knowably, its joint torques.
     joint = ClassifierConfig(hidden=8, channels="wrench+tau")
