@@ -11,6 +11,7 @@ from digitact.service.recognition.augmentation import (
     reverse_physical,
     rotate_paper,
     rotate_physical,
+    rotations_physical,
 )
 
 RNG = np.random.default_rng(0)
@@ -53,6 +54,14 @@ def test_physical_rotation_keeps_the_moment_a_cross_product_and_turns_the_path()
     expected = c[:, None, :] + (p - c[:, None, :]) @ np.array([[0.0, 1.0], [-1.0, 0.0]])  # +90°: (x,y)→(−y,x)
     np.testing.assert_allclose(p_new, expected, atol=1e-9)
     np.testing.assert_allclose(R[..., 5], p_new[..., 0] * R[..., 1] - p_new[..., 1] * R[..., 0], atol=1e-12)
+
+
+def test_many_rotations_at_once_are_the_single_rotations():
+    noisy = W + RNG.normal(0.0, 0.05, W.shape)
+    noisy[:, :15, 2] = 0.05  # a lead-in with no press: rotated as the paper does
+    angles = np.array([0.0, 60.0, -135.0, 180.0])
+    expected = np.stack([rotate_physical(noisy, a) for a in angles])
+    np.testing.assert_allclose(rotations_physical(noisy, angles), expected, atol=1e-12)
 
 
 def test_about_the_pad_centre_both_rotations_agree():

@@ -105,6 +105,7 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=250)
     parser.add_argument("--inference-rotations", type=int, default=6)
     parser.add_argument("--train-writers", type=int, default=60, help="simulated writers in the training set")
+    parser.add_argument("--model", type=Path, help="with --evaluate-only: the network to score (default: shipped)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads for training")
     parser.add_argument("--out", type=Path, default=None, help="model folder (default: the shipped one)")
     parser.add_argument("--evaluate-only", action="store_true", help="keep the shipped network, rewrite the report")
@@ -114,8 +115,9 @@ def main() -> None:
     DATASETS.setdefault(name, replace(DATASETS["train, 60 writers"], users=args.train_writers))
     train, train_meta = dataset(name)
     out = args.out or default_model_dir()
+    out.mkdir(parents=True, exist_ok=True)
     if args.evaluate_only:
-        model = DigitModel.load(out)
+        model = DigitModel.load(args.model or default_model_dir())
         args.epochs = model.summary["training"]["epochs"]
     else:
         model = train_model(train, args.epochs)

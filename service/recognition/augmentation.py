@@ -38,6 +38,7 @@ __all__ = [
     "rotate_paper",
     "rotate_physical",
     "rotation_z",
+    "rotations_physical",
 ]
 
 PAPER_REVERSAL_SIGNS = np.array([-1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
@@ -104,4 +105,31 @@ def rotate_physical(W: np.ndarray, theta_deg) -> np.ndarray:
     out[..., 3] = np.where(touched, p_new[..., 1] * f[..., 2], rotated_m[..., 0])
     out[..., 4] = np.where(touched, -p_new[..., 0] * f[..., 2], rotated_m[..., 1])
     out[..., 5] = np.where(touched, p_new[..., 0] * f[..., 1] - p_new[..., 1] * f[..., 0] + torsion, rotated_m[..., 2])
+    return out
+
+
+def rotations_physical(W: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
+    """``rotate_physical`` of every series by every angle: W (n, T, 6), angles (K,) → (K, n, T, 6).
+
+    The same numbers as K calls, with the centre of pressure found once (the classifier's hot path
+    when it averages over rotations)."""
+    p, weights = centre_of_pressure(W)
+    total = weights.sum(axis=-1, keepdims=True)
+    centre = (p * weights[..., None]).sum(axis=-2) / np.maximum(total, 1e-12)  # (n, 2)
+    a = np.deg2rad(np.asarray(angles_deg, float))[:, None, None]  # (K, 1, 1) against (n, T)
+    c, s = np.cos(a), np.sin(a)
+    dx, dy = p[..., 0] - centre[:, None, 0], p[..., 1] - centre[:, None, 1]
+    px, py = centre[:, None, 0] + c * dx - s * dy, centre[:, None, 1] + s * dx + c * dy
+    fx, fy, fz = W[..., 0], W[..., 1], W[..., 2]
+    mx, my, mz = W[..., 3], W[..., 4], W[..., 5]
+    out = np.empty((len(a), *W.shape), dtype=np.result_type(W.dtype, np.float64))
+    out[..., 0] = c * fx - s * fy
+    out[..., 1] = s * fx + c * fy
+    out[..., 2] = fz
+    torsion = mz - (p[..., 0] * fy - p[..., 1] * fx)
+    touched = weights > 0
+    # Where the finger presses, moments from the rotated path; elsewhere (ramps, noise) rotate as the paper.
+    out[..., 3] = np.where(touched, py * fz, c * mx - s * my)
+    out[..., 4] = np.where(touched, -px * fz, s * mx + c * my)
+    out[..., 5] = np.where(touched, px * out[..., 1] - py * out[..., 0] + torsion, mz)
     return out

@@ -24,6 +24,7 @@ from digitact.service.recognition.augmentation import (
     reverse_physical,
     rotate_paper,
     rotate_physical,
+    rotations_physical,
 )
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network, scale_cases, select_channels
 from digitact.service.recognition.online import CHANNEL_NAMES
@@ -180,9 +181,8 @@ class DigitModel:
             return self._probabilities(X, source)
         W = X[..., _wrench_view(source)]
         n = len(W)
-        angles = np.repeat(360.0 / rotations * np.arange(rotations), n)
-        stacked = np.broadcast_to(W, (rotations, *W.shape)).reshape(rotations * n, *W.shape[1:])
-        p = self._probabilities(rotate_physical(stacked, angles).astype(np.float32), WRENCH_NAMES)
+        turned = rotations_physical(W, 360.0 / rotations * np.arange(rotations))  # (K, n, T, 6)
+        p = self._probabilities(turned.reshape(rotations * n, *W.shape[1:]).astype(np.float32), WRENCH_NAMES)
         return p.reshape(rotations, n, -1).mean(axis=0)
 
     def _probabilities(self, X: np.ndarray, source: tuple[str, ...]) -> np.ndarray:
