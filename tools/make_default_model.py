@@ -13,9 +13,11 @@
    report also scores the same network without rotation averaging.
 
 Datasets are cached in out/default_model_work/ (delete it to regenerate). ``--evaluate-only`` keeps
-the shipped network and rewrites its settings and report (a minute instead of ten).
+the network (the shipped one, or ``--model``) and rewrites its settings and report into ``--out`` (the
+shipped folder by default): a minute instead of ten.
 
-    python tools/make_default_model.py [--epochs 500] [--inference-rotations 6] [--evaluate-only]
+    python tools/make_default_model.py [--epochs 250] [--inference-rotations 6] [--train-writers 60]
+    python tools/make_default_model.py --evaluate-only --inference-rotations 4 --out out/k4
 """
 
 import argparse
