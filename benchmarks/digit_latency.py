@@ -34,7 +34,7 @@ from digitact.service.models import RobotModel
 from digitact.service.recognition.segmentation import SegmenterConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from service_throughput import free_port, start_probe
+from service_throughput import free_port, start_probe, start_server
 
 SUBSCRIBER = """
 import json, sys, time
@@ -79,11 +79,7 @@ def main() -> None:
     q = home_pose(RobotModel())
     sessions = [session(q, args.digits, seed=200 + r) for r in range(args.robots)]
     port = free_port()
-    server = subprocess.Popen(
-        [sys.executable, "-m", "digitact.cli", "serve", "--port", str(port)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    server = start_server("--port", str(port))
     target = f"127.0.0.1:{port}"
     sent: dict[str, list[tuple[float, float]]] = {}
     subscriber = probe = None

@@ -92,6 +92,12 @@ print(late[len(late) // 2] * 1e3, late[int(len(late) * 0.99)] * 1e3)
 """
 
 
+def start_server(*arguments: str) -> subprocess.Popen:
+    """``digitact serve`` with ``arguments`` in its own process, its output discarded."""
+    command = [sys.executable, "-m", "digitact.cli", "serve", *arguments]
+    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
 def start_probe(seconds: float) -> subprocess.Popen:
     """A process that only sleeps in 10 ms steps and measures how late it wakes (the machine's own jitter)."""
     return subprocess.Popen([sys.executable, "-c", PROBE, str(seconds)], stdout=subprocess.PIPE, text=True)
@@ -257,19 +263,7 @@ def main() -> None:
         f"port: {port}\nmetrics_port: {metrics_port}\nmax_workers: 256\nsession_workers: {args.workers}\n"
         "service:\n  limits:\n    max_robots: 256\n"
     )
-    server = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "digitact.cli",
-            "serve",
-            "--config",
-            str(config),
-            *(["--model", args.model] if args.model else []),
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    server = start_server("--config", str(config), *(["--model", args.model] if args.model else []))
     target = f"127.0.0.1:{port}"
     try:
         with DigiTactClient(target) as client:

@@ -13,7 +13,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import threading
 import time
@@ -22,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from service_throughput import free_port, rss_mb
+from service_throughput import free_port, rss_mb, start_server
 
 from digitact.clients.client import DigiTactClient, RobotSampleBatch
 from digitact.clients.simulation.scenarios import home_pose
@@ -58,11 +57,7 @@ def main() -> None:
     q = home_pose(RobotModel())
     logs = [fast_session_log(q, [r % 10, (r + 4) % 10, (r + 7) % 10], seed=300 + r)[0] for r in range(args.robots)]
     port = free_port()
-    server = subprocess.Popen(
-        [sys.executable, "-m", "digitact.cli", "serve", "--port", str(port)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    server = start_server("--port", str(port))
     target = f"127.0.0.1:{port}"
     seconds = args.minutes * 60.0
     readings: list[tuple[float, float]] = []

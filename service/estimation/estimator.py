@@ -152,7 +152,7 @@ class ContactEstimator:
         arrays, already validated (finite, right length); they are kept until
         the next step, so pass fresh arrays.
         """
-        _check_mode(self, tau_measured, tau_ext)
+        self._check_inputs(tau_measured, tau_ext)
         context = self.observer.context
         if self._passthrough:
             self.model.plant.SetPositions(context, q)
@@ -160,6 +160,12 @@ class ContactEstimator:
             tau_ext = self.observer.step(t, q, v, tau_measured)
         wrench, residual = self.wrench_solver.solve(q, tau_ext, context)
         return ContactEstimate(t, tau_ext, wrench, residual, source=self)
+
+    def _check_inputs(self, tau_measured, tau_ext) -> None:
+        if self._passthrough and tau_ext is None:
+            raise ValueError("tau_ext is required in passthrough mode")
+        if not self._passthrough and tau_measured is None:
+            raise ValueError("tau_measured is required in observer mode")
 
     def estimate_block(
         self,
@@ -173,20 +179,13 @@ class ContactEstimator:
 
         The same estimates as n calls of ``step``, at a fraction of the interpreter's cost per sample
         (the observer's filter and the wrench fit run on whole arrays)."""
-        _check_mode(self, tau_measured, tau_ext)
+        self._check_inputs(tau_measured, tau_ext)
         if not self._passthrough:
             tau_ext = self.observer.step_block(t, q, v, tau_measured)
         else:
             self.model.plant.SetPositions(self.observer.context, q[-1])
         wrench, residual = self.wrench_solver.solve_block(q, tau_ext)
         return EstimateBlock(t, np.hstack([tau_ext, wrench]), residual, self)
-
-
-def _check_mode(estimator: "ContactEstimator", tau_measured, tau_ext) -> None:
-    if estimator._passthrough and tau_ext is None:
-        raise ValueError("tau_ext is required in passthrough mode")
-    if not estimator._passthrough and tau_measured is None:
-        raise ValueError("tau_measured is required in observer mode")
 
 
 def estimate_log(estimator: ContactEstimator, log: RobotLog) -> dict[str, np.ndarray]:

@@ -92,11 +92,6 @@ def touch_point_from_wrench(wrench: np.ndarray, force_threshold: float) -> tuple
     return (-float(wrench[4]) / fz, float(wrench[3]) / fz)
 
 
-def _squared_distance(a: np.ndarray, b: np.ndarray) -> float:
-    d = a - b
-    return float(d @ d)
-
-
 class PadWrenchSolver:
     """Fits the pad wrench that best explains τ_ext: minimises |τ_ext − J_Pᵀ F_P| (damped).
 
@@ -135,13 +130,7 @@ class PadWrenchSolver:
         is refreshed). The residual |τ_ext − Aᵀ F_P| is the part of τ_ext that no pad wrench
         explains (a touch elsewhere on the arm).
         """
-        cached = self._q_cached
-        if cached is None:
-            self._refresh(q, context or self._context_at(q))
-        else:
-            moved = q - cached
-            if moved @ moved > self._refresh_tolerance2:
-                self._refresh(q, context or self._context_at(q))
+        self._refresh_if_moved(q, context)
         out = self._fit @ tau_ext
         unexplained = out[6:]
         return out[:6], math.sqrt(unexplained @ unexplained)
@@ -155,9 +144,7 @@ class PadWrenchSolver:
         out = np.empty((n, 13))
         start = 0
         while start < n:
-            cached = self._q_cached
-            if cached is None or _squared_distance(q[start], cached) > self._refresh_tolerance2:
-                self._refresh(q[start], self._context_at(q[start]))
+            self._refresh_if_moved(q[start])
             # Sample `start` is within the tolerance now; the fit holds up to the next one beyond it.
             moved = q[start + 1 :] - self._q_cached
             beyond = np.flatnonzero(np.einsum("ij,ij->i", moved, moved) > self._refresh_tolerance2)
@@ -166,6 +153,17 @@ class PadWrenchSolver:
             start = stop
         unexplained = out[:, 6:]
         return out[:, :6], np.sqrt(np.einsum("ij,ij->i", unexplained, unexplained))
+
+    def _refresh_if_moved(self, q: np.ndarray, context: Context | None = None) -> None:
+        """Refreshes the fit at ``q`` when there is none yet or the joints moved beyond the tolerance
+        (``context``, if given, holds ``q``)."""
+        cached = self._q_cached
+        if cached is None:
+            self._refresh(q, context or self._context_at(q))
+            return
+        moved = q - cached
+        if moved @ moved > self._refresh_tolerance2:
+            self._refresh(q, context or self._context_at(q))
 
     def _context_at(self, q: np.ndarray) -> Context:
         if self._scratch is None:
