@@ -3,6 +3,7 @@
 import functools
 import json
 import logging
+import threading
 import time
 
 import grpc
@@ -21,6 +22,8 @@ log = logging.getLogger("digitact.service")
 
 # How often a waiting stream checks whether its client is still there [s].
 POLL_S = 0.25
+CANCEL_GRACE_S = 0.1
+"""How long a robot stream that ended waits to learn whether it was cancelled [s]."""
 
 
 def _fail(context: grpc.ServicerContext, error: Exception, method: str) -> None:
@@ -79,6 +82,9 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
     def StreamRobotState(self, request_iterator, context):
         core = self._core()
         session, reason = None, ""
+        terminated = threading.Event()  # set when the RPC ends: before this handler returns, only by a cancel
+        if not context.add_callback(terminated.set):
+            terminated.set()  # already over
         try:
             for message in request_iterator:
                 if session is None:
@@ -120,7 +126,9 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
             raise
         finally:
             if session is not None:
-                if not reason and not context.is_active():
+                # A cancel can reach the request stream as its plain end, the RPC's termination a moment
+                # later: give it that moment before taking the end for a clean one.
+                if not reason and terminated.wait(CANCEL_GRACE_S):
                     reason = "client went away"
                 core.close_session(session, reason)
                 log.info(
