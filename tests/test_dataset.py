@@ -73,6 +73,27 @@ def test_same_seed_same_dataset(tmp_path):
         np.testing.assert_array_equal(a["X"], b["X"])
 
 
+def test_workers_give_the_same_dataset_and_logs(tmp_path):
+    # Sessions simulated in two processes: every random draw is made beforehand, in session order.
+    spec = DatasetSpec(users=2, per_digit=1, physics="fast", poses="random:2", seed=5)
+    one = generate_dataset(spec, tmp_path / "one")
+    two = generate_dataset(spec, tmp_path / "two", workers=2)
+    assert one == two and one["sessions"] >= 2
+    with np.load(tmp_path / "one" / "dataset.npz") as a, np.load(tmp_path / "two" / "dataset.npz") as b:
+        assert a.files == b.files
+        for key in a.files:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    logs = sorted(p.name for p in (tmp_path / "one" / "sessions").iterdir())
+    assert logs == sorted(p.name for p in (tmp_path / "two" / "sessions").iterdir())
+    with np.load(tmp_path / "one" / "sessions" / logs[-1]) as a, np.load(tmp_path / "two" / "sessions" / logs[-1]) as b:
+        np.testing.assert_array_equal(a["tau_measured"], b["tau_measured"])
+
+
+def test_workers_must_be_positive(tmp_path):
+    with pytest.raises(ValueError, match="workers must be at least 1"):
+        generate_dataset(DatasetSpec(users=1, per_digit=1, physics="fast"), tmp_path, workers=0)
+
+
 def test_matching_needs_half_the_digit(dataset):
     def touch(start, end, digit=True):
         return Touch(Segment(0, 1, start, end), np.zeros(2), np.zeros((2, 13)), 8, digit)

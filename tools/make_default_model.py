@@ -2,13 +2,16 @@
 
 1. Training data: 60 simulated writers (user1..user60) × 5 of each digit, standard only, at 6 random
    poses within the paper's ranges, fast physics (seed 1000).
-2. Held-out data: 12 writers never seen in training (user101..) drawing every digit 3 times standard,
+2. Validation data: 8 other writers (user301..), every digit twice in each variant below, at 3 other
+   poses, fast physics: the settings (network size, rotations at inference) were chosen on it alone.
+   Held-out data: 12 writers never seen in training (user101..) drawing every digit 3 times standard,
    reversed, rotated +90, −90, 45, 135 and 180 degrees for real, at 4 other random poses, fast physics;
    and 6 more (user201..) once each at 3 other poses, in the full Drake world with real contact.
 3. Train: Bi-LSTM (64 hidden per direction) on the wrench, the paper's optimizer settings (Adam 0.002,
    70/30 split; 250 epochs, twice the paper's data per epoch), with our physical augmentation: a
    reversed copy of half the cases and a fresh random rotation (±180°) of every case in every epoch.
-4. Classify at 6 rotations 60° apart and average (``inference_rotations``), and
+4. Classify at 3 rotations 120° apart and average (``inference_rotations``): of the settings within
+   0.85 ms per digit on one core (benchmarks/classifier.py), the best on the validation writers, and
 5. write the model into service/recognition/default_model/ with REPORT.md and confusion.png; the
    report also scores the same network without rotation averaging.
 
@@ -16,12 +19,13 @@ Datasets are cached in out/default_model_work/ (delete it to regenerate). ``--ev
 the network (the shipped one, or ``--model``) and rewrites its settings and report into ``--out`` (the
 shipped folder by default): a minute instead of ten.
 
-    python tools/make_default_model.py [--epochs 250] [--inference-rotations 6] [--train-writers 60]
+    python tools/make_default_model.py [--epochs 250] [--inference-rotations 3] [--train-writers 60] [--hidden 64]
     python tools/make_default_model.py --evaluate-only --inference-rotations 4 --out out/k4
 """
 
 import argparse
 import json
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -42,6 +46,16 @@ WORK = REPO / "out" / "default_model_work"
 TEST_VARIANTS = "standard,reversed,rot+90,rot-90,rot:45,rot:135,rot:180"
 DATASETS = {
     "train, 60 writers": DatasetSpec(users=60, per_digit=5, poses="random:6", physics="fast", seed=1000, first_user=1),
+    # Chooses among settings (the network's size); the held-out sets below only score the choice.
+    "validation writers, fast physics": DatasetSpec(
+        users=8,
+        per_digit=2,
+        variants=[parse_variant(v) for v in TEST_VARIANTS.split(",")],
+        poses="random:3",
+        physics="fast",
+        seed=4000,
+        first_user=301,
+    ),
     "held-out writers, fast physics": DatasetSpec(
         users=12,
         per_digit=3,
@@ -67,7 +81,7 @@ def dataset(name: str) -> tuple[dict, dict]:
     folder = WORK / name.replace(" ", "_").replace(",", "")
     if not (folder / "dataset.npz").is_file():
         print(f"simulating {name} ...", flush=True)
-        generate_dataset(DATASETS[name], folder)
+        generate_dataset(DATASETS[name], folder, workers=os.cpu_count() or 1)
     with np.load(folder / "dataset.npz") as data:
         arrays = {key: data[key] for key in data.files}
     return arrays, json.loads(str(arrays["metadata"]))
@@ -78,9 +92,9 @@ def report_progress(epoch: int, loss: float) -> None:
         print(f"epoch {epoch} loss {loss:.4f}", flush=True)
 
 
-def train_model(train: dict, epochs: int) -> DigitModel:
+def train_model(train: dict, epochs: int, hidden: int) -> DigitModel:
     """The default network, trained on the ``train`` dataset with the recipe in the module docstring."""
-    classifier = ClassifierConfig(architecture="bilstm", channels="wrench", hidden=64)
+    classifier = ClassifierConfig(architecture="bilstm", channels="wrench", hidden=hidden)
     training = TrainingConfig(
         epochs=epochs,
         augment="physical",
@@ -105,7 +119,8 @@ def train_model(train: dict, epochs: int) -> DigitModel:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--epochs", type=int, default=250)
-    parser.add_argument("--inference-rotations", type=int, default=6)
+    parser.add_argument("--inference-rotations", type=int, default=3)
+    parser.add_argument("--hidden", type=int, default=64, help="Bi-LSTM hidden units per direction")
     parser.add_argument("--train-writers", type=int, default=60, help="simulated writers in the training set")
     parser.add_argument("--model", type=Path, help="with --evaluate-only: the network to score (default: shipped)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads for training")
@@ -122,7 +137,7 @@ def main() -> None:
         model = DigitModel.load(args.model or default_model_dir())
         args.epochs = model.summary["training"]["epochs"]
     else:
-        model = train_model(train, args.epochs)
+        model = train_model(train, args.epochs, args.hidden)
         model.save(out, extra={"dataset": "tools/make_default_model.py"})  # kept even if the report fails
     model.inference_rotations = args.inference_rotations
     model.summary["training"]["inference_rotations"] = args.inference_rotations
@@ -132,21 +147,24 @@ def main() -> None:
         "",
         "Written by `python tools/make_default_model.py` (see its docstring for the recipe). Accuracy on writers",
         "that were never in training, at poses never in training, every variant drawn for real in the simulation.",
+        "The validation writers chose the settings (network size, rotations at inference); the held-out writers",
+        "only score them.",
         "",
         f"- training data: {train_meta['cases']} digits of {args.train_writers} writers at 6 random poses "
         "(standard only);",
         f"  offline accuracy on the held-out 30 %: {model.summary['offline_test_accuracy'] * 100:.1f} %",
-        f"- network: Bi-LSTM, 64 hidden per direction, wrench input; {args.epochs} epochs, Adam 0.002;",
+        f"- network: Bi-LSTM, {model.config.hidden} hidden per direction, wrench input; {args.epochs} epochs, "
+        "Adam 0.002;",
         "  physical augmentation (reversal, random rotation ±180°)",
         f"- training time: {model.summary['training_seconds']:.0f} s on this machine (2 cores)",
         f"- inference: the mean of the class probabilities at {args.inference_rotations} rotations "
         f"{360 / args.inference_rotations:.0f}° apart (the digit as drawn is one of them)",
         "",
-        "| held-out set | " + " | ".join(TEST_VARIANTS.replace("rot:", "rot ").split(",")) + " | segmented |",
+        "| writers | " + " | ".join(TEST_VARIANTS.replace("rot:", "rot ").split(",")) + " | segmented |",
         "|---|" + "---|" * (len(TEST_VARIANTS.split(",")) + 1),
     ]
     scores = {}
-    for name in [n for n in DATASETS if not n.startswith("train")]:
+    for name in [n for n in DATASETS if not n.startswith("train")]:  # validation first: chose the settings
         data, meta = dataset(name)
         for rotations in sorted({args.inference_rotations, 1}, reverse=True):
             model.inference_rotations = rotations
@@ -173,7 +191,8 @@ def main() -> None:
                 "held-out writers, random poses, standard",
             )
     lines += ["", "![Confusion matrix, held-out writers, standard digits](confusion.png)", ""]
-    model.summary["held_out_accuracy"] = scores
+    model.summary.pop("held_out_accuracy", None)  # the name before validation writers were scored too
+    model.summary["accuracy_by_set"] = scores
     model.save(out, extra={"dataset": "tools/make_default_model.py"})
     write_atomically(out / "REPORT.md", lambda handle: handle.write("\n".join(lines).encode()))
     print("\n".join(lines))

@@ -9,7 +9,9 @@ segmented dataset: ``X`` (n_cases, 100, 13) with labels and metadata.
 """
 
 import json
+import multiprocessing
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -146,75 +148,128 @@ def _sessions(spec: DatasetSpec, poses, rng: np.random.Generator):
                 yield writer, pose_name, q, mine[s : s + spec.digits_per_session]
 
 
+CASE_FIELDS = ("X", "digit", "variant", "reversed", "angle", "user", "pose", "session", "t_start", "t_end")
+
+
+@dataclass
+class _SessionJob:
+    """One session to simulate: everything random is drawn beforehand, so any process gives the same log."""
+
+    index: int
+    writer_name: str
+    pose_name: str
+    plan: object
+    sensor_seed: int
+    spec: DatasetSpec
+    out: Path
+
+
+def _run_session(job: _SessionJob, meshcat=None) -> tuple[dict[str, list], int, int, int]:
+    """Simulates ``job``, writes its log and segments it: (cases, digits drawn, missed, spurious)."""
+    spec = job.spec
+    clean = simulate_session(
+        job.plan,
+        fast=spec.physics == "fast",
+        config=spec.session,
+        arm_config=ArmSimulationConfig(),
+        finger_config=spec.finger,
+        meshcat=meshcat,
+        realtime_rate=1.0 if meshcat is not None else 0.0,
+    )
+    plan = job.plan
+    touches_s = np.array([(d.start_s, d.end_s) for d in plan.digits] + [(x.start_s, x.end_s) for x in plan.touches])
+    sensor = SensorModel(spec.sensor, seed=job.sensor_seed)
+    log = sensor.apply(clean, touches_s=touches_s.reshape(-1, 2), tau_ext_true=clean["tau_ext_true"])
+    labels = session_labels(plan)
+    save_npz_atomic(job.out / "sessions" / f"session_{job.index:04d}.npz", {**log, **labels})
+
+    touches = touches_in_log(_robot_model(), validate_robot_log(log), PipelineConfig())
+    matches = match_touches(touches, labels["label_t_start"], labels["label_t_end"])
+    used = {m for m in matches if m is not None}
+    spurious = sum(1 for i, touch in enumerate(touches) if touch.is_digit and i not in used)
+    cases: dict[str, list] = {k: [] for k in CASE_FIELDS}
+    for j, match in enumerate(matches):
+        if match is None:
+            continue
+        touch = touches[match]
+        cases["X"].append(resample_segment(touch.t, touch.channels, SEGMENT_LENGTH).astype(np.float32))
+        cases["digit"].append(int(labels["label_digit"][j]))
+        cases["variant"].append(str(labels["label_variant"][j]))
+        cases["reversed"].append(bool(labels["label_reversed"][j]))
+        cases["angle"].append(float(labels["label_angle_deg"][j]))
+        cases["user"].append(job.writer_name)
+        cases["pose"].append(job.pose_name)
+        cases["session"].append(job.index)
+        cases["t_start"].append(touch.segment.t_start)
+        cases["t_end"].append(touch.segment.t_end)
+    return cases, len(matches), matches.count(None), spurious
+
+
+_MODEL: RobotModel | None = None
+
+
+def _robot_model() -> RobotModel:
+    """The plant, built once per process (a worker segments many sessions)."""
+    global _MODEL
+    if _MODEL is None:
+        _MODEL = RobotModel()
+    return _MODEL
+
+
 def generate_dataset(
     spec: DatasetSpec,
     out_dir: str | Path,
     *,
     progress: Callable[[int, int], None] | None = None,
     meshcat=None,
+    workers: int = 1,
 ) -> dict:
     """Writes ``out_dir/sessions/session_NNNN.npz`` and ``out_dir/dataset.npz``; returns a summary.
 
     ``progress(done, total)`` is called after each session (digits done / total). With a
-    ``meshcat``, the full simulation is shown there in real time.
+    ``meshcat``, the full simulation is shown there in real time. ``workers`` > 1 simulates sessions
+    in that many processes; the dataset is the same as with one.
     """
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
     out = Path(out_dir)
     rng = np.random.default_rng(spec.seed)
-    model = RobotModel()
-    poses = pose_set(model, spec.poses, rng)
-    sessions = list(_sessions(spec, poses, rng))
-    total = sum(len(items) for *_, items in sessions)
-    cases: dict[str, list] = {
-        k: [] for k in ("X", "digit", "variant", "reversed", "angle", "user", "pose", "session", "t_start", "t_end")
-    }
-    missed, spurious, done = 0, 0, 0
-    arm_config = ArmSimulationConfig()
+    poses = pose_set(_robot_model(), spec.poses, rng)
+    sessions = list(_sessions(spec, poses, rng))  # all of it first: it draws from rng too
+    jobs = []
     for index, (writer, pose_name, q, items) in enumerate(sessions):
+        # Plan and sensor seed drawn in this order, session by session, whatever the number of workers.
         plan = plan_session(writer, items, q, rng, pose_name=pose_name, config=spec.session)
-        clean = simulate_session(
-            plan,
-            fast=spec.physics == "fast",
-            config=spec.session,
-            arm_config=arm_config,
-            finger_config=spec.finger,
-            meshcat=meshcat,
-            realtime_rate=1.0 if meshcat is not None else 0.0,
-        )
-        touches_s = np.array([(d.start_s, d.end_s) for d in plan.digits] + [(x.start_s, x.end_s) for x in plan.touches])
-        sensor = SensorModel(spec.sensor, seed=int(rng.integers(2**31)))
-        log = sensor.apply(clean, touches_s=touches_s.reshape(-1, 2), tau_ext_true=clean["tau_ext_true"])
-        labels = session_labels(plan)
-        save_npz_atomic(out / "sessions" / f"session_{index:04d}.npz", {**log, **labels})
-
-        touches = touches_in_log(model, validate_robot_log(log), PipelineConfig())
-        matches = match_touches(touches, labels["label_t_start"], labels["label_t_end"])
-        used = {m for m in matches if m is not None}
-        spurious += sum(1 for i, touch in enumerate(touches) if touch.is_digit and i not in used)
-        for j, match in enumerate(matches):
-            if match is None:
-                missed += 1
-                continue
-            touch = touches[match]
-            cases["X"].append(resample_segment(touch.t, touch.channels, SEGMENT_LENGTH).astype(np.float32))
-            cases["digit"].append(int(labels["label_digit"][j]))
-            cases["variant"].append(str(labels["label_variant"][j]))
-            cases["reversed"].append(bool(labels["label_reversed"][j]))
-            cases["angle"].append(float(labels["label_angle_deg"][j]))
-            cases["user"].append(writer.name)
-            cases["pose"].append(pose_name)
-            cases["session"].append(index)
-            cases["t_start"].append(touch.segment.t_start)
-            cases["t_end"].append(touch.segment.t_end)
-        done += len(items)
-        if progress is not None:
-            progress(done, total)
+        jobs.append(_SessionJob(index, writer.name, pose_name, plan, int(rng.integers(2**31)), spec, out))
+    total = sum(len(job.plan.digits) for job in jobs)
+    cases: dict[str, list] = {k: [] for k in CASE_FIELDS}
+    missed, spurious, done = 0, 0, 0
+    if workers == 1 or meshcat is not None or len(jobs) < 2:
+        results = (_run_session(job, meshcat) for job in jobs)
+        pool = None
+    else:
+        # spawn, not fork: Drake and torch may hold threads in this process.
+        pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"))
+        results = pool.map(_run_session, jobs)  # in session order
+    try:
+        for session_cases, drawn, session_missed, session_spurious in results:
+            for key in CASE_FIELDS:
+                cases[key].extend(session_cases[key])
+            missed += session_missed
+            spurious += session_spurious
+            done += drawn
+            if progress is not None:
+                progress(done, total)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
 
     summary = {
         "cases": len(cases["X"]),
         "digits_drawn": total,
         "missed": missed,
         "spurious": spurious,
-        "sessions": len(sessions),
+        "sessions": len(jobs),
         "poses": [name for name, _ in poses],
         "spec": _jsonable(asdict(spec)),
     }

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from digitact.commands.common import CommandError
+from digitact.commands.common import CommandError, add_workers_argument, check_workers
 from digitact.commands.train import load_dataset
 from digitact.evaluation.dataset_report import evaluate_datasets, write_dataset_report
 from digitact.evaluation.experiments import SCALES, run_experiments
@@ -31,6 +31,7 @@ def register(subparsers) -> None:
     parser.add_argument("--scale", choices=sorted(SCALES), default="small")
     parser.add_argument("--epochs", type=int, help="override the scale's epochs")
     parser.add_argument("--seed", type=int, default=0)
+    add_workers_argument(parser)
     parser.add_argument("--dataset", metavar="TRAIN", help="train on this dataset instead of simulating")
     parser.add_argument(
         "--test", action="append", default=[], metavar="NAME=DATASET", help="a test set for --dataset (repeatable)"
@@ -47,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
         return run_on_datasets(args)
     if args.test:
         raise CommandError("--test needs --dataset")
+    check_workers(args.workers)
     scale = SCALES[args.scale]
     if args.epochs is not None:
         scale = type(scale)(**{**scale.__dict__, "epochs": args.epochs})
@@ -55,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
         args.output,
         scale,
         seed=args.seed,
+        workers=args.workers,
         progress=lambda text: print(f"[{time.perf_counter() - started:6.0f} s] {text}"),
     )
     path = write_report(results, args.output)

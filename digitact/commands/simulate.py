@@ -17,7 +17,7 @@ from tqdm import tqdm
 from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
 from digitact.clients.simulation.sensors import SensorConfig
 from digitact.clients.simulation.writers import parse_variant
-from digitact.commands.common import CommandError
+from digitact.commands.common import CommandError, add_workers_argument, check_workers
 
 __all__ = ["register", "run"]
 
@@ -39,6 +39,7 @@ def register(subparsers) -> None:
     parser.add_argument("--no-velocity", action="store_true", help="stream no v (like KUKA FRI)")
     parser.add_argument("--vendor-tau-ext", action="store_true", help="add the controller's own tau_ext channel")
     parser.add_argument("--meshcat", action="store_true", help="show it in Meshcat, in real time (full physics)")
+    add_workers_argument(parser)
     parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
     parser.set_defaults(run=run)
 
@@ -49,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
         variants = [parse_variant(text) for text in args.variants.split(",") if text.strip()]
         if not variants:
             raise ValueError("--variants: give at least one")
+        check_workers(args.workers)
         if not 100.0 <= args.rate <= 1000.0:
             raise ValueError(f"--rate must be within 100..1000 Hz, got {args.rate:g}")
         spec = DatasetSpec(
@@ -78,7 +80,11 @@ def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     with tqdm(total=total, unit="digit", dynamic_ncols=True) as bar:
         summary = generate_dataset(
-            spec, args.output, progress=lambda done, _: bar.update(done - bar.n), meshcat=meshcat
+            spec,
+            args.output,
+            progress=lambda done, _: bar.update(done - bar.n),
+            meshcat=meshcat,
+            workers=1 if meshcat is not None else args.workers,
         )
     elapsed = time.perf_counter() - started
     print(

@@ -46,10 +46,10 @@ SCALES = {
 }
 
 
-def _dataset(out: Path, name: str, spec: DatasetSpec) -> dict[str, np.ndarray]:
+def _dataset(out: Path, name: str, spec: DatasetSpec, workers: int = 1) -> dict[str, np.ndarray]:
     folder = out / "data" / name
     if not (folder / "dataset.npz").is_file():
-        generate_dataset(spec, folder)
+        generate_dataset(spec, folder, workers=workers)
     with np.load(folder / "dataset.npz") as data:
         arrays = {key: data[key] for key in data.files}
     arrays["folder"] = np.array(str(folder))
@@ -116,14 +116,16 @@ def _compare_architectures(models: dict[str, DigitModel], tests: dict) -> dict:
     }
 
 
-def run_experiments(out: Path, scale: ExperimentScale, *, seed: int = 0, progress=print) -> dict:
-    """Simulates the data, trains the networks and returns every figure of Tables 1 and 2 (+ extra angles)."""
+def run_experiments(out: Path, scale: ExperimentScale, *, seed: int = 0, workers: int = 1, progress=print) -> dict:
+    """Simulates the data (sessions in ``workers`` processes), trains the networks and returns every figure
+    of Tables 1 and 2 (+ extra angles)."""
     out = Path(out)
     # The writers: user1 alone, or user1..user3; user4 never trains.
     single = DatasetSpec(users=1, per_digit=scale.per_digit_single, seed=seed + 1, writer_seed=WRITER_SEED)
     multi = DatasetSpec(users=3, per_digit=max(scale.per_digit_single // 3, 1), seed=seed + 2, writer_seed=WRITER_SEED)
     progress("simulating the training sets")
-    train_single, train_multi = _dataset(out, "train_single", single), _dataset(out, "train_multi", multi)
+    train_single = _dataset(out, "train_single", single, workers)
+    train_multi = _dataset(out, "train_multi", multi, workers)
 
     def test_set(name, *, trained: bool, poses: str, variants: list[Variant]):
         # Trained: user1 again (same writer seed), fresh trials. Untrained: a writer from another seed.
@@ -136,7 +138,7 @@ def run_experiments(out: Path, scale: ExperimentScale, *, seed: int = 0, progres
             variants=variants,
             poses=poses,
         )
-        return _dataset(out, name, spec)
+        return _dataset(out, name, spec, workers)
 
     progress("simulating the test sets")
     random_poses = f"random:{scale.random_poses}"
