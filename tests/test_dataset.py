@@ -136,6 +136,7 @@ def test_simulate_command(tmp_path, capsys):
         (["--poses", "random:zero"], "poses must be"),
         (["--rate", "5000"], "--rate must be within"),
         (["--users", "0"], "at least 1"),
+        (["--workers", "0"], "--workers must be at least 1"),
     ],
 )
 def test_simulate_rejects_bad_arguments(tmp_path, capsys, args, message):

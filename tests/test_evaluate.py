@@ -8,7 +8,7 @@ from digitact.cli import main
 
 def test_evaluate_writes_the_papers_tables_and_figures(tmp_path, capsys):
     out = tmp_path / "report"
-    assert main(["evaluate", "--scale", "tiny", "-o", str(out)]) == 0
+    assert main(["evaluate", "--scale", "tiny", "--workers", "1", "-o", str(out)]) == 0
     report = (out / "report.md").read_text()
     assert "## Table 1" in report and "## Table 2" in report
     assert re.search(r"\| Single-user \| F, M \| 30 \|", report)
@@ -21,6 +21,9 @@ def test_evaluate_writes_the_papers_tables_and_figures(tmp_path, capsys):
         if line.startswith("| Multi-user, ") or line.startswith("| Single-user") or line.startswith("| Multi-user |")
     ]
     assert len(table_rows) == 6
+    # The paper's figures beside ours, for reading the tables against it.
+    assert "| *Multi-user, the paper* | F, M | 1500 | 99.77 % | 100 % | 92 % |" in report
+    assert "| *Multi-user, rot. aug., the paper* | 4500 | 98.77 % | 100 % | — | 86 % | 81 % |" in report
     assert all("%" in row for row in table_rows)
     architectures = report.split("## Bi-LSTM vs CNN on writers not in training", 1)[1].split("## Figures")[0]
     rows = [line for line in architectures.splitlines() if line.startswith(("| Bi-LSTM |", "| CNN |"))]

@@ -1,11 +1,11 @@
 """Command-line options every client command shares: which server, TLS, token."""
 
 import argparse
-import os
 from pathlib import Path
 
 from digitact.clients.client import DigiTactClient
 from digitact.commands.common import CommandError
+from digitact.service.api.auth import read_bearer_token
 
 __all__ = ["add_connection_options", "connect"]
 
@@ -22,12 +22,10 @@ def add_connection_options(parser: argparse.ArgumentParser) -> None:
 
 def connect(args: argparse.Namespace, *, timeout_s: float = 10.0) -> DigiTactClient:
     """A client for the options in ``args``; CommandError for unreadable files."""
-    token = os.environ.get("DIGITACT_TOKEN", "").strip() or None
-    if args.token_file:
-        try:
-            token = Path(args.token_file).read_text().strip()
-        except OSError as error:
-            raise CommandError(f"--token-file: {error}") from error
+    try:
+        token = read_bearer_token(args.token_file) or None
+    except ValueError as error:
+        raise CommandError(f"--token-file: {error}") from error
     for option in ("tls_ca", "client_cert", "client_key"):
         path = getattr(args, option)
         if path and not Path(path).is_file():

@@ -6,9 +6,23 @@ from pathlib import Path
 import numpy as np
 
 from digitact.evaluation.figures import confusion_matrix_png, digit_profile_png, touch_paths_png, tsne_png
+from digitact.service.atomic_files import write_atomically
 from digitact.service.logs import load_robot_log
 
-__all__ = ["write_report"]
+__all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "write_report"]
+
+# The paper's Tables 1 and 2 (KUKA LBR iiwa 14, real writers), beside ours in the report.
+PAPER_TABLE1 = {
+    "Single-user": {"size": 1500, "offline": "100 %", "home/trained": "99 %", "home/untrained": "46 %",
+                    "poses/trained": "97.4 ± 1.6 %", "poses/untrained": "45.2 ± 3.0 %"},
+    "Multi-user": {"size": 1500, "offline": "99.77 %", "home/trained": "100 %", "home/untrained": "92 %",
+                   "poses/trained": "96.9 ± 1.2 %", "poses/untrained": "94.1 ± 2.1 %"},
+}  # fmt: skip
+PAPER_TABLE2 = {
+    "Multi-user, rev. aug.": {"size": 3000, "offline": "99.55 %", "standard": "99 %", "reversed": "92 %"},
+    "Multi-user, rot. aug.": {"size": 4500, "offline": "98.77 %", "standard": "100 %", "rot+90": "86 %",
+                              "rot-90": "81 %"},
+}  # fmt: skip
 
 
 def _pct(value: float) -> str:
@@ -101,10 +115,18 @@ def write_report(results: dict, out: Path) -> Path:
         "| Online (var. poses), trained | untrained |",
         "|---|---|---|---|---|---|---|---|",
     ]
+    table1_columns = ["home/trained", "home/untrained", "poses/trained", "poses/untrained"]
     for name, row in results["table1"].items():
         lines.append(
-            f"| {name} | F, M | {row['size']} | {_pct(row['offline'])} | {_pct(row['home/trained'])} | "
-            f"{_pct(row['home/untrained'])} | {_pct(row['poses/trained'])} | {_pct(row['poses/untrained'])} |"
+            f"| {name} | F, M | {row['size']} | {_pct(row['offline'])} | "
+            + " | ".join(_pct(row[c]) for c in table1_columns)
+            + " |"
+        )
+    for name, row in PAPER_TABLE1.items():
+        lines.append(
+            f"| *{name}, the paper* | F, M | {row['size']} | {row['offline']} | "
+            + " | ".join(row[c] for c in table1_columns)
+            + " |"
         )
     angle_columns = ["standard", "reversed", "rot+90", "rot-90", "rot+45", "rot+135", "rot+180"]
     lines += [
@@ -120,6 +142,18 @@ def write_report(results: dict, out: Path) -> Path:
             + " | ".join(_pct(row.get(c)) for c in angle_columns)
             + " |"
         )
+    for name, row in PAPER_TABLE2.items():
+        lines.append(
+            f"| *{name}, the paper* | {row['size']} | {row['offline']} | "
+            + " | ".join(row.get(c, "—") for c in angle_columns)
+            + " |"
+        )
+    lines += [
+        "",
+        "The paper's rows (in italics) are its real writers on a KUKA LBR iiwa 14; its Table 2 augments with its own "
+        "Eqs. (1)–(2), like our rows marked (paper). Each of our cells reads "
+        f"{scale['per_digit_test'] * 10} digits (Table 2: the trained writer in the home pose).",
+    ]
     lines += _architecture_section(results["architectures"], results["table1"]["Multi-user"]["size"], scale)
     model, test = results["multi_model"], results["test_sets"][("poses", False)]
     predicted = model.predict(test["X"], tuple(test["channels"]))[0]
@@ -157,5 +191,5 @@ def write_report(results: dict, out: Path) -> Path:
         "",
     ]
     path = out / "report.md"
-    path.write_text("\n".join(lines))
+    write_atomically(path, lambda handle: handle.write("\n".join(lines).encode()))
     return path

@@ -3,7 +3,6 @@
 import gc
 import ipaddress
 import logging
-import os
 import signal
 import threading
 from collections.abc import Callable
@@ -14,7 +13,7 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from digitact.service.api.auth import TokenInterceptor
+from digitact.service.api.auth import TokenInterceptor, read_bearer_token
 from digitact.service.api.generated import digitact_pb2, digitact_pb2_grpc
 from digitact.service.api.metrics import ServiceMetrics
 from digitact.service.api.servicer import DigiTactServicer
@@ -27,7 +26,6 @@ __all__ = ["SERVICE_NAME", "DigiTactServer", "ServerSetupError", "is_loopback", 
 log = logging.getLogger("digitact.service")
 
 SERVICE_NAME = digitact_pb2.DESCRIPTOR.services_by_name["DigiTact"].full_name
-TOKEN_ENV = "DIGITACT_TOKEN"
 
 
 class ServerSetupError(ValueError):
@@ -45,16 +43,11 @@ def is_loopback(address: str) -> bool:
 
 
 def read_token(token_file: str) -> str:
-    """The bearer token from ``token_file``, else from $DIGITACT_TOKEN, else empty."""
-    if token_file:
-        try:
-            token = Path(token_file).read_text().strip()
-        except OSError as error:
-            raise ServerSetupError(f"token_file: {error}") from error
-        if not token:
-            raise ServerSetupError(f"token_file: {token_file} is empty")
-        return token
-    return os.environ.get(TOKEN_ENV, "").strip()
+    """The bearer token from ``token_file``, else from $DIGITACT_TOKEN, else empty (ServerSetupError)."""
+    try:
+        return read_bearer_token(token_file)
+    except ValueError as error:
+        raise ServerSetupError(f"token_file: {error}") from error
 
 
 def _read(field: str, path: str) -> bytes:
