@@ -40,6 +40,7 @@ from digitact.service.atomic_files import write_atomically
 from digitact.service.recognition.classifiers import ClassifierConfig
 from digitact.service.recognition.default_model import default_model_dir
 from digitact.service.recognition.model import DigitModel, TrainingConfig
+from digitact.service.recognition.online import CHANNEL_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 WORK = REPO / "out" / "default_model_work"
@@ -116,6 +117,44 @@ def train_model(train: dict, epochs: int, hidden: int) -> DigitModel:
     return model
 
 
+def not_digits(X: np.ndarray, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Touches that are no digit, built from real ones: noise of the digits' spread at their mean press,
+    digits with their samples shuffled in time, and the first half of one digit with the second of another."""
+    n = len(X) // 2
+    noise = rng.normal(size=(n, *X.shape[1:])).astype(np.float32) * X.std(axis=(0, 1))
+    fz = CHANNEL_NAMES.index("Fz")
+    noise[..., fz] = X[..., fz].mean()
+    shuffled = np.stack([case[rng.permutation(len(case))] for case in X[:n]])
+    halves = np.concatenate([X[:n, : X.shape[1] // 2], X[n : 2 * n, X.shape[1] // 2 :]], axis=1)
+    return {"noise": noise, "shuffled in time": shuffled, "two half digits": halves}
+
+
+def reject_table(model: DigitModel, data: dict, shipped_threshold: float) -> list[str]:
+    """What the reject threshold ("please draw it again") turns away, by threshold, on ``data``."""
+    channels = tuple(data["channels"])
+    digits, confidence = model.predict(data["X"], channels)[:2]
+    right = digits == data["digit"]
+    made_up = not_digits(data["X"], np.random.default_rng(0))
+    garbage = {name: model.predict(X, channels)[1] for name, X in made_up.items()}
+    lines = [
+        "## Reject threshold",
+        "",
+        f"On the validation writers ({len(right)} digits, {int((~right).sum())} read wrong), and on touches that are "
+        "no digit made from them (`not_digits` in this script): what each confidence threshold turns away. The model "
+        f"ships with {shipped_threshold:g}.",
+        "",
+        "| threshold | right digits refused | wrong digits refused | " + " | ".join(garbage) + " |",
+        "|---|---|---|" + "---|" * len(garbage),
+    ]
+    for threshold in (0.5, 0.6, 0.7, 0.8, 0.9):
+        refused = [f"{(c < threshold).mean() * 100:.0f} %" for c in garbage.values()]
+        lines.append(
+            f"| {threshold:g} | {(confidence[right] < threshold).mean() * 100:.1f} % | "
+            f"{int((confidence[~right] < threshold).sum())} of {int((~right).sum())} | " + " | ".join(refused) + " |"
+        )
+    return [*lines, ""]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--epochs", type=int, default=250)
@@ -182,7 +221,7 @@ def main() -> None:
             lines.append(f"| {label} | " + " | ".join(row) + f" | {segmented} |")
         model.inference_rotations = args.inference_rotations
         predicted = model.predict(data["X"], tuple(data["channels"]))[0]
-        if "fast" in name:
+        if name == "held-out writers, fast physics":
             standard = data["variant"] == "standard"
             confusion_matrix_png(
                 data["digit"][standard],
@@ -191,6 +230,7 @@ def main() -> None:
                 "held-out writers, random poses, standard",
             )
     lines += ["", "![Confusion matrix, held-out writers, standard digits](confusion.png)", ""]
+    lines += reject_table(model, dataset("validation writers, fast physics")[0], model.reject_threshold)
     model.summary.pop("held_out_accuracy", None)  # the name before validation writers were scored too
     model.summary["accuracy_by_set"] = scores
     model.save(out, extra={"dataset": "tools/make_default_model.py"})
