@@ -1,12 +1,13 @@
 """Dataset generation end to end (fast physics to keep CI short) and the simulate command."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from digitact.cli import main
-from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset, match_touches
+from digitact.clients.simulation.dataset import DatasetSpec, cached_dataset, generate_dataset, match_touches
 from digitact.clients.simulation.writers import Variant
 from digitact.service.logs import load_robot_log
 from digitact.service.recognition.online import CHANNEL_NAMES, Touch
@@ -87,6 +88,18 @@ def test_workers_give_the_same_dataset_and_logs(tmp_path):
     assert logs == sorted(p.name for p in (tmp_path / "two" / "sessions").iterdir())
     with np.load(tmp_path / "one" / "sessions" / logs[-1]) as a, np.load(tmp_path / "two" / "sessions" / logs[-1]) as b:
         np.testing.assert_array_equal(a["tau_measured"], b["tau_measured"])
+
+
+def test_a_cached_dataset_is_reused_only_for_its_own_spec(tmp_path):
+    spec = DatasetSpec(users=1, per_digit=1, physics="fast", seed=9)
+    first = cached_dataset(spec, tmp_path)
+    stamp = (tmp_path / "dataset.npz").stat().st_mtime_ns
+    again = cached_dataset(spec, tmp_path)
+    assert (tmp_path / "dataset.npz").stat().st_mtime_ns == stamp  # not simulated again
+    np.testing.assert_array_equal(first["X"], again["X"])
+    other = cached_dataset(replace(spec, seed=10), tmp_path)  # another seed: simulated, not reused
+    assert json.loads(str(other["metadata"]))["spec"]["seed"] == 10
+    assert not np.array_equal(first["X"][: len(other["X"])], other["X"][: len(first["X"])])
 
 
 def test_workers_must_be_positive(tmp_path):

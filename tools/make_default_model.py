@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
+from digitact.clients.simulation.dataset import DatasetSpec, cached_dataset
 from digitact.clients.simulation.writers import parse_variant
 from digitact.evaluation.figures import confusion_matrix_png
 from digitact.service.atomic_files import write_atomically
@@ -80,11 +80,7 @@ DATASETS = {
 
 def dataset(name: str) -> tuple[dict, dict]:
     folder = WORK / name.replace(" ", "_").replace(",", "")
-    if not (folder / "dataset.npz").is_file():
-        print(f"simulating {name} ...", flush=True)
-        generate_dataset(DATASETS[name], folder, workers=os.cpu_count() or 1)
-    with np.load(folder / "dataset.npz") as data:
-        arrays = {key: data[key] for key in data.files}
+    arrays = cached_dataset(DATASETS[name], folder, workers=os.cpu_count() or 1, progress=print)
     return arrays, json.loads(str(arrays["metadata"]))
 
 

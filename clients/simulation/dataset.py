@@ -36,7 +36,7 @@ from digitact.service.models import RobotModel
 from digitact.service.recognition.online import CHANNEL_NAMES, PipelineConfig, Touch, touches_in_log
 from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
 
-__all__ = ["DatasetSpec", "generate_dataset", "match_touches", "pose_set"]
+__all__ = ["DatasetSpec", "cached_dataset", "generate_dataset", "match_touches", "pose_set"]
 
 POSE_RANGE_M = (0.150, 0.200, 0.100)  # the paper's random test poses: ± these around home
 
@@ -292,6 +292,25 @@ def generate_dataset(
         },
     )
     return summary
+
+
+def cached_dataset(spec: DatasetSpec, folder: str | Path, *, workers: int = 1, progress=None) -> dict[str, np.ndarray]:
+    """The arrays of ``folder/dataset.npz``, simulated first unless the folder holds one made from ``spec``.
+
+    A dataset made from another spec (another scale, seed or writers) is simulated again, not reused."""
+    path = Path(folder) / "dataset.npz"
+    wanted = _jsonable(asdict(spec))
+    for attempt in range(2):
+        if path.is_file():
+            with np.load(path) as data:
+                arrays = {key: data[key] for key in data.files}
+            if json.loads(str(arrays["metadata"])).get("spec") == json.loads(json.dumps(wanted)):
+                return arrays
+        if attempt == 0:
+            if progress is not None:
+                progress(f"simulating {folder}")
+            generate_dataset(spec, folder, workers=workers)
+    raise RuntimeError(f"{path}: the dataset written does not match its spec")
 
 
 def _jsonable(value):

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import binomtest
 
-from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
+from digitact.clients.simulation.dataset import DatasetSpec, cached_dataset
 from digitact.clients.simulation.writers import Variant, parse_variant
 from digitact.service.recognition.classifiers import ClassifierConfig
 from digitact.service.recognition.model import DigitModel, TrainingConfig
@@ -48,10 +48,7 @@ SCALES = {
 
 def _dataset(out: Path, name: str, spec: DatasetSpec, workers: int = 1) -> dict[str, np.ndarray]:
     folder = out / "data" / name
-    if not (folder / "dataset.npz").is_file():
-        generate_dataset(spec, folder, workers=workers)
-    with np.load(folder / "dataset.npz") as data:
-        arrays = {key: data[key] for key in data.files}
+    arrays = cached_dataset(spec, folder, workers=workers)  # simulated again if the scale or seed changed
     arrays["folder"] = np.array(str(folder))
     return arrays
 

@@ -26,6 +26,7 @@ def read_bearer_token(token_file: str | None) -> str:
         return token
     return os.environ.get(TOKEN_ENV, "").strip()
 
+
 # Health checks carry no data and must work for orchestrators that hold no token.
 OPEN_METHODS = ("/grpc.health.v1.Health/Check", "/grpc.health.v1.Health/Watch")
 
