@@ -27,6 +27,7 @@ import argparse
 import json
 import os
 import time
+from collections import Counter
 from dataclasses import replace
 from pathlib import Path
 
@@ -111,6 +112,16 @@ def train_model(train: dict, epochs: int, hidden: int) -> DigitModel:
     )
     print(f"trained in {time.perf_counter() - started:.0f} s", flush=True)
     return model
+
+
+def error_summary(name: str, data: dict, predicted: np.ndarray) -> str:
+    """One line: how many of ``name``'s digits were read wrong, as what, and by whom."""
+    wrong = predicted != data["digit"]
+    pairs = Counter(zip(data["digit"][wrong].tolist(), predicted[wrong].tolist(), strict=True)).most_common(4)
+    writers = Counter(data["user"][wrong].tolist()).most_common(1)
+    top = f"; most by one writer: {writers[0][1]} ({writers[0][0]})" if writers else ""
+    listed = ", ".join(f"{a} → {b}: {n}" for (a, b), n in pairs)
+    return f"- {name}: {int(wrong.sum())} of {len(wrong)} wrong; {listed or 'none'}{top}"
 
 
 def not_digits(X: np.ndarray, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -198,7 +209,7 @@ def main() -> None:
         "| writers | " + " | ".join(TEST_VARIANTS.replace("rot:", "rot ").split(",")) + " | segmented |",
         "|---|" + "---|" * (len(TEST_VARIANTS.split(",")) + 1),
     ]
-    scores = {}
+    scores, errors = {}, []
     for name in [n for n in DATASETS if not n.startswith("train")]:  # validation first: chose the settings
         data, meta = dataset(name)
         for rotations in sorted({args.inference_rotations, 1}, reverse=True):
@@ -217,6 +228,7 @@ def main() -> None:
             lines.append(f"| {label} | " + " | ".join(row) + f" | {segmented} |")
         model.inference_rotations = args.inference_rotations
         predicted = model.predict(data["X"], tuple(data["channels"]))[0]
+        errors.append(error_summary(name, data, predicted))
         if name == "held-out writers, fast physics":
             standard = data["variant"] == "standard"
             confusion_matrix_png(
@@ -225,6 +237,7 @@ def main() -> None:
                 out / "confusion.png",
                 "held-out writers, random poses, standard",
             )
+    lines += ["", "Errors, every variant together (true → read):", "", *errors]
     lines += ["", "![Confusion matrix, held-out writers, standard digits](confusion.png)", ""]
     lines += reject_table(model, dataset("validation writers, fast physics")[0], model.reject_threshold)
     model.summary.pop("held_out_accuracy", None)  # the name before validation writers were scored too
