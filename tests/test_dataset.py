@@ -1,7 +1,13 @@
 """Dataset generation end to end (fast physics to keep CI short) and the simulate command."""
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -100,6 +106,43 @@ def test_a_cached_dataset_is_reused_only_for_its_own_spec(tmp_path):
     other = cached_dataset(replace(spec, seed=10), tmp_path)  # another seed: simulated, not reused
     assert json.loads(str(other["metadata"]))["spec"]["seed"] == 10
     assert not np.array_equal(first["X"][: len(other["X"])], other["X"][: len(first["X"])])
+
+
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` and that run a multiprocessing worker."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            cmdline = (stat.parent / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and b"spawn_main" in cmdline and b"resource_tracker" not in cmdline:
+            found.append(int(stat.parent.name))
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_workers_end_when_their_parent_is_killed(tmp_path):
+    script = (
+        "from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset\n"
+        f"generate_dataset(DatasetSpec(users=4, per_digit=2, physics='fast'), {str(tmp_path)!r}, workers=2)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.monotonic() + 60
+        while len(workers := _children(parent.pid)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert len(workers) == 2, "the dataset's two workers never started"
+    finally:
+        parent.kill()  # no shutdown: the workers must notice by themselves
+        parent.wait()
+    deadline = time.monotonic() + 10
+    while (alive := [w for w in workers if Path(f"/proc/{w}").exists()]) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    for w in alive:
+        os.kill(w, signal.SIGKILL)
+    assert not alive, f"workers {alive} outlived their killed parent"
 
 
 def test_workers_must_be_positive(tmp_path):

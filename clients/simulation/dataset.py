@@ -10,6 +10,9 @@ segmented dataset: ``X`` (n_cases, 100, 13) with labels and metadata.
 
 import json
 import multiprocessing
+import os
+import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
@@ -205,6 +208,18 @@ def _run_session(job: _SessionJob, meshcat=None) -> tuple[dict[str, list], int, 
     return cases, len(matches), matches.count(None), spurious
 
 
+def _exit_with_parent(parent_pid: int) -> None:
+    """In a worker: end this process when the one that started it is gone (killed, not shut down),
+    instead of lingering with a half-sent result."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 _MODEL: RobotModel | None = None
 
 
@@ -249,7 +264,12 @@ def generate_dataset(
         pool = None
     else:
         # spawn, not fork: Drake and torch may hold threads in this process.
-        pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"))
+        pool = ProcessPoolExecutor(
+            min(workers, len(jobs)),
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_exit_with_parent,
+            initargs=(os.getpid(),),
+        )
         results = pool.map(_run_session, jobs)  # in session order
     try:
         for session_cases, drawn, session_missed, session_spurious in results:
