@@ -150,6 +150,8 @@ def test_evaluate_runs_on_imported_recordings(tmp_path, capsys):
     ]
     plain = [float(value) / 100 for value in re.findall(r"([\d.]+) %", rows[0])]
     assert len(plain) == 2 and min(plain) > 0.5  # offline and the other recording, far above chance (10 %)
-    assert "other writer (60)" in report and (out / "confusion.png").stat().st_size > 5000
+    assert "other writer (60)" in report
+    for figure in ("confusion.png", "tsne.png", "digit4.png"):
+        assert figure in report and (out / figure).stat().st_size > 5000, figure
     assert main([*arguments, "--test", "no-equals-sign"]) == 2
     assert "NAME=DATASET" in capsys.readouterr().err

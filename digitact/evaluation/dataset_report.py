@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from digitact.evaluation.figures import confusion_matrix_png
+from digitact.evaluation.figures import confusion_matrix_png, digit_profile_png, tsne_png
 from digitact.service.atomic_files import write_atomically
-from digitact.service.recognition.classifiers import ClassifierConfig
+from digitact.service.recognition.classifiers import ClassifierConfig, select_channels
 from digitact.service.recognition.model import DigitModel, TrainingConfig, split_cases
 
 __all__ = ["MODEL_RECIPES", "evaluate_datasets", "write_dataset_report"]
@@ -69,7 +69,9 @@ def evaluate_datasets(
         if confusion is None:
             _, held_out = split_cases(y, training.test_fraction, training.seed)
             confusion = (y[held_out], model.predict(X[held_out], channels)[0])
+    users = np.asarray(train["user"])[keep] if "user" in train else np.full(len(y), "unknown")
     return {
+        "train": {"wrench": select_channels(X, "wrench", channels), "digit": y, "user": users.astype(str)},
         "rows": rows,
         "sizes": {"train": int(keep.sum()), **{name: len(test["digit"]) for name, test in tests.items()}},
         "writers": sorted({str(u) for u in np.asarray(train.get("user", ["unknown"]))[keep]}),
@@ -79,12 +81,16 @@ def evaluate_datasets(
 
 
 def write_dataset_report(results: dict, out: str | Path, *, sources: dict[str, str]) -> Path:
-    """Writes ``out/report.md`` and ``out/confusion.png``; ``sources`` names each dataset's file."""
+    """Writes ``out/report.md`` with its figures (confusion matrix, t-SNE, digit-4 profiles); ``sources``
+    names each dataset's file."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tests = [name for name in results["sizes"] if name != "train"]
     digits, predicted = results["confusion"]
     confusion_matrix_png(digits, predicted, out / "confusion.png", "Multi-user, offline 30 % split")
+    train = results["train"]
+    tsne_png(train["wrench"], train["digit"], out / "tsne.png")
+    digit_profile_png(train["wrench"], train["digit"], train["user"], out / "digit4.png", digit=4)
     lines = [
         "# The paper's experiments on recorded datasets",
         "",
@@ -100,7 +106,21 @@ def write_dataset_report(results: dict, out: str | Path, *, sources: dict[str, s
         lines.append(f"| {name} | " + " | ".join(f"{value * 100:.1f} %" for value in cells) + " |")
     lines += ["", "Test sets:", ""]
     lines += [f"- {name}: `{sources[name]}`" for name in tests] or ["- none given"]
-    lines += ["", "![Confusion matrix, Multi-user, offline split](confusion.png)", ""]
+    lines += [
+        "",
+        "![Confusion matrix, Multi-user, offline split](confusion.png)",
+        "",
+        "t-SNE of the training set's standard digits (the paper's Fig. 6):",
+        "",
+        "![t-SNE](tsne.png)",
+        "",
+        "Mean ± std of force and moment for the digit 4, per writer (the paper's Fig. 5):",
+        "",
+        "![digit 4](digit4.png)",
+        "",
+        "The touch paths need the robot logs behind each digit, which recordings of segmented digits lack.",
+        "",
+    ]
     path = out / "report.md"
     write_atomically(path, lambda handle: handle.write("\n".join(lines).encode()))
     return path
