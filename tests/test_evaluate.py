@@ -8,7 +8,7 @@ from digitact.cli import main
 
 def test_evaluate_writes_the_papers_tables_and_figures(tmp_path, capsys):
     out = tmp_path / "report"
-    assert main(["evaluate", "--scale", "tiny", "--workers", "1", "-o", str(out)]) == 0
+    assert main(["evaluate", "--scale", "tiny", "--workers", "2", "-o", str(out)]) == 0
     report = (out / "report.md").read_text()
     assert "## Table 1" in report and "## Table 2" in report
     assert re.search(r"\| Single-user \| F, M \| 30 \|", report)

@@ -8,9 +8,19 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from digitact.service.atomic_files import write_atomically
+
 __all__ = ["confusion_matrix_png", "digit_profile_png", "touch_paths_png", "tsne_png"]
 
 WRENCH_LABELS = ("Fx [N]", "Fy [N]", "Fz [N]", "Mx [N m]", "My [N m]", "Mz [N m]")
+
+
+def _save(fig, path: Path) -> None:
+    """Writes ``fig`` as a PNG atomically (a report's figures are never half written) and closes it."""
+    try:
+        write_atomically(path, lambda handle: fig.savefig(handle, format="png", dpi=100))
+    finally:
+        plt.close(fig)
 
 
 def confusion_matrix(digits: np.ndarray, predicted: np.ndarray) -> np.ndarray:
@@ -39,8 +49,7 @@ def confusion_matrix_png(digits: np.ndarray, predicted: np.ndarray, path: Path, 
                 )
     ax.set(xticks=range(10), yticks=range(10), xlabel="predicted", ylabel="drawn", title=title)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)
     return path
 
 
@@ -57,8 +66,7 @@ def tsne_png(X: np.ndarray, digits: np.ndarray, path: Path, *, seed: int = 0) ->
     ax.legend(markerscale=2.5, fontsize=7, ncols=2)
     ax.set(title=f"t-SNE of {len(X)} digits", xticks=[], yticks=[])
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)
     return path
 
 
@@ -81,8 +89,7 @@ def digit_profile_png(W: np.ndarray, digits: np.ndarray, users: np.ndarray, path
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(f"digit {digit}: mean ± std of the pad wrench per user")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)
     return path
 
 
@@ -95,6 +102,5 @@ def touch_paths_png(examples: list[tuple[int, np.ndarray, np.ndarray]], path: Pa
         ax.set(xlim=(-60, 60), ylim=(-60, 60), aspect="equal", xticks=[], yticks=[], title=str(digit))
     np.atleast_1d(axes)[0].legend(fontsize=6, loc="lower left")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)
     return path
