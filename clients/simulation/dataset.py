@@ -32,7 +32,13 @@ from digitact.clients.simulation.poses import (
     solve_flange_pose,
 )
 from digitact.clients.simulation.sensors import SensorConfig, SensorModel
-from digitact.clients.simulation.sessions import SessionConfig, plan_session, session_labels, simulate_session
+from digitact.clients.simulation.sessions import (
+    SessionConfig,
+    SessionPlan,
+    plan_session,
+    session_labels,
+    simulate_session,
+)
 from digitact.clients.simulation.writers import Variant, Writer
 from digitact.service.logs import save_npz_atomic, validate_robot_log
 from digitact.service.models import RobotModel
@@ -161,7 +167,7 @@ class _SessionJob:
     index: int
     writer_name: str
     pose_name: str
-    plan: object
+    plan: SessionPlan
     sensor_seed: int
     spec: DatasetSpec
     out: Path
