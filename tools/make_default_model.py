@@ -6,7 +6,7 @@
    poses, fast physics: the settings (network size, rotations at inference) were chosen on it alone.
    Held-out data: 12 writers never seen in training (user101..) drawing every digit 3 times standard,
    reversed, rotated +90, −90, 45, 135 and 180 degrees for real, at 4 other random poses, fast physics;
-   and 6 more (user201..) once each at 3 other poses, in the full Drake world with real contact.
+   and 6 + 6 more (user201.., user211..) once each at 3 other poses, in the full Drake world with real contact.
 3. Train: Bi-LSTM (64 hidden per direction) on the wrench, the paper's optimizer settings (Adam 0.002,
    70/30 split; 250 epochs, twice the paper's data per epoch), with our physical augmentation: a
    reversed copy of half the cases and a fresh random rotation (±180°) of every case in every epoch.
@@ -75,6 +75,16 @@ DATASETS = {
         physics="full",
         seed=3000,
         first_user=201,
+    ),
+    # Added after the model was chosen, to read the full-contact figures on twice the digits.
+    "more held-out writers, full physics": DatasetSpec(
+        users=6,
+        per_digit=1,
+        variants=[parse_variant(v) for v in TEST_VARIANTS.split(",")],
+        poses="random:3",
+        physics="full",
+        seed=3100,
+        first_user=211,
     ),
 }
 
