@@ -46,46 +46,30 @@ from digitact.service.recognition.online import CHANNEL_NAMES
 REPO = Path(__file__).resolve().parents[1]
 WORK = REPO / "out" / "default_model_work"
 TEST_VARIANTS = "standard,reversed,rot+90,rot-90,rot:45,rot:135,rot:180"
+
+
+def every_variant(users: int, per_digit: int, poses: str, physics: str, *, seed: int, first_user: int) -> DatasetSpec:
+    """A scoring set: ``users`` writers drawing every digit ``per_digit`` times in each of TEST_VARIANTS."""
+    variants = [parse_variant(v) for v in TEST_VARIANTS.split(",")]
+    return DatasetSpec(
+        users=users,
+        per_digit=per_digit,
+        variants=variants,
+        poses=poses,
+        physics=physics,
+        seed=seed,
+        first_user=first_user,
+    )
+
+
 DATASETS = {
     "train, 60 writers": DatasetSpec(users=60, per_digit=5, poses="random:6", physics="fast", seed=1000, first_user=1),
     # Chooses among settings (the network's size); the held-out sets below only score the choice.
-    "validation writers, fast physics": DatasetSpec(
-        users=8,
-        per_digit=2,
-        variants=[parse_variant(v) for v in TEST_VARIANTS.split(",")],
-        poses="random:3",
-        physics="fast",
-        seed=4000,
-        first_user=301,
-    ),
-    "held-out writers, fast physics": DatasetSpec(
-        users=12,
-        per_digit=3,
-        variants=[parse_variant(v) for v in TEST_VARIANTS.split(",")],
-        poses="random:4",
-        physics="fast",
-        seed=2000,
-        first_user=101,
-    ),
-    "held-out writers, full physics": DatasetSpec(
-        users=6,
-        per_digit=1,
-        variants=[parse_variant(v) for v in TEST_VARIANTS.split(",")],
-        poses="random:3",
-        physics="full",
-        seed=3000,
-        first_user=201,
-    ),
+    "validation writers, fast physics": every_variant(8, 2, "random:3", "fast", seed=4000, first_user=301),
+    "held-out writers, fast physics": every_variant(12, 3, "random:4", "fast", seed=2000, first_user=101),
+    "held-out writers, full physics": every_variant(6, 1, "random:3", "full", seed=3000, first_user=201),
     # Added after the model was chosen, to read the full-contact figures on twice the digits.
-    "more held-out writers, full physics": DatasetSpec(
-        users=6,
-        per_digit=1,
-        variants=[parse_variant(v) for v in TEST_VARIANTS.split(",")],
-        poses="random:3",
-        physics="full",
-        seed=3100,
-        first_user=211,
-    ),
+    "more held-out writers, full physics": every_variant(6, 1, "random:3", "full", seed=3100, first_user=211),
 }
 
 
@@ -146,10 +130,10 @@ def not_digits(X: np.ndarray, rng: np.random.Generator) -> dict[str, np.ndarray]
     return {"noise": noise, "shuffled in time": shuffled, "two half digits": halves}
 
 
-def reject_table(model: DigitModel, data: dict, shipped_threshold: float) -> list[str]:
-    """What the reject threshold ("please draw it again") turns away, by threshold, on ``data``."""
+def reject_table(model: DigitModel, data: dict, digits: np.ndarray, confidence: np.ndarray) -> list[str]:
+    """What the reject threshold ("please draw it again") turns away, by threshold, on ``data`` (read by
+    ``model`` as ``digits`` with ``confidence``) and on touches that are no digit made from it."""
     channels = tuple(data["channels"])
-    digits, confidence = model.predict(data["X"], channels)[:2]
     right = digits == data["digit"]
     made_up = not_digits(data["X"], np.random.default_rng(0))
     garbage = {name: model.predict(X, channels)[1] for name, X in made_up.items()}
@@ -158,7 +142,7 @@ def reject_table(model: DigitModel, data: dict, shipped_threshold: float) -> lis
         "",
         f"On the validation writers ({len(right)} digits, {int((~right).sum())} read wrong), and on touches that are "
         "no digit made from them (`not_digits` in this script): what each confidence threshold turns away. The model "
-        f"ships with {shipped_threshold:g}.",
+        f"ships with {model.reject_threshold:g}.",
         "",
         "| threshold | right digits refused | wrong digits refused | " + " | ".join(garbage) + " |",
         "|---|---|---|" + "---|" * len(garbage),
@@ -219,12 +203,15 @@ def main() -> None:
         "| writers | " + " | ".join(TEST_VARIANTS.replace("rot:", "rot ").split(",")) + " | segmented |",
         "|---|" + "---|" * (len(TEST_VARIANTS.split(",")) + 1),
     ]
-    scores, errors = {}, []
+    scores, errors, readings = {}, [], {}
     for name in [n for n in DATASETS if not n.startswith("train")]:  # validation first: chose the settings
         data, meta = dataset(name)
         for rotations in sorted({args.inference_rotations, 1}, reverse=True):
             model.inference_rotations = rotations
-            predicted = model.predict(data["X"], tuple(data["channels"]))[0]
+            reading = model.predict(data["X"], tuple(data["channels"]))
+            if rotations == args.inference_rotations:
+                readings[name] = data, reading
+            predicted = reading[0]
             row = []
             for text in TEST_VARIANTS.split(","):
                 variant = parse_variant(text).name
@@ -237,7 +224,7 @@ def main() -> None:
             segmented = f"{meta['cases']}/{meta['digits_drawn']} ({meta['spurious']} spurious)"
             lines.append(f"| {label} | " + " | ".join(row) + f" | {segmented} |")
         model.inference_rotations = args.inference_rotations
-        predicted = model.predict(data["X"], tuple(data["channels"]))[0]
+        predicted = readings[name][1][0]
         errors.append(error_summary(name, data, predicted))
         if name == "held-out writers, fast physics":
             standard = data["variant"] == "standard"
@@ -249,7 +236,8 @@ def main() -> None:
             )
     lines += ["", "Errors, every variant together (true → read):", "", *errors]
     lines += ["", "![Confusion matrix, held-out writers, standard digits](confusion.png)", ""]
-    lines += reject_table(model, dataset("validation writers, fast physics")[0], model.reject_threshold)
+    validation, (digits, confidence, *_) = readings["validation writers, fast physics"]
+    lines += reject_table(model, validation, digits, confidence)
     model.summary.pop("held_out_accuracy", None)  # the name before validation writers were scored too
     model.summary["accuracy_by_set"] = scores
     model.save(out, extra={"dataset": "tools/make_default_model.py"})
