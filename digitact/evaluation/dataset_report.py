@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from digitact.evaluation.figures import confusion_matrix_png, digit_profile_png, tsne_png
+from digitact.evaluation.figures import confusion_matrix_png, training_set_figures
 from digitact.service.atomic_files import write_atomically
 from digitact.service.recognition.classifiers import ClassifierConfig, select_channels
 from digitact.service.recognition.model import DigitModel, TrainingConfig, split_cases
@@ -74,7 +74,7 @@ def evaluate_datasets(
         "train": {"wrench": select_channels(X, "wrench", channels), "digit": y, "user": users.astype(str)},
         "rows": rows,
         "sizes": {"train": int(keep.sum()), **{name: len(test["digit"]) for name, test in tests.items()}},
-        "writers": sorted({str(u) for u in np.asarray(train.get("user", ["unknown"]))[keep]}),
+        "writers": sorted(set(users.astype(str))),
         "confusion": confusion,
         "epochs": epochs,
     }
@@ -89,8 +89,9 @@ def write_dataset_report(results: dict, out: str | Path, *, sources: dict[str, s
     digits, predicted = results["confusion"]
     confusion_matrix_png(digits, predicted, out / "confusion.png", "Multi-user, offline 30 % split")
     train = results["train"]
-    tsne_png(train["wrench"], train["digit"], out / "tsne.png")
-    digit_profile_png(train["wrench"], train["digit"], train["user"], out / "digit4.png", digit=4)
+    figures = training_set_figures(
+        train["wrench"], train["digit"], train["user"], out, "the training set's standard digits"
+    )
     lines = [
         "# The paper's experiments on recorded datasets",
         "",
@@ -110,14 +111,7 @@ def write_dataset_report(results: dict, out: str | Path, *, sources: dict[str, s
         "",
         "![Confusion matrix, Multi-user, offline split](confusion.png)",
         "",
-        "t-SNE of the training set's standard digits (the paper's Fig. 6):",
-        "",
-        "![t-SNE](tsne.png)",
-        "",
-        "Mean ± std of force and moment for the digit 4, per writer (the paper's Fig. 5):",
-        "",
-        "![digit 4](digit4.png)",
-        "",
+        *figures,
         "The touch paths need the robot logs behind each digit, which recordings of segmented digits lack.",
         "",
     ]

@@ -10,7 +10,7 @@ import numpy as np
 
 from digitact.service.atomic_files import write_atomically
 
-__all__ = ["confusion_matrix_png", "digit_profile_png", "touch_paths_png", "tsne_png"]
+__all__ = ["confusion_matrix_png", "digit_profile_png", "touch_paths_png", "training_set_figures", "tsne_png"]
 
 WRENCH_LABELS = ("Fx [N]", "Fy [N]", "Fz [N]", "Mx [N m]", "My [N m]", "Mz [N m]")
 
@@ -91,6 +91,23 @@ def digit_profile_png(W: np.ndarray, digits: np.ndarray, users: np.ndarray, path
     fig.tight_layout()
     _save(fig, path)
     return path
+
+
+def training_set_figures(W: np.ndarray, digits: np.ndarray, users: np.ndarray, out: Path, described: str) -> list[str]:
+    """Draws the t-SNE (the paper's Fig. 6) and the digit-4 profiles (Fig. 5) of a training set's wrench
+    ``W`` into ``out``; returns the report's markdown lines showing them (``described`` names the set)."""
+    tsne_png(W, digits, out / "tsne.png")
+    digit_profile_png(W, digits, users, out / "digit4.png", digit=4)
+    return [
+        f"t-SNE of {described} (the paper's Fig. 6):",
+        "",
+        "![t-SNE](tsne.png)",
+        "",
+        "Mean ± std of force and moment for the digit 4, per writer (the paper's Fig. 5):",
+        "",
+        "![digit 4](digit4.png)",
+        "",
+    ]
 
 
 def touch_paths_png(examples: list[tuple[int, np.ndarray, np.ndarray]], path: Path) -> Path:

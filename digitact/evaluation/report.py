@@ -5,9 +5,10 @@ from pathlib import Path
 
 import numpy as np
 
-from digitact.evaluation.figures import confusion_matrix_png, digit_profile_png, touch_paths_png, tsne_png
+from digitact.evaluation.figures import confusion_matrix_png, touch_paths_png, training_set_figures
 from digitact.service.atomic_files import write_atomically
 from digitact.service.logs import load_robot_log
+from digitact.service.recognition.classifiers import select_channels
 
 __all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "write_report"]
 
@@ -161,10 +162,8 @@ def write_report(results: dict, out: Path) -> Path:
         test["digit"], predicted, out / "confusion.png", "multi-user network, untrained writer, random poses"
     )
     train = results["train_multi"]
-    channels = list(train["channels"])
-    W = train["X"][..., [channels.index(n) for n in ("Fx", "Fy", "Fz", "Mx", "My", "Mz")]]
-    tsne_png(W, train["digit"], out / "tsne.png")
-    digit_profile_png(W, train["digit"], train["user"], out / "digit4.png", digit=4)
+    W = select_channels(train["X"], "wrench", tuple(train["channels"]))
+    figures = training_set_figures(W, train["digit"], train["user"], out, "the multi-user training set")
     touch_paths_png(_touch_examples(train), out / "touch_paths.png")
     lines += [
         "",
@@ -175,14 +174,7 @@ def write_report(results: dict, out: Path) -> Path:
         "",
         "![confusion](confusion.png)",
         "",
-        "t-SNE of the multi-user training set (the paper's Fig. 6):",
-        "",
-        "![t-SNE](tsne.png)",
-        "",
-        "Mean ± std of force and moment for the digit 4, per writer (the paper's Fig. 5):",
-        "",
-        "![digit 4](digit4.png)",
-        "",
+        *figures,
         "Touch paths recovered from the joint torques (red: centre of pressure of the baseline-corrected wrench, "
         "averaged over 9 of the 100 points) beside the path "
         "the finger really drew (grey), one example of each digit:",
