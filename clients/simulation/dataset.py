@@ -325,18 +325,24 @@ def cached_dataset(spec: DatasetSpec, folder: str | Path, *, workers: int = 1, p
 
     A dataset made from another spec (another scale, seed or writers) is simulated again, not reused."""
     path = Path(folder) / "dataset.npz"
-    wanted = _jsonable(asdict(spec))
-    for attempt in range(2):
-        if path.is_file():
-            with np.load(path) as data:
-                arrays = {key: data[key] for key in data.files}
-            if json.loads(str(arrays["metadata"])).get("spec") == json.loads(json.dumps(wanted)):
-                return arrays
-        if attempt == 0:
-            if progress is not None:
-                progress(f"simulating {folder}")
-            generate_dataset(spec, folder, workers=workers)
-    raise RuntimeError(f"{path}: the dataset written does not match its spec")
+    wanted = json.loads(json.dumps(_jsonable(asdict(spec))))  # as the file stores it
+
+    def load() -> tuple[dict[str, np.ndarray], object]:
+        with np.load(path) as data:
+            arrays = {key: data[key] for key in data.files}
+        return arrays, json.loads(str(arrays["metadata"])).get("spec")
+
+    if path.is_file():
+        arrays, made_from = load()
+        if made_from == wanted:
+            return arrays
+    if progress is not None:
+        progress(f"simulating {folder}")
+    generate_dataset(spec, folder, workers=workers)
+    arrays, made_from = load()
+    if made_from != wanted:
+        raise RuntimeError(f"{path}: the dataset written does not match its spec")
+    return arrays
 
 
 def _jsonable(value):
