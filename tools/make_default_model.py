@@ -1,25 +1,32 @@
 """Train the shipped default digit model and write its report.
 
-1. Training data: 60 simulated writers (user1..user60) × 5 of each digit, standard only, at 6 random
-   poses within the paper's ranges, fast physics (seed 1000).
-2. Validation data: 8 other writers (user301..), every digit twice in each variant below, at 3 other
-   poses, fast physics: the settings (network size, rotations at inference) were chosen on it alone.
+1. Training data, standard digits only: 60 simulated writers (user1..user60) × 5 of each digit at 6
+   random poses within the paper's ranges, fast physics (seed 1000); and 40 other writers
+   (user401..user440) × 3 of each digit at 3 random poses in the full Drake world with real contact
+   (seed 5000), which has the stiction and finger lag the quasi-static fast path lacks.
+2. Validation data: 8 other writers (user301..) drawing every digit twice in each variant below at 3
+   other poses, fast physics, and 8 more (user321..) once each in full contact. The settings were
+   chosen on them alone: network size and rotations at inference (fast set), then adding the
+   full-contact training set and the epochs (both sets: the best mean of the 14 cells).
    Held-out data: 12 writers never seen in training (user101..) drawing every digit 3 times standard,
    reversed, rotated +90, −90, 45, 135 and 180 degrees for real, at 4 other random poses, fast physics;
-   and 6 + 6 more (user201.., user211..) once each at 3 other poses, in the full Drake world with real contact.
+   and 6 + 6 + 20 more (user201.., user211.., user231..) once each at 3 other poses in full contact
+   (the 20 were added after the choice, and scored once).
 3. Train: Bi-LSTM (64 hidden per direction) on the wrench, the paper's optimizer settings (Adam 0.002,
-   70/30 split; 250 epochs, twice the paper's data per epoch), with our physical augmentation: a
-   reversed copy of half the cases and a fresh random rotation (±180°) of every case in every epoch.
+   70/30 split; 200 epochs), with our physical augmentation: a reversed copy of half the cases and a
+   fresh random rotation (±180°) of every case in every epoch.
 4. Classify at 3 rotations 120° apart and average (``inference_rotations``): of the settings within
    0.85 ms per digit on one core (benchmarks/classifier.py), the best on the validation writers, and
 5. write the model into service/recognition/default_model/ with REPORT.md and confusion.png; the
-   report also scores the same network without rotation averaging.
+   report also scores the same network without rotation averaging, and pools every full-contact
+   held-out digit into one row for the targets.
 
 Datasets are cached in out/default_model_work/ (delete it to regenerate). ``--evaluate-only`` keeps
 the network (the shipped one, or ``--model``) and rewrites its settings and report into ``--out`` (the
 shipped folder by default): a minute instead of ten.
 
-    python tools/make_default_model.py [--epochs 250] [--inference-rotations 3] [--train-writers 60] [--hidden 64]
+    python tools/make_default_model.py [--epochs 200] [--inference-rotations 3] [--train-writers 60]
+        [--full-contact-writers 40] [--hidden 64]
     python tools/make_default_model.py --evaluate-only --inference-rotations 4 --out out/k4
 """
 
@@ -64,12 +71,30 @@ def every_variant(users: int, per_digit: int, poses: str, physics: str, *, seed:
 
 DATASETS = {
     "train, 60 writers": DatasetSpec(users=60, per_digit=5, poses="random:6", physics="fast", seed=1000, first_user=1),
+    # Real contact (stiction, finger lag) that the quasi-static path lacks, drawn by other writers.
+    "train, 40 writers, full physics": DatasetSpec(
+        users=40, per_digit=3, poses="random:3", physics="full", seed=5000, first_user=401
+    ),
+    # 40 more writers drawing reversed for real: in full contact, time reversal of a standard digit is
+    # further from a digit drawn reversed than on the fast path (a candidate, chosen on the validation sets).
+    "train, 40 writers, full physics, reversed": DatasetSpec(
+        users=40,
+        per_digit=2,
+        variants=[parse_variant("reversed")],
+        poses="random:3",
+        physics="full",
+        seed=5100,
+        first_user=441,
+    ),
     # Chooses among settings (the network's size); the held-out sets below only score the choice.
     "validation writers, fast physics": every_variant(8, 2, "random:3", "fast", seed=4000, first_user=301),
+    "validation writers, full physics": every_variant(8, 1, "random:3", "full", seed=4100, first_user=321),
     "held-out writers, fast physics": every_variant(12, 3, "random:4", "fast", seed=2000, first_user=101),
     "held-out writers, full physics": every_variant(6, 1, "random:3", "full", seed=3000, first_user=201),
     # Added after the model was chosen, to read the full-contact figures on twice the digits.
     "more held-out writers, full physics": every_variant(6, 1, "random:3", "full", seed=3100, first_user=211),
+    # Added after the full-contact training set was chosen: 20 writers never scored before, for the targets.
+    "fresh held-out writers, full physics": every_variant(20, 1, "random:3", "full", seed=3200, first_user=231),
 }
 
 
@@ -77,6 +102,48 @@ def dataset(name: str) -> tuple[dict, dict]:
     folder = WORK / name.replace(" ", "_").replace(",", "")
     arrays = cached_dataset(DATASETS[name], folder, workers=os.cpu_count() or 1, progress=print)
     return arrays, json.loads(str(arrays["metadata"]))
+
+
+def training_data(names: list[str]) -> dict:
+    """The named training datasets as one: their cases one after the other (the same channels in each)."""
+    parts = [dataset(name)[0] for name in names]
+    channels = [tuple(part["channels"]) for part in parts]
+    if len(set(channels)) != 1:
+        raise ValueError(f"training sets {names} have different channels: {channels}")
+    return {
+        "X": np.concatenate([part["X"] for part in parts]),
+        "digit": np.concatenate([part["digit"] for part in parts]),
+        "channels": channels[0],
+    }
+
+
+def training_set_names(fast_writers: int, full_writers: int, full_reversed_writers: int) -> list[str]:
+    """The training sets for these writer counts (0: leave that set out), each registered in DATASETS:
+    the sets there with their number of writers changed."""
+    names = []
+    for writers, base in (
+        (fast_writers, "train, 60 writers"),
+        (full_writers, "train, 40 writers, full physics"),
+        (full_reversed_writers, "train, 40 writers, full physics, reversed"),
+    ):
+        if writers:
+            name = base.replace(f"{DATASETS[base].users} writers", f"{writers} writers")
+            DATASETS.setdefault(name, replace(DATASETS[base], users=writers))
+            names.append(name)
+    return names
+
+
+def training_sets_text(model: DigitModel) -> str:
+    """Which digits the model was trained on, in words (models made before full contact: fast only)."""
+    fast_only = {"train, 60 writers": {"users": 60, "per_digit": 5, "poses": "random:6", "physics": "fast"}}
+    words = []
+    for spec in model.summary.get("training_sets", fast_only).values():
+        poses = spec["poses"].replace("random:", "") + " random poses"
+        drawn = " and ".join(spec.get("variants", ["standard"]))
+        words.append(
+            f"{spec['users']} writers × {spec['per_digit']} of each digit {drawn} at {poses}, {spec['physics']} physics"
+        )
+    return "; ".join(words)
 
 
 def report_progress(epoch: int, loss: float) -> None:
@@ -106,6 +173,19 @@ def train_model(train: dict, epochs: int, hidden: int) -> DigitModel:
     )
     print(f"trained in {time.perf_counter() - started:.0f} s", flush=True)
     return model
+
+
+def variant_accuracies(
+    truth: np.ndarray, predicted: np.ndarray, variants: np.ndarray
+) -> tuple[dict[str, float], list[str]]:
+    """Accuracy in each of TEST_VARIANTS ({variant name: fraction}) and the table cells "98.1 % (160)"."""
+    accuracies, cells = {}, []
+    for text in TEST_VARIANTS.split(","):
+        variant = parse_variant(text).name
+        mask = variants == variant
+        accuracies[variant] = float((predicted[mask] == truth[mask]).mean()) if mask.any() else float("nan")
+        cells.append(f"{accuracies[variant] * 100:.1f} % ({int(mask.sum())})")
+    return accuracies, cells
 
 
 def error_summary(name: str, data: dict, predicted: np.ndarray) -> str:
@@ -158,26 +238,43 @@ def reject_table(model: DigitModel, data: dict, digits: np.ndarray, confidence: 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--epochs", type=int, default=250)
+    parser.add_argument("--epochs", type=int, default=200)
     parser.add_argument("--inference-rotations", type=int, default=3)
     parser.add_argument("--hidden", type=int, default=64, help="Bi-LSTM hidden units per direction")
-    parser.add_argument("--train-writers", type=int, default=60, help="simulated writers in the training set")
+    parser.add_argument(
+        "--train-writers", type=int, default=60, help="simulated writers in the fast-physics training set"
+    )
+    parser.add_argument(
+        "--full-contact-writers", type=int, default=40, help="writers in the full-contact training set (0: none)"
+    )
+    parser.add_argument(
+        "--full-contact-reversed-writers",
+        type=int,
+        default=0,
+        help="writers in the full-contact set of digits drawn reversed (0: none)",
+    )
     parser.add_argument("--model", type=Path, help="with --evaluate-only: the network to score (default: shipped)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads for training")
     parser.add_argument("--out", type=Path, default=None, help="model folder (default: the shipped one)")
     parser.add_argument("--evaluate-only", action="store_true", help="keep the shipped network, rewrite the report")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    name = f"train, {args.train_writers} writers"
-    DATASETS.setdefault(name, replace(DATASETS["train, 60 writers"], users=args.train_writers))
-    train, train_meta = dataset(name)
     out = args.out or default_model_dir()
     out.mkdir(parents=True, exist_ok=True)
     if args.evaluate_only:
         model = DigitModel.load(args.model or default_model_dir())
         args.epochs = model.summary["training"]["epochs"]
     else:
+        names = training_set_names(args.train_writers, args.full_contact_writers, args.full_contact_reversed_writers)
+        train = training_data(names)
         model = train_model(train, args.epochs, args.hidden)
+        model.summary["training_sets"] = {
+            name: {
+                **{key: getattr(DATASETS[name], key) for key in ("users", "per_digit", "poses", "physics")},
+                "variants": [variant.name for variant in DATASETS[name].variants],
+            }
+            for name in names
+        }
         model.save(out, extra={"dataset": "tools/make_default_model.py"})  # kept even if the report fails
     model.inference_rotations = args.inference_rotations
     model.summary["training"]["inference_rotations"] = args.inference_rotations
@@ -187,11 +284,10 @@ def main() -> None:
         "",
         "Written by `python tools/make_default_model.py` (see its docstring for the recipe). Accuracy on writers",
         "that were never in training, at poses never in training, every variant drawn for real in the simulation.",
-        "The validation writers chose the settings (network size, rotations at inference); the held-out writers",
-        "only score them.",
+        "The validation writers chose the settings (network size, rotations at inference, the full-contact training",
+        "set, epochs); the held-out writers only score them.",
         "",
-        f"- training data: {train_meta['cases']} digits of {args.train_writers} writers at 6 random poses "
-        "(standard only);",
+        f"- training data: {model.summary['cases']} digits: " + training_sets_text(model) + ";",
         f"  offline accuracy on the held-out 30 %: {model.summary['offline_test_accuracy'] * 100:.1f} %",
         f"- network: Bi-LSTM, {model.config.hidden} hidden per direction, wrench input; {args.epochs} epochs, "
         "Adam 0.002;",
@@ -206,23 +302,16 @@ def main() -> None:
     scores, errors, readings = {}, [], {}
     for name in [n for n in DATASETS if not n.startswith("train")]:  # validation first: chose the settings
         data, meta = dataset(name)
+        segmented = f"{meta['cases']}/{meta['digits_drawn']} ({meta['spurious']} spurious)"
         for rotations in sorted({args.inference_rotations, 1}, reverse=True):
             model.inference_rotations = rotations
             reading = model.predict(data["X"], tuple(data["channels"]))
+            accuracies, cells = variant_accuracies(data["digit"], reading[0], data["variant"])
             if rotations == args.inference_rotations:
                 readings[name] = data, reading
-            predicted = reading[0]
-            row = []
-            for text in TEST_VARIANTS.split(","):
-                variant = parse_variant(text).name
-                mask = data["variant"] == variant
-                accuracy = float((predicted[mask] == data["digit"][mask]).mean()) if mask.any() else float("nan")
-                if rotations == args.inference_rotations:
-                    scores[f"{name}/{variant}"] = accuracy
-                row.append(f"{accuracy * 100:.1f} % ({int(mask.sum())})")
+                scores.update({f"{name}/{variant}": accuracy for variant, accuracy in accuracies.items()})
             label = name if rotations == args.inference_rotations else f"{name}, as drawn only"
-            segmented = f"{meta['cases']}/{meta['digits_drawn']} ({meta['spurious']} spurious)"
-            lines.append(f"| {label} | " + " | ".join(row) + f" | {segmented} |")
+            lines.append(f"| {label} | " + " | ".join(cells) + f" | {segmented} |")
         model.inference_rotations = args.inference_rotations
         predicted = readings[name][1][0]
         errors.append(error_summary(name, data, predicted))
@@ -234,6 +323,13 @@ def main() -> None:
                 out / "confusion.png",
                 "held-out writers, random poses, standard",
             )
+    # The targets in full contact, read on every held-out full-contact digit at once.
+    pooled = [name for name in readings if "held-out" in name and name.endswith("full physics")]
+    column = {key: np.concatenate([readings[n][0][key] for n in pooled]) for key in ("digit", "variant")}
+    predicted = np.concatenate([readings[n][1][0] for n in pooled])
+    accuracies, cells = variant_accuracies(column["digit"], predicted, column["variant"])
+    scores.update({f"all held-out writers, full physics/{variant}": a for variant, a in accuracies.items()})
+    lines.append(f"| **all {len(pooled)} held-out full-physics sets** | " + " | ".join(cells) + " | |")
     lines += ["", "Errors, every variant together (true → read):", "", *errors]
     lines += ["", "![Confusion matrix, held-out writers, standard digits](confusion.png)", ""]
     validation, (digits, confidence, *_) = readings["validation writers, fast physics"]
