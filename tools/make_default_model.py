@@ -7,7 +7,10 @@
 2. Validation data: 8 other writers (user301..) drawing every digit twice in each variant below at 3
    other poses, fast physics, and 8 more (user321..) once each in full contact. The settings were
    chosen on them alone: network size and rotations at inference (fast set), then adding the
-   full-contact training set and the epochs (both sets: the best mean of the 14 cells).
+   full-contact training set and the epochs (both sets: the best mean of the 14 cells; 200 epochs
+   beat 250, and both beat the fast-only model). A third candidate, adding 40 more writers' digits
+   drawn reversed in full contact (``--full-contact-reversed-writers 40``), scored lower there and
+   took 539 s to train; the report scores the shipped model on those 800 reversed digits.
    Held-out data: 12 writers never seen in training (user101..) drawing every digit 3 times standard,
    reversed, rotated +90, −90, 45, 135 and 180 degrees for real, at 4 other random poses, fast physics;
    and 6 + 6 + 20 more (user201.., user211.., user231..) once each at 3 other poses in full contact
@@ -178,12 +181,15 @@ def train_model(train: dict, epochs: int, hidden: int) -> DigitModel:
 def variant_accuracies(
     truth: np.ndarray, predicted: np.ndarray, variants: np.ndarray
 ) -> tuple[dict[str, float], list[str]]:
-    """Accuracy in each of TEST_VARIANTS ({variant name: fraction}) and the table cells "98.1 % (160)"."""
+    """Accuracy in each of TEST_VARIANTS drawn ({variant name: fraction}) and the table cells "98.1 % (160)"."""
     accuracies, cells = {}, []
     for text in TEST_VARIANTS.split(","):
         variant = parse_variant(text).name
         mask = variants == variant
-        accuracies[variant] = float((predicted[mask] == truth[mask]).mean()) if mask.any() else float("nan")
+        if not mask.any():
+            cells.append("–")  # a set drawn in some variants only
+            continue
+        accuracies[variant] = float((predicted[mask] == truth[mask]).mean())
         cells.append(f"{accuracies[variant] * 100:.1f} % ({int(mask.sum())})")
     return accuracies, cells
 
@@ -300,8 +306,13 @@ def main() -> None:
         "|---|" + "---|" * (len(TEST_VARIANTS.split(",")) + 1),
     ]
     scores, errors, readings = {}, [], {}
-    for name in [n for n in DATASETS if not n.startswith("train")]:  # validation first: chose the settings
+    # Validation first (it chose the settings), then held-out writers, then candidate training sets this
+    # model was not trained on: writers it never saw too.
+    trained_on = model.summary.get("training_sets", {"train, 60 writers": None})
+    unseen_training = [n for n in DATASETS if n.startswith("train") and n not in trained_on]
+    for name in [n for n in DATASETS if not n.startswith("train")] + unseen_training:
         data, meta = dataset(name)
+        title = f"{name} (not trained on)" if name.startswith("train") else name
         segmented = f"{meta['cases']}/{meta['digits_drawn']} ({meta['spurious']} spurious)"
         for rotations in sorted({args.inference_rotations, 1}, reverse=True):
             model.inference_rotations = rotations
@@ -310,9 +321,11 @@ def main() -> None:
             if rotations == args.inference_rotations:
                 readings[name] = data, reading
                 scores.update({f"{name}/{variant}": accuracy for variant, accuracy in accuracies.items()})
-            label = name if rotations == args.inference_rotations else f"{name}, as drawn only"
+            label = title if rotations == args.inference_rotations else f"{title}, as drawn only"
             lines.append(f"| {label} | " + " | ".join(cells) + f" | {segmented} |")
         model.inference_rotations = args.inference_rotations
+        if not name.startswith("train"):
+            pooled_row_at = len(lines)  # the pooled row below goes after the last held-out set's rows
         predicted = readings[name][1][0]
         errors.append(error_summary(name, data, predicted))
         if name == "held-out writers, fast physics":
@@ -329,7 +342,7 @@ def main() -> None:
     predicted = np.concatenate([readings[n][1][0] for n in pooled])
     accuracies, cells = variant_accuracies(column["digit"], predicted, column["variant"])
     scores.update({f"all held-out writers, full physics/{variant}": a for variant, a in accuracies.items()})
-    lines.append(f"| **all {len(pooled)} held-out full-physics sets** | " + " | ".join(cells) + " | |")
+    lines.insert(pooled_row_at, f"| **all {len(pooled)} held-out full-physics sets** | " + " | ".join(cells) + " | |")
     lines += ["", "Errors, every variant together (true → read):", "", *errors]
     lines += ["", "![Confusion matrix, held-out writers, standard digits](confusion.png)", ""]
     validation, (digits, confidence, *_) = readings["validation writers, fast physics"]
