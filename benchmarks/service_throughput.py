@@ -84,8 +84,9 @@ import sys, time
 late, t0 = [], time.perf_counter()
 for i in range(int(float(sys.argv[1]) * 100)):
     due = t0 + (i + 1) * 0.01
-    if due > time.perf_counter():
-        time.sleep(due - time.perf_counter())
+    wait = due - time.perf_counter()  # read the clock once: a second read can be past ``due``
+    if wait > 0:
+        time.sleep(wait)
     late.append(time.perf_counter() - due)
 late.sort()
 print(late[len(late) // 2] * 1e3, late[int(len(late) * 0.99)] * 1e3)
