@@ -136,6 +136,20 @@ def training_set_names(fast_writers: int, full_writers: int, full_reversed_write
     return names
 
 
+def writer_numbers(spec: DatasetSpec) -> set[int]:
+    return set(range(spec.first_user, spec.first_user + spec.users))
+
+
+def training_sets_not_seen(model: DigitModel) -> list[str]:
+    """The training sets in DATASETS none of whose writers ``model`` was trained on (none if its training
+    sets are not all in DATASETS: a model made with other writer counts, in another run)."""
+    trained_on = model.summary.get("training_sets", {"train, 60 writers": None})
+    if not all(name in DATASETS for name in trained_on):
+        return []
+    seen = set().union(*(writer_numbers(DATASETS[name]) for name in trained_on))
+    return [n for n in DATASETS if n.startswith("train") and not writer_numbers(DATASETS[n]) & seen]
+
+
 def training_sets_text(model: DigitModel) -> str:
     """Which digits the model was trained on, in words (models made before full contact: fast only)."""
     fast_only = {"train, 60 writers": {"users": 60, "per_digit": 5, "poses": "random:6", "physics": "fast"}}
@@ -308,8 +322,7 @@ def main() -> None:
     scores, errors, readings = {}, [], {}
     # Validation first (it chose the settings), then held-out writers, then candidate training sets this
     # model was not trained on: writers it never saw too.
-    trained_on = model.summary.get("training_sets", {"train, 60 writers": None})
-    unseen_training = [n for n in DATASETS if n.startswith("train") and n not in trained_on]
+    unseen_training = training_sets_not_seen(model)
     for name in [n for n in DATASETS if not n.startswith("train")] + unseen_training:
         data, meta = dataset(name)
         title = f"{name} (not trained on)" if name.startswith("train") else name
