@@ -5,12 +5,13 @@
    (user401..user440) × 3 of each digit at 3 random poses in the full Drake world with real contact
    (seed 5000), which has the stiction and finger lag the quasi-static fast path lacks.
 2. Validation data: 8 other writers (user301..) drawing every digit twice in each variant below at 3
-   other poses, fast physics, and 8 more (user321..) once each in full contact. The settings were
-   chosen on them alone: network size and rotations at inference (fast set), then adding the
-   full-contact training set and the epochs (both sets: the best mean of the 14 cells; 200 epochs
-   beat 250, and both beat the fast-only model). A third candidate, adding 40 more writers' digits
-   drawn reversed in full contact (``--full-contact-reversed-writers 40``), scored lower there and
-   took 539 s to train; the report scores the shipped model on those 800 reversed digits.
+   other poses, fast physics, and 8 + 20 more (user321.., user341..) once each in full contact. The
+   settings were chosen on them alone: network size and rotations at inference (fast set), then the
+   training data and epochs by ``--compare`` (the mean of the 7 fast cells and the 7 pooled
+   full-contact cells): adding the full-contact training set at 200 epochs beat 250 epochs, the
+   fast-only model, and adding also 40 more writers' digits drawn reversed in full contact
+   (``--full-contact-reversed-writers 40``). The 20 extra validation writers were added after that
+   choice to check it, and upheld it; the report scores the shipped model on the 800 reversed digits.
    Held-out data: 12 writers never seen in training (user101..) drawing every digit 3 times standard,
    reversed, rotated +90, −90, 45, 135 and 180 degrees for real, at 4 other random poses, fast physics;
    and 6 + 6 + 20 more (user201.., user211.., user231..) once each at 3 other poses in full contact
@@ -26,11 +27,13 @@
 
 Datasets are cached in out/default_model_work/ (delete it to regenerate). ``--evaluate-only`` keeps
 the network (the shipped one, or ``--model``) and rewrites its settings and report into ``--out`` (the
-shipped folder by default): a minute instead of ten.
+shipped folder by default): a minute instead of ten. ``--compare DIR …`` scores models on the
+validation writers alone and prints the rule's mean.
 
     python tools/make_default_model.py [--epochs 200] [--inference-rotations 3] [--train-writers 60]
         [--full-contact-writers 40] [--hidden 64]
     python tools/make_default_model.py --evaluate-only --inference-rotations 4 --out out/k4
+    python tools/make_default_model.py --compare service/recognition/default_model out/cand/B
 """
 
 import argparse
@@ -92,6 +95,8 @@ DATASETS = {
     # Chooses among settings (the network's size); the held-out sets below only score the choice.
     "validation writers, fast physics": every_variant(8, 2, "random:3", "fast", seed=4000, first_user=301),
     "validation writers, full physics": every_variant(8, 1, "random:3", "full", seed=4100, first_user=321),
+    # Added when 80 digits per variant proved too few to tell the candidates apart in full contact.
+    "more validation writers, full physics": every_variant(20, 1, "random:3", "full", seed=4200, first_user=341),
     "held-out writers, fast physics": every_variant(12, 3, "random:4", "fast", seed=2000, first_user=101),
     "held-out writers, full physics": every_variant(6, 1, "random:3", "full", seed=3000, first_user=201),
     # Added after the model was chosen, to read the full-contact figures on twice the digits.
@@ -161,6 +166,35 @@ def training_sets_text(model: DigitModel) -> str:
             f"{spec['users']} writers × {spec['per_digit']} of each digit {drawn} at {poses}, {spec['physics']} physics"
         )
     return "; ".join(words)
+
+
+def validation_sets() -> dict[str, dict]:
+    """The validation digits the settings are chosen on: the fast-physics writers, and every full-contact
+    validation set pooled into one."""
+    full = [dataset(name)[0] for name in DATASETS if "validation" in name and name.endswith("full physics")]
+    pooled = {key: np.concatenate([part[key] for part in full]) for key in ("X", "digit", "variant")}
+    return {
+        "fast physics": dataset("validation writers, fast physics")[0],
+        "full physics": {**pooled, "channels": full[0]["channels"]},
+    }
+
+
+def compare_on_validation(folders: list[Path], rotations: int) -> None:
+    """Prints each model's accuracy on the validation sets, by variant, and the mean of those cells:
+    the rule that chose the shipped model's settings. The held-out writers are not read."""
+    sets = validation_sets()
+    for folder in folders:
+        model = DigitModel.load(folder)
+        model.inference_rotations = rotations
+        cells = []
+        for label, data in sets.items():
+            accuracies, text = variant_accuracies(
+                data["digit"], model.predict(data["X"], tuple(data["channels"]))[0], data["variant"]
+            )
+            cells += accuracies.values()
+            print(f"{folder}: {label}: " + " | ".join(text))
+        training_s = model.summary.get("training_seconds", float("nan"))
+        print(f"{folder}: mean of the {len(cells)} cells {np.mean(cells) * 100:.2f} % (trained in {training_s:.0f} s)")
 
 
 def report_progress(epoch: int, loss: float) -> None:
@@ -277,7 +311,17 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2, help="torch threads for training")
     parser.add_argument("--out", type=Path, default=None, help="model folder (default: the shipped one)")
     parser.add_argument("--evaluate-only", action="store_true", help="keep the shipped network, rewrite the report")
+    parser.add_argument(
+        "--compare",
+        type=Path,
+        nargs="+",
+        metavar="MODEL_DIR",
+        help="only score these models on the validation writers (the rule that chose the shipped one)",
+    )
     args = parser.parse_args()
+    if args.compare:
+        compare_on_validation(args.compare, args.inference_rotations)
+        return
     torch.set_num_threads(args.threads)
     out = args.out or default_model_dir()
     out.mkdir(parents=True, exist_ok=True)
