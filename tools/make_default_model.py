@@ -92,7 +92,7 @@ DATASETS = {
         seed=5100,
         first_user=441,
     ),
-    # Chooses among settings (the network's size); the held-out sets below only score the choice.
+    # Choose among settings (network size, rotations, training data); the held-out sets only score the choice.
     "validation writers, fast physics": every_variant(8, 2, "random:3", "fast", seed=4000, first_user=301),
     "validation writers, full physics": every_variant(8, 1, "random:3", "full", seed=4100, first_user=321),
     # Added when 80 digits per variant proved too few to tell the candidates apart in full contact.
@@ -112,17 +112,17 @@ def dataset(name: str) -> tuple[dict, dict]:
     return arrays, json.loads(str(arrays["metadata"]))
 
 
-def training_data(names: list[str]) -> dict:
-    """The named training datasets as one: their cases one after the other (the same channels in each)."""
-    parts = [dataset(name)[0] for name in names]
+def stacked(parts: list[dict], keys: tuple[str, ...]) -> dict:
+    """The ``keys`` columns of several datasets one after the other, with their (equal) channels."""
     channels = [tuple(part["channels"]) for part in parts]
     if len(set(channels)) != 1:
-        raise ValueError(f"training sets {names} have different channels: {channels}")
-    return {
-        "X": np.concatenate([part["X"] for part in parts]),
-        "digit": np.concatenate([part["digit"] for part in parts]),
-        "channels": channels[0],
-    }
+        raise ValueError(f"datasets with different channels cannot be pooled: {channels}")
+    return {key: np.concatenate([part[key] for part in parts]) for key in keys} | {"channels": channels[0]}
+
+
+def training_data(names: list[str]) -> dict:
+    """The named training datasets as one: their cases one after the other."""
+    return stacked([dataset(name)[0] for name in names], ("X", "digit"))
 
 
 def training_set_names(fast_writers: int, full_writers: int, full_reversed_writers: int) -> list[str]:
@@ -145,10 +145,14 @@ def writer_numbers(spec: DatasetSpec) -> set[int]:
     return set(range(spec.first_user, spec.first_user + spec.users))
 
 
+# What a model's summary says of its training data; models made before it said so had this one set.
+FAST_ONLY_TRAINING = {"train, 60 writers": {"users": 60, "per_digit": 5, "poses": "random:6", "physics": "fast"}}
+
+
 def training_sets_not_seen(model: DigitModel) -> list[str]:
     """The training sets in DATASETS none of whose writers ``model`` was trained on (none if its training
     sets are not all in DATASETS: a model made with other writer counts, in another run)."""
-    trained_on = model.summary.get("training_sets", {"train, 60 writers": None})
+    trained_on = model.summary.get("training_sets", FAST_ONLY_TRAINING)
     if not all(name in DATASETS for name in trained_on):
         return []
     seen = set().union(*(writer_numbers(DATASETS[name]) for name in trained_on))
@@ -156,10 +160,9 @@ def training_sets_not_seen(model: DigitModel) -> list[str]:
 
 
 def training_sets_text(model: DigitModel) -> str:
-    """Which digits the model was trained on, in words (models made before full contact: fast only)."""
-    fast_only = {"train, 60 writers": {"users": 60, "per_digit": 5, "poses": "random:6", "physics": "fast"}}
+    """Which digits the model was trained on, in words."""
     words = []
-    for spec in model.summary.get("training_sets", fast_only).values():
+    for spec in model.summary.get("training_sets", FAST_ONLY_TRAINING).values():
         poses = spec["poses"].replace("random:", "") + " random poses"
         drawn = " and ".join(spec.get("variants", ["standard"]))
         words.append(
@@ -172,10 +175,9 @@ def validation_sets() -> dict[str, dict]:
     """The validation digits the settings are chosen on: the fast-physics writers, and every full-contact
     validation set pooled into one."""
     full = [dataset(name)[0] for name in DATASETS if "validation" in name and name.endswith("full physics")]
-    pooled = {key: np.concatenate([part[key] for part in full]) for key in ("X", "digit", "variant")}
     return {
         "fast physics": dataset("validation writers, fast physics")[0],
-        "full physics": {**pooled, "channels": full[0]["channels"]},
+        "full physics": stacked(full, ("X", "digit", "variant")),
     }
 
 
@@ -395,7 +397,7 @@ def main() -> None:
             )
     # The targets in full contact, read on every held-out full-contact digit at once.
     pooled = [name for name in readings if "held-out" in name and name.endswith("full physics")]
-    column = {key: np.concatenate([readings[n][0][key] for n in pooled]) for key in ("digit", "variant")}
+    column = stacked([readings[n][0] for n in pooled], ("digit", "variant"))
     predicted = np.concatenate([readings[n][1][0] for n in pooled])
     accuracies, cells = variant_accuracies(column["digit"], predicted, column["variant"])
     scores.update({f"all held-out writers, full physics/{variant}": a for variant, a in accuracies.items()})
