@@ -13,7 +13,15 @@ import numpy as np
 import pytest
 
 from digitact.cli import main
-from digitact.clients.simulation.dataset import DatasetSpec, cached_dataset, generate_dataset, match_touches
+from digitact.clients.simulation import dataset as dataset_module
+from digitact.clients.simulation.dataset import (
+    FEATURES,
+    DatasetSpec,
+    cached_dataset,
+    extract_dataset,
+    generate_dataset,
+    match_touches,
+)
 from digitact.clients.simulation.writers import Variant
 from digitact.service.logs import load_robot_log
 from digitact.service.recognition.online import CHANNEL_NAMES, Touch
@@ -106,6 +114,34 @@ def test_a_cached_dataset_is_reused_only_for_its_own_spec(tmp_path):
     other = cached_dataset(replace(spec, seed=10), tmp_path)  # another seed: simulated, not reused
     assert json.loads(str(other["metadata"]))["spec"]["seed"] == 10
     assert not np.array_equal(first["X"][: len(other["X"])], other["X"][: len(first["X"])])
+
+
+def test_a_dataset_made_with_other_features_is_segmented_again_not_simulated(tmp_path, monkeypatch):
+    spec = DatasetSpec(users=1, per_digit=1, physics="fast", seed=9)
+    fresh = cached_dataset(spec, tmp_path)
+    assert json.loads(str(fresh["metadata"]))["features"] == FEATURES
+    # As an older version wrote it: other segments, no record of how they were made.
+    with np.load(tmp_path / "dataset.npz") as data:
+        arrays = {key: data[key] for key in data.files}
+    metadata = json.loads(str(arrays["metadata"]))
+    del metadata["features"]
+    arrays["metadata"] = np.array(json.dumps(metadata))
+    arrays["X"] = arrays["X"] * 2.0
+    np.savez(tmp_path / "dataset.npz", **arrays)
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("simulated again")
+
+    monkeypatch.setattr(dataset_module, "simulate_session", no_simulation)
+    again = cached_dataset(spec, tmp_path)
+    np.testing.assert_array_equal(again["X"], fresh["X"])
+    for key in ("digit", "variant", "user", "pose", "session", "t_start"):
+        np.testing.assert_array_equal(again[key], fresh[key])
+    assert json.loads(str(again["metadata"])) == json.loads(str(fresh["metadata"]))
+    # Without its session logs a dataset cannot be segmented again: say which are missing.
+    (tmp_path / "sessions" / "session_0000.npz").unlink()
+    with pytest.raises(FileNotFoundError, match=r"session_0000\.npz"):
+        extract_dataset(tmp_path)
 
 
 def _children(pid: int) -> list[int]:

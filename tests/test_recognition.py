@@ -10,10 +10,17 @@ from digitact.cli import main
 from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
 from digitact.service.recognition.augmentation import rotate_physical
 from digitact.service.recognition.baseline import SlidingBaseline
-from digitact.service.recognition.classifiers import ClassifierConfig, build_network
-from digitact.service.recognition.model import DigitModel, ModelFileError, TrainingConfig, split_cases
-from digitact.service.recognition.online import Touch
+from digitact.service.recognition.classifiers import ClassifierConfig, build_network, select_channels
+from digitact.service.recognition.model import (
+    WRENCH_NAMES,
+    DigitModel,
+    ModelFileError,
+    TrainingConfig,
+    split_cases,
+)
+from digitact.service.recognition.online import CHANNEL_NAMES, Touch
 from digitact.service.recognition.recognizer import DigitEvent, DigitRecognizer, NumberEvent, TouchEvent
+from digitact.service.recognition.resampling import resample_segment
 from digitact.service.recognition.segmentation import Segment, Segmenter, SegmenterConfig
 
 
@@ -136,6 +143,30 @@ def test_low_confidence_digits_are_rejected_and_not_part_of_numbers():
     assert not any(isinstance(e, NumberEvent) for e in events)
 
 
+def test_resampling_averages_each_bin_of_the_segment():
+    t = np.linspace(0.0, 2.0, 1001)
+    centres = (np.arange(100) + 0.5) / 100 * 2.0
+    ramp = resample_segment(t, np.stack([3 * t + 1, np.ones_like(t)], axis=1))
+    np.testing.assert_allclose(ramp, np.stack([3 * centres + 1, np.ones(100)], axis=1), atol=1e-12)
+    # White noise: each of the 100 outputs is the mean of ~10 samples, not one of them.
+    noise = np.random.default_rng(0).normal(size=(1001, 1))
+    assert 0.25 < resample_segment(t, noise).std() < 0.4
+    # A series and its time reversal resample to each other's reversal (reversal augmentation holds).
+    wave = np.sin(5 * t)[:, None] + noise
+    np.testing.assert_allclose(resample_segment(t, wave)[::-1], resample_segment(2.0 - t[::-1], wave[::-1]), atol=1e-12)
+    # Jittered timing: the means are integrals over time, so a ramp is still exact.
+    jittered = np.r_[0.0, np.sort(np.random.default_rng(1).uniform(0.0, 2.0, 798)), 2.0]
+    np.testing.assert_allclose(resample_segment(jittered, (3 * jittered + 1)[:, None])[:, 0], 3 * centres + 1)
+    # Fewer samples than bins (a short touch at a low rate): the interpolated curve, sampled at the centres.
+    few = np.linspace(0.0, 0.3, 31)
+    np.testing.assert_allclose(
+        resample_segment(few, np.sin(10 * few)[:, None])[:, 0], np.sin(10 * centres * 0.15), atol=2e-3
+    )
+    for bad_t, bad_x in ((t[::-1], wave), (t[:1], wave[:1]), (t, wave[:-1]), (np.zeros(5), np.zeros((5, 1)))):
+        with pytest.raises(ValueError, match="t"):
+            resample_segment(bad_t, bad_x)
+
+
 def test_split_is_stratified():
     y = np.repeat(np.arange(10), 10)
     train, test = split_cases(y, 0.3, seed=1)
@@ -178,6 +209,47 @@ def test_rotation_averaging_makes_the_model_blind_to_its_own_rotation_steps(tmp_
         DigitModel.fit(X, np.arange(4) % 2, classifier=joint, training=TrainingConfig(epochs=1, inference_rotations=4))
 
 
+def wrench_drawing(path: np.ndarray, press: np.ndarray) -> np.ndarray:
+    """(1, T, 6) wrench of a finger pressing ``press`` (T,) [N] along ``path`` (T, 2) [m], no friction."""
+    W = np.zeros((1, len(press), 6))
+    W[0, :, 2] = -press
+    W[0, :, 3] = path[:, 1] * -press  # Mx = y·Fz
+    W[0, :, 4] = -path[:, 0] * -press  # My = −x·Fz
+    return W
+
+
+def test_touch_path_channels_ignore_place_and_size_and_turn_with_the_digit():
+    t = np.linspace(0.0, 1.0, 100)
+    path = 0.02 * np.stack([np.cos(3 * t), np.sin(5 * t) + t], axis=1)
+    press = 2.0 + np.sin(7 * t)
+    channels = select_channels(wrench_drawing(path, press), "wrench+touch", WRENCH_NAMES)
+    assert channels.shape == (1, 100, 8)
+    shape = channels[0, :, 6:]
+    # Written twice as large, elsewhere on the pad: the same path channels.
+    elsewhere = select_channels(wrench_drawing(2.0 * path + [0.01, -0.02], press), "wrench+touch", WRENCH_NAMES)
+    np.testing.assert_allclose(elsewhere[0, :, 6:], shape, atol=1e-9)
+    # Rotated by our augmentation: the path channels rotate by the same angle.
+    turned = select_channels(rotate_physical(wrench_drawing(path, press), 90.0), "wrench+touch", WRENCH_NAMES)
+    np.testing.assert_allclose(turned[0, :, 6:], shape @ np.array([[0.0, 1.0], [-1.0, 0.0]]), atol=1e-9)
+    # Where the finger barely presses, M/Fz is noise: no path there.
+    press[:5] = 0.05
+    light = select_channels(wrench_drawing(path, press), "wrench+touch", WRENCH_NAMES)
+    assert np.all(light[0, :5, 6:] == 0.0) and np.abs(light[0, 5:, 6:]).max() > 0.5
+
+
+def test_a_wrench_and_touch_model_averages_over_rotations_and_round_trips(tmp_path):
+    config = ClassifierConfig(hidden=8, channels="wrench+touch")
+    model = DigitModel(config, build_network(config), np.zeros(8), np.ones(8), inference_rotations=6)
+    X = pressed_series(4)
+    turned = X.copy()
+    turned[..., 7:13] = rotate_physical(X[..., 7:13], 60.0)
+    np.testing.assert_allclose(model.predict_proba(turned), model.predict_proba(X), atol=1e-4)
+    model.save(tmp_path / "m")
+    loaded = DigitModel.load(tmp_path / "m")
+    assert loaded.config.channels == "wrench+touch"
+    np.testing.assert_allclose(loaded.predict_proba(X), model.predict_proba(X), atol=1e-6)
+
+
 def test_model_files_round_trip_and_bad_files_say_what_is_wrong(tmp_path):
     config = ClassifierConfig(hidden=8)
     model = DigitModel(config, build_network(config), np.zeros(6), np.ones(6))
@@ -214,6 +286,7 @@ def test_tiny_train_then_recognize_beats_chance(tmp_path, capsys):
     )
     summary = json.loads((tmp_path / "model" / "model.json").read_text())["summary"]
     assert summary["offline_test_accuracy"] > 0.4  # chance is 0.1
+    assert summary["resampling"] == "bin-mean" and "warning" not in capsys.readouterr().out
     log = sorted((tmp_path / "data" / "sessions").glob("*.npz"))[0]
     assert main(["recognize", str(log), "--model", str(tmp_path / "model"), "-o", str(tmp_path / "e.json")]) == 0
     events = json.loads((tmp_path / "e.json").read_text())
@@ -231,6 +304,11 @@ def test_train_and_recognize_refuse_bad_input(tmp_path, capsys):
     assert main(["train", str(tmp_path / "bad.npz"), "-o", str(tmp_path / "m")]) == 2
     assert "key 'X' has shape" in capsys.readouterr().err
     assert main(["train", str(tmp_path / "bad.npz"), "-o", str(tmp_path / "m"), "--reversed"]) == 2
+    # A dataset that does not say how it was resampled trains, with a warning that the service may differ.
+    X = np.random.default_rng(0).normal(size=(20, 100, 13)).astype(np.float32)
+    np.savez(tmp_path / "old.npz", X=X, digit=np.arange(20) % 10, channels=np.array(CHANNEL_NAMES))
+    assert main(["train", str(tmp_path / "old.npz"), "-o", str(tmp_path / "m"), "--epochs", "1", "--hidden", "4"]) == 0
+    assert "was resampled by 'unknown', the service resamples by 'bin-mean'" in capsys.readouterr().out
     np.savez(tmp_path / "log.npz", t=np.arange(3.0), q=np.zeros((3, 7)), tau_measured=np.zeros((3, 7)))
     capsys.readouterr()
     assert (

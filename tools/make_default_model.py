@@ -12,11 +12,15 @@
    fast-only model, and adding also 40 more writers' digits drawn reversed in full contact
    (``--full-contact-reversed-writers 40``). The 20 extra validation writers were added after that
    choice to check it, and upheld it; the report scores the shipped model on the 800 reversed digits.
+   When the segments became bin means instead of samples (service/recognition/resampling.py; every
+   dataset here segmented again from its logs), the same rule chose the wrench + touch-path input
+   (``--channels wrench+touch``, 98.2 %) over the wrench alone retrained (97.7 %).
    Held-out data: 12 writers never seen in training (user101..) drawing every digit 3 times standard,
    reversed, rotated +90, −90, 45, 135 and 180 degrees for real, at 4 other random poses, fast physics;
    and 6 + 6 + 20 more (user201.., user211.., user231..) once each at 3 other poses in full contact
    (the 20 were added after the choice, and scored once).
-3. Train: Bi-LSTM (64 hidden per direction) on the wrench, the paper's optimizer settings (Adam 0.002,
+3. Train: Bi-LSTM (64 hidden per direction) on the wrench and the touch path recovered from it (centred
+   on the digit, scaled to its size: ``wrench+touch``), the paper's optimizer settings (Adam 0.002,
    70/30 split; 200 epochs), with our physical augmentation: a reversed copy of half the cases and a
    fresh random rotation (±180°) of every case in every epoch.
 4. Classify at 3 rotations 120° apart and average (``inference_rotations``): of the settings within
@@ -31,7 +35,7 @@ shipped folder by default): a minute instead of ten. ``--compare DIR …`` score
 validation writers alone and prints the rule's mean.
 
     python tools/make_default_model.py [--epochs 200] [--inference-rotations 3] [--train-writers 60]
-        [--full-contact-writers 40] [--hidden 64]
+        [--full-contact-writers 40] [--hidden 64] [--channels wrench+touch]
     python tools/make_default_model.py --evaluate-only --inference-rotations 4 --out out/k4
     python tools/make_default_model.py --compare service/recognition/default_model out/cand/B
 """
@@ -47,7 +51,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from digitact.clients.simulation.dataset import DatasetSpec, cached_dataset
+from digitact.clients.simulation.dataset import FEATURES, DatasetSpec, cached_dataset
 from digitact.clients.simulation.writers import parse_variant
 from digitact.evaluation.figures import confusion_matrix_png
 from digitact.service.atomic_files import write_atomically
@@ -204,9 +208,13 @@ def report_progress(epoch: int, loss: float) -> None:
         print(f"epoch {epoch} loss {loss:.4f}", flush=True)
 
 
-def train_model(train: dict, epochs: int, hidden: int) -> DigitModel:
+def train_model(
+    train: dict, epochs: int, hidden: int, channels: str = "wrench", per_case_scale: bool = False
+) -> DigitModel:
     """The default network, trained on the ``train`` dataset with the recipe in the module docstring."""
-    classifier = ClassifierConfig(architecture="bilstm", channels="wrench", hidden=hidden)
+    classifier = ClassifierConfig(
+        architecture="bilstm", channels=channels, hidden=hidden, per_case_scale=per_case_scale
+    )
     training = TrainingConfig(
         epochs=epochs,
         augment="physical",
@@ -298,6 +306,10 @@ def main() -> None:
     parser.add_argument("--inference-rotations", type=int, default=3)
     parser.add_argument("--hidden", type=int, default=64, help="Bi-LSTM hidden units per direction")
     parser.add_argument(
+        "--channels", choices=("wrench", "wrench+touch"), default="wrench+touch", help="the network's input channels"
+    )
+    parser.add_argument("--per-case-scale", action="store_true", help="divide each digit's wrench by its mean press")
+    parser.add_argument(
         "--train-writers", type=int, default=60, help="simulated writers in the fast-physics training set"
     )
     parser.add_argument(
@@ -333,7 +345,7 @@ def main() -> None:
     else:
         names = training_set_names(args.train_writers, args.full_contact_writers, args.full_contact_reversed_writers)
         train = training_data(names)
-        model = train_model(train, args.epochs, args.hidden)
+        model = train_model(train, args.epochs, args.hidden, args.channels, args.per_case_scale)
         model.summary["training_sets"] = {
             name: {
                 **{key: getattr(DATASETS[name], key) for key in ("users", "per_digit", "poses", "physics")},
@@ -341,6 +353,7 @@ def main() -> None:
             }
             for name in names
         }
+        model.summary["resampling"] = FEATURES["resampling"]  # what every dataset here is cached with
         model.save(out, extra={"dataset": "tools/make_default_model.py"})  # kept even if the report fails
     model.inference_rotations = args.inference_rotations
     model.summary["training"]["inference_rotations"] = args.inference_rotations
@@ -355,9 +368,11 @@ def main() -> None:
         "",
         f"- training data: {model.summary['cases']} digits: " + training_sets_text(model) + ";",
         f"  offline accuracy on the held-out 30 %: {model.summary['offline_test_accuracy'] * 100:.1f} %",
-        f"- network: Bi-LSTM, {model.config.hidden} hidden per direction, wrench input; {args.epochs} epochs, "
+        f"- network: Bi-LSTM, {model.config.hidden} hidden per direction, {model.config.channels} input; "
+        f"{args.epochs} epochs, "
         "Adam 0.002;",
         "  physical augmentation (reversal, random rotation ±180°)",
+        f"- segments: resampled to 100 by {model.summary.get('resampling', 'linear-interpolation')}",
         f"- training time: {model.summary['training_seconds']:.0f} s on this machine (2 cores)",
         f"- inference: the mean of the class probabilities at {args.inference_rotations} rotations "
         f"{360 / args.inference_rotations:.0f}° apart (the digit as drawn is one of them)",

@@ -6,6 +6,9 @@ each through the sensor model, writes every session as a robot log with its
 labels and ground truth, runs the online chain (the same the service uses)
 over it, matches the touches it finds to the labels and writes the
 segmented dataset: ``X`` (n_cases, 100, 13) with labels and metadata.
+
+The dataset records how its segments were made (``FEATURES``). When that changes (a new resampling),
+``cached_dataset`` runs the chain again over the stored session logs instead of simulating again.
 """
 
 import json
@@ -43,9 +46,21 @@ from digitact.clients.simulation.writers import Variant, Writer
 from digitact.service.logs import save_npz_atomic, validate_robot_log
 from digitact.service.models import RobotModel
 from digitact.service.recognition.online import CHANNEL_NAMES, PipelineConfig, Touch, touches_in_log
-from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
+from digitact.service.recognition.resampling import RESAMPLING, SEGMENT_LENGTH, resample_segment
 
-__all__ = ["DatasetSpec", "cached_dataset", "generate_dataset", "match_touches", "pose_set"]
+__all__ = [
+    "FEATURES",
+    "DatasetSpec",
+    "cached_dataset",
+    "extract_dataset",
+    "generate_dataset",
+    "match_touches",
+    "pose_set",
+]
+
+FEATURES = {"resampling": RESAMPLING}
+"""How the segments in a dataset were made from the logs; datasets older than this record said nothing."""
+OLDEST_FEATURES = {"resampling": "linear-interpolation"}
 
 POSE_RANGE_M = (0.150, 0.200, 0.100)  # the paper's random test poses: ± these around home
 
@@ -191,7 +206,12 @@ def _run_session(job: _SessionJob, meshcat=None) -> tuple[dict[str, list], int, 
     log = sensor.apply(clean, touches_s=touches_s.reshape(-1, 2), tau_ext_true=clean["tau_ext_true"])
     labels = session_labels(plan)
     save_npz_atomic(job.out / "sessions" / f"session_{job.index:04d}.npz", {**log, **labels})
+    return _segment_session(log, labels, job.index)
 
+
+def _segment_session(log: dict, labels: dict, index: int) -> tuple[dict[str, list], int, int, int]:
+    """Runs the online chain over one session's ``log`` and keeps the digits matching its ``labels``:
+    (cases, digits drawn, missed, spurious)."""
     touches = touches_in_log(_robot_model(), validate_robot_log(log), PipelineConfig())
     matches = match_touches(touches, labels["label_t_start"], labels["label_t_end"])
     used = {m for m in matches if m is not None}
@@ -206,12 +226,24 @@ def _run_session(job: _SessionJob, meshcat=None) -> tuple[dict[str, list], int, 
         cases["variant"].append(str(labels["label_variant"][j]))
         cases["reversed"].append(bool(labels["label_reversed"][j]))
         cases["angle"].append(float(labels["label_angle_deg"][j]))
-        cases["user"].append(job.writer_name)
-        cases["pose"].append(job.pose_name)
-        cases["session"].append(job.index)
+        cases["user"].append(str(labels["label_user"][j]))
+        cases["pose"].append(str(labels["pose_name"]))
+        cases["session"].append(index)
         cases["t_start"].append(touch.segment.t_start)
         cases["t_end"].append(touch.segment.t_end)
     return cases, len(matches), matches.count(None), spurious
+
+
+LABEL_KEYS = ("label_", "touch_", "motion_", "pose_")
+
+
+def _segment_stored_session(path: Path) -> tuple[dict[str, list], int, int, int]:
+    """``_segment_session`` of a session file written by ``_run_session``."""
+    with np.load(path) as data:
+        stored = {key: data[key] for key in data.files}
+    labels = {key: value for key, value in stored.items() if key.startswith(LABEL_KEYS)}
+    log = {key: value for key, value in stored.items() if key not in labels}
+    return _segment_session(log, labels, int(path.stem.rsplit("_", 1)[1]))
 
 
 def _exit_with_parent(parent_pid: int) -> None:
@@ -263,10 +295,36 @@ def generate_dataset(
         plan = plan_session(writer, items, q, rng, pose_name=pose_name, config=spec.session)
         jobs.append(_SessionJob(index, writer.name, pose_name, plan, int(rng.integers(2**31)), spec, out))
     total = sum(len(job.plan.digits) for job in jobs)
+    summary = {"sessions": len(jobs), "poses": [name for name, _ in poses], "spec": _jsonable(asdict(spec))}
+    return _collect(_run_session, jobs, total, out, summary, progress=progress, meshcat=meshcat, workers=workers)
+
+
+def extract_dataset(
+    folder: str | Path, *, progress: Callable[[int, int], None] | None = None, workers: int = 1
+) -> dict:
+    """Rewrites ``folder/dataset.npz`` from the session logs beside it, with today's chain (``FEATURES``),
+    nothing simulated; returns the new summary. ``folder`` must hold a dataset written by
+    ``generate_dataset`` and all its sessions."""
+    out = Path(folder)
+    with np.load(out / "dataset.npz") as data:
+        old = json.loads(str(data["metadata"]))
+    paths = [out / "sessions" / f"session_{index:04d}.npz" for index in range(old["sessions"])]
+    missing = [path.name for path in paths if not path.is_file()]
+    if missing:
+        raise FileNotFoundError(f"{out}: {len(missing)} session logs missing (first: {missing[0]})")
+    summary = {key: old[key] for key in ("sessions", "poses", "spec")}
+    return _collect(
+        _segment_stored_session, paths, old["digits_drawn"], out, summary, progress=progress, workers=workers
+    )
+
+
+def _collect(run, jobs: list, total: int, out: Path, summary: dict, *, progress, workers: int, meshcat=None) -> dict:
+    """Runs ``run`` on every job (in ``workers`` processes), gathers the cases in job order and writes
+    ``out/dataset.npz`` with ``summary`` completed; returns the summary."""
     cases: dict[str, list] = {k: [] for k in CASE_FIELDS}
     missed, spurious, done = 0, 0, 0
     if workers == 1 or meshcat is not None or len(jobs) < 2:
-        results = (_run_session(job, meshcat) for job in jobs)
+        results = (run(job, meshcat) if meshcat is not None else run(job) for job in jobs)
         pool = None
     else:
         # spawn, not fork: Drake and torch may hold threads in this process.
@@ -276,7 +334,7 @@ def generate_dataset(
             initializer=_exit_with_parent,
             initargs=(os.getpid(),),
         )
-        results = pool.map(_run_session, jobs)  # in session order
+        results = pool.map(run, jobs)  # in job order
     try:
         for session_cases, drawn, session_missed, session_spurious in results:
             for key in CASE_FIELDS:
@@ -295,9 +353,8 @@ def generate_dataset(
         "digits_drawn": total,
         "missed": missed,
         "spurious": spurious,
-        "sessions": len(jobs),
-        "poses": [name for name, _ in poses],
-        "spec": _jsonable(asdict(spec)),
+        **summary,
+        "features": FEATURES,
     }
     X = np.stack(cases["X"]) if cases["X"] else np.zeros((0, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32)
     save_npz_atomic(
@@ -323,24 +380,34 @@ def generate_dataset(
 def cached_dataset(spec: DatasetSpec, folder: str | Path, *, workers: int = 1, progress=None) -> dict[str, np.ndarray]:
     """The arrays of ``folder/dataset.npz``, simulated first unless the folder holds one made from ``spec``.
 
-    A dataset made from another spec (another scale, seed or writers) is simulated again, not reused."""
+    A dataset made from another spec (another scale, seed or writers) is simulated again, not reused;
+    one made from ``spec`` with other ``FEATURES`` is segmented again from its session logs."""
     path = Path(folder) / "dataset.npz"
     wanted = json.loads(json.dumps(_jsonable(asdict(spec))))  # as the file stores it
 
-    def load() -> tuple[dict[str, np.ndarray], object]:
+    def load() -> tuple[dict[str, np.ndarray], dict]:
         with np.load(path) as data:
             arrays = {key: data[key] for key in data.files}
-        return arrays, json.loads(str(arrays["metadata"])).get("spec")
+        return arrays, json.loads(str(arrays["metadata"]))
 
     if path.is_file():
-        arrays, made_from = load()
-        if made_from == wanted:
-            return arrays
+        arrays, metadata = load()
+        if metadata.get("spec") == wanted:
+            if metadata.get("features", OLDEST_FEATURES) == FEATURES:
+                return arrays
+            try:
+                if progress is not None:
+                    progress(f"segmenting {folder} again from its session logs ({FEATURES})")
+                extract_dataset(folder, workers=workers)
+                return load()[0]
+            except FileNotFoundError as error:
+                if progress is not None:
+                    progress(f"{error}: simulating again")
     if progress is not None:
         progress(f"simulating {folder}")
     generate_dataset(spec, folder, workers=workers)
-    arrays, made_from = load()
-    if made_from != wanted:
+    arrays, metadata = load()
+    if metadata.get("spec") != wanted:
         raise RuntimeError(f"{path}: the dataset written does not match its spec")
     return arrays
 

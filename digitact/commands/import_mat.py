@@ -15,6 +15,7 @@ import numpy as np
 from digitact.commands.common import CommandError
 from digitact.service.logs import save_npz_atomic
 from digitact.service.recognition.mat_import import MatImportError, import_mat
+from digitact.service.recognition.resampling import RESAMPLING
 
 __all__ = ["register", "run"]
 
@@ -49,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
         "label_variable": data.label_variable,
         "cases": n,
         "variant": data.variant,
+        "features": {"resampling": RESAMPLING},
     }
     save_npz_atomic(
         out,

@@ -6,6 +6,7 @@ MODEL_DIR/model.json (configuration, normalization, scores).
 """
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ from tqdm import tqdm
 from digitact.commands.common import CommandError
 from digitact.service.recognition.classifiers import ARCHITECTURES, CHANNEL_SETS, ClassifierConfig
 from digitact.service.recognition.model import AUGMENTATIONS, DigitModel, TrainingConfig
+from digitact.service.recognition.resampling import RESAMPLING
 
 __all__ = ["load_dataset", "register", "run"]
 
@@ -66,9 +68,24 @@ def load_dataset(path: str) -> tuple[np.ndarray, np.ndarray, tuple[str, ...], di
     return X, y, tuple(str(c) for c in arrays["channels"]), arrays
 
 
+def dataset_resampling(arrays: dict[str, np.ndarray]) -> str:
+    """How the dataset's segments were resampled, as its metadata says (``unknown`` if it does not)."""
+    try:
+        return str(json.loads(str(arrays["metadata"]))["features"]["resampling"])
+    except (KeyError, TypeError, ValueError):
+        return "unknown"
+
+
 def run(args: argparse.Namespace) -> int:
     """Runs the command; raises CommandError for bad input."""
-    X, y, channels, _ = load_dataset(args.dataset)
+    X, y, channels, arrays = load_dataset(args.dataset)
+    resampling = dataset_resampling(arrays)
+    if resampling != RESAMPLING:
+        # A model learns the inputs it is shown; the service will show it bin-mean segments.
+        print(
+            f"warning: {args.dataset} was resampled by '{resampling}', the service resamples by '{RESAMPLING}': "
+            "make the dataset again (digitact simulate, digitact import-mat) for a model that reads live digits"
+        )
     try:
         rotations = [float(a) for a in args.rotations.split(",") if a.strip()]
         classifier = ClassifierConfig(architecture=args.architecture, channels=args.channels, hidden=args.hidden)
@@ -105,6 +122,7 @@ def run(args: argparse.Namespace) -> int:
             )
         except ValueError as error:
             raise CommandError(str(error)) from error
+    model.summary["resampling"] = resampling
     model.save(args.output, extra={"dataset": str(args.dataset)})
     s = model.summary
     print(

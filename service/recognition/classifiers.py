@@ -2,7 +2,8 @@
 
 Inputs are (n_cases, 100, n_channels) float arrays, channels chosen by a
 ``ChannelSet`` (``wrench``: Fx..Mz, as the paper; ``wrench+tau``: the 13
-channels; ``touch``: the touch-point path x, y and the press −Fz). Each
+channels; ``touch``: the touch-point path x, y and the press −Fz; ``wrench+touch``: the wrench
+and the touch path centred on the digit and scaled to its size). Each
 model normalizes its input per channel with statistics stored alongside it.
 """
 
@@ -21,14 +22,17 @@ __all__ = [
     "CNNNet",
     "ClassifierConfig",
     "build_network",
+    "normalized_path",
     "scale_cases",
     "select_channels",
 ]
 
-CHANNEL_SETS = ("wrench", "wrench+tau", "touch")
+CHANNEL_SETS = ("wrench", "wrench+tau", "touch", "wrench+touch")
 ARCHITECTURES = ("bilstm", "cnn")
 WRENCH = [CHANNEL_NAMES.index(name) for name in ("Fx", "Fy", "Fz", "Mx", "My", "Mz")]
-CHANNEL_SET_FZ = {"wrench": 2, "wrench+tau": CHANNEL_NAMES.index("Fz")}
+CHANNEL_SET_FZ = {"wrench": 2, "wrench+touch": 2, "wrench+tau": CHANNEL_NAMES.index("Fz")}
+# The touch path is read only where the finger presses at least this much [N]: below, M/Fz is noise.
+MIN_PATH_PRESS_N = 0.2
 
 
 @dataclass
@@ -38,7 +42,8 @@ class ClassifierConfig:
     architecture: str = "bilstm"
     """``bilstm`` (the paper's) or ``cnn`` (baseline)."""
     channels: str = "wrench"
-    """``wrench`` (6, the paper's input), ``wrench+tau`` (13) or ``touch`` (3: x, y, press)."""
+    """``wrench`` (6, the paper's input), ``wrench+tau`` (13), ``touch`` (3: x, y, press) or
+    ``wrench+touch`` (8: the wrench, and the path x, y relative to the digit's centre and size)."""
     hidden: int = 23
     """Bi-LSTM hidden units per direction (the paper's "23 hidden"); CNN base width ÷ 2."""
     classes: int = 10
@@ -57,7 +62,7 @@ class ClassifierConfig:
 
     @property
     def n_inputs(self) -> int:
-        return {"wrench": 6, "wrench+tau": 13, "touch": 3}[self.channels]
+        return {"wrench": 6, "wrench+tau": 13, "touch": 3, "wrench+touch": 8}[self.channels]
 
 
 def scale_cases(inputs: np.ndarray, channels: str) -> np.ndarray:
@@ -73,7 +78,22 @@ def scale_cases(inputs: np.ndarray, channels: str) -> np.ndarray:
         return np.concatenate([path / np.maximum(radius, 1e-3), press / mean_press], axis=-1)
     fz = inputs[..., CHANNEL_SET_FZ[channels]]
     mean_press = np.maximum(-fz.mean(axis=1), 0.1)[:, None, None]
+    if channels == "wrench+touch":  # the path is already centred and scaled
+        return np.concatenate([inputs[..., :6] / mean_press, inputs[..., 6:]], axis=-1)
     return inputs / mean_press
+
+
+def normalized_path(x: np.ndarray, y: np.ndarray, press: np.ndarray) -> np.ndarray:
+    """(..., T, 2): the touch path relative to its press-weighted centre, in units of its press-weighted
+    RMS radius; 0 where the press is below MIN_PATH_PRESS_N. A shape descriptor that does not change with
+    where on the pad, or how large, a person writes."""
+    weights = np.where(press > MIN_PATH_PRESS_N, press, 0.0)
+    total = np.maximum(weights.sum(axis=-1, keepdims=True), 1e-9)
+    dx = x - (x * weights).sum(axis=-1, keepdims=True) / total
+    dy = y - (y * weights).sum(axis=-1, keepdims=True) / total
+    radius = np.sqrt(((dx * dx + dy * dy) * weights).sum(axis=-1, keepdims=True) / total)
+    scale = np.where(weights > 0, 1.0 / np.maximum(radius, 1e-3), 0.0)
+    return np.stack([dx * scale, dy * scale], axis=-1)
 
 
 def select_channels(X: np.ndarray, channels: str, source_channels: tuple[str, ...]) -> np.ndarray:
@@ -90,8 +110,10 @@ def select_channels(X: np.ndarray, channels: str, source_channels: tuple[str, ..
     if channels == "wrench":
         return wrench
     fz = wrench[..., 2]
-    safe = np.where(np.abs(fz) > 0.2, fz, -0.2)
+    safe = np.where(np.abs(fz) > MIN_PATH_PRESS_N, fz, -MIN_PATH_PRESS_N)
     x, y = -wrench[..., 4] / safe, wrench[..., 3] / safe
+    if channels == "wrench+touch":
+        return np.concatenate([wrench, normalized_path(x, y, -fz).astype(wrench.dtype)], axis=-1)
     return np.stack([x, y, -fz], axis=-1)
 
 

@@ -210,7 +210,15 @@ def _assemble(series: list[np.ndarray], labels: np.ndarray, series_name: str, la
     if short:
         count = series[short[0]].shape[0]
         raise MatImportError(f"series '{series_name}': item {short[0]} has {count} sample(s), at least 2 are needed")
-    X = np.stack([resample_segment(np.arange(s.shape[0], dtype=float), s, SEGMENT_LENGTH) for s in series])
+    # Series of the paper's 100 samples are taken as they are; others are reduced as live touches are.
+    X = np.stack(
+        [
+            s
+            if s.shape[0] == SEGMENT_LENGTH
+            else resample_segment(np.arange(s.shape[0], dtype=float), s, SEGMENT_LENGTH)
+            for s in series
+        ]
+    )
     # Checked after the cast: values beyond float32's range (a corrupt file) would become Inf there.
     X = X.astype(np.float32)
     if not np.isfinite(X).all():

@@ -116,7 +116,7 @@ def augment_dataset(
     if config.augment == "none" or (not config.reversed_copies and not config.rotation_angles_deg):
         return X, y
     if len(channels) != 6:
-        raise ValueError("augmentation transforms the wrench only: train on the 'wrench' or 'touch' channels")
+        raise ValueError("augmentation transforms the wrench only: train on channels derived from the wrench")
     index = _wrench_view(channels)
     W = X[..., index]
     reverse = reverse_paper if config.augment == "paper" else reverse_physical
@@ -378,4 +378,6 @@ def _input_names(channels: str) -> tuple[str, ...]:
         return WRENCH_NAMES
     if channels == "touch":
         return ("x", "y", "press")
+    if channels == "wrench+touch":
+        return (*WRENCH_NAMES, "path_x", "path_y")
     return CHANNEL_NAMES
