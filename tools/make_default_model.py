@@ -203,18 +203,20 @@ def compare_on_validation(folders: list[Path], rotations: int) -> None:
         print(f"{folder}: mean of the {len(cells)} cells {np.mean(cells) * 100:.2f} % (trained in {training_s:.0f} s)")
 
 
+def network_text(config: ClassifierConfig) -> str:
+    """ "Bi-LSTM, 64 hidden per direction" or "1-D CNN, base width 64"."""
+    if config.architecture == "bilstm":
+        return f"Bi-LSTM, {config.hidden} hidden per direction"
+    return f"1-D CNN, base width {2 * config.hidden}"
+
+
 def report_progress(epoch: int, loss: float) -> None:
     if epoch % 50 == 0:
         print(f"epoch {epoch} loss {loss:.4f}", flush=True)
 
 
-def train_model(
-    train: dict, epochs: int, hidden: int, channels: str = "wrench", per_case_scale: bool = False
-) -> DigitModel:
-    """The default network, trained on the ``train`` dataset with the recipe in the module docstring."""
-    classifier = ClassifierConfig(
-        architecture="bilstm", channels=channels, hidden=hidden, per_case_scale=per_case_scale
-    )
+def train_model(train: dict, epochs: int, classifier: ClassifierConfig) -> DigitModel:
+    """The ``classifier`` network, trained on the ``train`` dataset with the recipe in the module docstring."""
     training = TrainingConfig(
         epochs=epochs,
         augment="physical",
@@ -304,7 +306,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--epochs", type=int, default=200)
     parser.add_argument("--inference-rotations", type=int, default=3)
-    parser.add_argument("--hidden", type=int, default=64, help="Bi-LSTM hidden units per direction")
+    parser.add_argument("--architecture", choices=("bilstm", "cnn"), default="bilstm")
+    parser.add_argument("--hidden", type=int, default=64, help="Bi-LSTM hidden units per direction (CNN: width ÷ 2)")
     parser.add_argument(
         "--channels", choices=("wrench", "wrench+touch"), default="wrench+touch", help="the network's input channels"
     )
@@ -345,7 +348,13 @@ def main() -> None:
     else:
         names = training_set_names(args.train_writers, args.full_contact_writers, args.full_contact_reversed_writers)
         train = training_data(names)
-        model = train_model(train, args.epochs, args.hidden, args.channels, args.per_case_scale)
+        classifier = ClassifierConfig(
+            architecture=args.architecture,
+            channels=args.channels,
+            hidden=args.hidden,
+            per_case_scale=args.per_case_scale,
+        )
+        model = train_model(train, args.epochs, classifier)
         model.summary["training_sets"] = {
             name: {
                 **{key: getattr(DATASETS[name], key) for key in ("users", "per_digit", "poses", "physics")},
@@ -368,9 +377,7 @@ def main() -> None:
         "",
         f"- training data: {model.summary['cases']} digits: " + training_sets_text(model) + ";",
         f"  offline accuracy on the held-out 30 %: {model.summary['offline_test_accuracy'] * 100:.1f} %",
-        f"- network: Bi-LSTM, {model.config.hidden} hidden per direction, {model.config.channels} input; "
-        f"{args.epochs} epochs, "
-        "Adam 0.002;",
+        f"- network: {network_text(model.config)}, {model.config.channels} input; {args.epochs} epochs, Adam 0.002;",
         "  physical augmentation (reversal, random rotation ±180°)",
         f"- segments: resampled to 100 by {model.summary.get('resampling', 'linear-interpolation')}",
         f"- training time: {model.summary['training_seconds']:.0f} s on this machine (2 cores)",
