@@ -2,13 +2,17 @@
 CNN baseline of the same input, and the shipped model's training time: the recipe of
 ``tools/make_default_model.py`` timed for 10 epochs on data of the same size (an epoch's cost does not
 depend on the values) and scaled to its epochs, beside the time recorded in model.json when it was
-trained. Prints a table, then one JSON object on the last line.
+trained. ``--against MODEL_DIR`` also times another model (an earlier default, say) alone, in the same
+run, for a ratio that this machine's wander does not blur. Prints a table, then one JSON object on the
+last line.
 
-    python benchmarks/classifier.py
+    python benchmarks/classifier.py [--against out/replaced]
 """
 
+import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -31,6 +35,9 @@ def per_digit_ms(model: DigitModel, batch: int, repeats: int = 200) -> float:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--against", type=Path, metavar="MODEL_DIR", help="another model to time alone")
+    args = parser.parse_args()
     torch.set_num_threads(1)  # "on one core"
     shipped = load_default_model()
     config = shipped.config
@@ -81,6 +88,16 @@ def main() -> None:
         f"epochs (10 timed here, scaled); {figures['default_training_s_recorded']:.0f} s recorded in model.json"
     )
     print(f"batch 1 by inference rotations: {by_rotations} (ms per digit)")
+    if args.against is not None:
+        other = DigitModel.load(args.against)
+        figures["against_batch1_ms"] = per_digit_ms(other, 1)
+        figures["shipped_batch1_ms_beside_it"] = per_digit_ms(shipped, 1)
+        figures["ratio_shipped_to_against"] = figures["shipped_batch1_ms_beside_it"] / figures["against_batch1_ms"]
+        print(
+            f"{args.against} ({other.config.channels}, {other.inference_rotations} rotations): "
+            f"{figures['against_batch1_ms']:.3f} ms/digit alone; the shipped model beside it "
+            f"{figures['shipped_batch1_ms_beside_it']:.3f} ms (ratio {figures['ratio_shipped_to_against']:.2f})"
+        )
     print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in figures.items()}))
 
 

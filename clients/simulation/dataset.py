@@ -180,8 +180,6 @@ class _SessionJob:
     """One session to simulate: everything random is drawn beforehand, so any process gives the same log."""
 
     index: int
-    writer_name: str
-    pose_name: str
     plan: SessionPlan
     sensor_seed: int
     spec: DatasetSpec
@@ -293,7 +291,7 @@ def generate_dataset(
     for index, (writer, pose_name, q, items) in enumerate(sessions):
         # Plan and sensor seed drawn in this order, session by session, whatever the number of workers.
         plan = plan_session(writer, items, q, rng, pose_name=pose_name, config=spec.session)
-        jobs.append(_SessionJob(index, writer.name, pose_name, plan, int(rng.integers(2**31)), spec, out))
+        jobs.append(_SessionJob(index, plan, int(rng.integers(2**31)), spec, out))
     total = sum(len(job.plan.digits) for job in jobs)
     summary = {"sessions": len(jobs), "poses": [name for name, _ in poses], "spec": _jsonable(asdict(spec))}
     return _collect(_run_session, jobs, total, out, summary, progress=progress, meshcat=meshcat, workers=workers)
