@@ -222,7 +222,7 @@ BAD_FILES = [
     ("model: corrupt weights", lambda p: DigitModel.load(_model_copy(p, lambda f: _write(f / "weights.pt", b"xx"))),
      ModelFileError, "not a readable weights file"),
     ("model: for other channels", lambda p: DigitModel.load(_model_copy(p, _other_channels)), ModelFileError,
-     "normalization for 6 channels, but model.json says 13"),
+     "normalization for 8 channels, but model.json says 13"),  # the shipped model reads wrench+touch (8)
     ("model: wrong format version", lambda p: DigitModel.load(_model_copy(p, lambda f: _write(
         f / "model.json", json.dumps({"format_version": 99}).encode()))), ModelFileError, "format_version 99"),
 ]  # fmt: skip
