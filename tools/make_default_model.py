@@ -24,7 +24,8 @@
    70/30 split; 200 epochs), with our physical augmentation: a reversed copy of half the cases and a
    fresh random rotation (±180°) of every case in every epoch.
 4. Classify at 3 rotations 120° apart and average (``inference_rotations``): of the settings within
-   0.85 ms per digit on one core (benchmarks/classifier.py), the best on the validation writers, and
+   0.85 ms per digit on one core (benchmarks/classifier.py), the best on the validation writers for the
+   wrench network (kept for wrench+touch, which costs 1.1× as much), and
 5. write the model into service/recognition/default_model/ with REPORT.md and confusion.png; the
    report also scores the same network without rotation averaging, and pools every full-contact
    held-out digit into one row for the targets.
