@@ -56,7 +56,7 @@ from digitact.clients.simulation.dataset import FEATURES, DatasetSpec, cached_da
 from digitact.clients.simulation.writers import parse_variant
 from digitact.evaluation.figures import confusion_matrix_png
 from digitact.service.atomic_files import write_atomically
-from digitact.service.recognition.classifiers import ClassifierConfig
+from digitact.service.recognition.classifiers import ARCHITECTURES, ClassifierConfig
 from digitact.service.recognition.default_model import default_model_dir
 from digitact.service.recognition.model import DigitModel, TrainingConfig
 from digitact.service.recognition.online import CHANNEL_NAMES
@@ -307,7 +307,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--epochs", type=int, default=200)
     parser.add_argument("--inference-rotations", type=int, default=3)
-    parser.add_argument("--architecture", choices=("bilstm", "cnn"), default="bilstm")
+    parser.add_argument("--architecture", choices=ARCHITECTURES, default="bilstm")
     parser.add_argument("--hidden", type=int, default=64, help="Bi-LSTM hidden units per direction (CNN: width ÷ 2)")
     parser.add_argument(
         "--channels", choices=("wrench", "wrench+touch"), default="wrench+touch", help="the network's input channels"

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from digitact.service.recognition.augmentation import centre_of_pressure
 from digitact.service.recognition.online import CHANNEL_NAMES
 
 __all__ = [
@@ -83,11 +84,12 @@ def scale_cases(inputs: np.ndarray, channels: str) -> np.ndarray:
     return inputs / mean_press
 
 
-def normalized_path(x: np.ndarray, y: np.ndarray, press: np.ndarray) -> np.ndarray:
-    """(..., T, 2): the touch path relative to its press-weighted centre, in units of its press-weighted
-    RMS radius; 0 where the press is below MIN_PATH_PRESS_N. A shape descriptor that does not change with
-    where on the pad, or how large, a person writes."""
-    weights = np.where(press > MIN_PATH_PRESS_N, press, 0.0)
+def normalized_path(path: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(..., T, 2): the touch path ``path`` (..., T, 2) relative to its ``weights``-weighted centre, in
+    units of its weighted RMS radius; 0 where the weight is 0. With ``centre_of_pressure``'s path and
+    weights (the press, where it is firm), a shape descriptor that does not change with where on the pad,
+    or how large, a person writes."""
+    x, y = path[..., 0], path[..., 1]  # one component at a time: twice as fast as on (..., T, 2) here
     total = np.maximum(weights.sum(axis=-1, keepdims=True), 1e-9)
     dx = x - (x * weights).sum(axis=-1, keepdims=True) / total
     dy = y - (y * weights).sum(axis=-1, keepdims=True) / total
@@ -109,11 +111,12 @@ def select_channels(X: np.ndarray, channels: str, source_channels: tuple[str, ..
         raise ValueError(f"channels {channels!r} need Fx..Mz, the data has {names}") from None
     if channels == "wrench":
         return wrench
+    if channels == "wrench+touch":
+        path, weights = centre_of_pressure(wrench, min_press=MIN_PATH_PRESS_N)
+        return np.concatenate([wrench, normalized_path(path, weights).astype(wrench.dtype)], axis=-1)
     fz = wrench[..., 2]
     safe = np.where(np.abs(fz) > MIN_PATH_PRESS_N, fz, -MIN_PATH_PRESS_N)
     x, y = -wrench[..., 4] / safe, wrench[..., 3] / safe
-    if channels == "wrench+touch":
-        return np.concatenate([wrench, normalized_path(x, y, -fz).astype(wrench.dtype)], axis=-1)
     return np.stack([x, y, -fz], axis=-1)
 
 
