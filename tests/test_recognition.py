@@ -1,6 +1,7 @@
 """Segmentation on synthetic streams, the recognizer's events, model files, and a tiny train → recognize run."""
 
 import json
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -309,6 +310,11 @@ def test_train_and_recognize_refuse_bad_input(tmp_path, capsys):
     np.savez(tmp_path / "old.npz", X=X, digit=np.arange(20) % 10, channels=np.array(CHANNEL_NAMES))
     assert main(["train", str(tmp_path / "old.npz"), "-o", str(tmp_path / "m"), "--epochs", "1", "--hidden", "4"]) == 0
     assert "was resampled by 'unknown', the service resamples by 'bin-mean'" in capsys.readouterr().out
+    small = ["train", str(tmp_path / "old.npz"), "-o", str(tmp_path / "m"), "--epochs", "1", "--hidden", "4"]
+    assert main([*small, "--test-fraction", "1.5"]) == 2
+    assert "test_fraction within [0, 1)" in capsys.readouterr().err
+    assert main([*small, "--test-fraction", "0", "--lr-schedule", "cosine"]) == 0
+    assert "no cases held out (--test-fraction 0)" in capsys.readouterr().out
     np.savez(tmp_path / "log.npz", t=np.arange(3.0), q=np.zeros((3, 7)), tau_measured=np.zeros((3, 7)))
     capsys.readouterr()
     assert (
@@ -335,3 +341,35 @@ def test_training_is_deterministic_for_a_seed():
     a = DigitModel.fit(X, y, classifier=config, training=TrainingConfig(epochs=3, seed=7))
     b = DigitModel.fit(X, y, classifier=config, training=TrainingConfig(epochs=3, seed=7))
     np.testing.assert_array_equal(a.predict_proba(X), b.predict_proba(X))
+
+
+class _RecordingAdam(torch.optim.Adam):
+    """Adam that notes the learning rate of every step it takes."""
+
+    rates: ClassVar[list[float]] = []
+
+    def step(self, closure=None):
+        _RecordingAdam.rates.append(self.param_groups[0]["lr"])
+        return super().step(closure)
+
+
+@pytest.mark.parametrize("schedule", ["constant", "cosine"])
+def test_learning_rate_schedule_is_what_the_config_says(monkeypatch, schedule):
+    monkeypatch.setattr(torch.optim, "Adam", _RecordingAdam)
+    _RecordingAdam.rates = []
+    X = np.random.default_rng(1).normal(size=(20, 100, 13)).astype(np.float32)
+    y = np.repeat(np.arange(10), 2)
+    training = TrainingConfig(epochs=4, batch_size=14, test_fraction=0.0, lr_schedule=schedule)
+    model = DigitModel.fit(X, y, classifier=ClassifierConfig(hidden=4), training=training)
+    # 20 cases, all trained on (no offline split), batches of 14: two steps per epoch.
+    assert model.summary["test_cases"] == 0 and model.summary["train_cases"] == 20
+    per_epoch = np.array(_RecordingAdam.rates).reshape(4, 2)
+    assert np.all(per_epoch[:, 0] == per_epoch[:, 1])
+    expected = [0.002] * 4 if schedule == "constant" else [0.001 * (1 + np.cos(np.pi * e / 4)) for e in range(4)]
+    np.testing.assert_allclose(per_epoch[:, 0], expected, rtol=1e-9)
+    assert model.summary["training"]["lr_schedule"] == schedule
+
+
+def test_unknown_learning_rate_schedule_is_refused():
+    with pytest.raises(ValueError, match="lr_schedule must be one of"):
+        TrainingConfig(lr_schedule="step")

@@ -58,7 +58,7 @@ from digitact.evaluation.figures import confusion_matrix_png
 from digitact.service.atomic_files import write_atomically
 from digitact.service.recognition.classifiers import ARCHITECTURES, ClassifierConfig
 from digitact.service.recognition.default_model import default_model_dir
-from digitact.service.recognition.model import DigitModel, TrainingConfig
+from digitact.service.recognition.model import LR_SCHEDULES, DigitModel, TrainingConfig
 from digitact.service.recognition.online import CHANNEL_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
@@ -211,15 +211,33 @@ def network_text(config: ClassifierConfig) -> str:
     return f"1-D CNN, base width {2 * config.hidden}"
 
 
+def offline_text(summary: dict) -> str:
+    """The paper's offline accuracy (on the training data's held-out share), or that none was kept out."""
+    fraction = summary["training"].get("test_fraction", 0.3)
+    if not summary["test_cases"]:
+        return "every training case was trained on (no offline split)"
+    return f"offline accuracy on the held-out {fraction * 100:.0f} %: {summary['offline_test_accuracy'] * 100:.1f} %"
+
+
+def optimizer_text(training: dict) -> str:
+    """``Adam 0.002`` (the paper's), or with the cosine schedule if the model used it."""
+    text = f"Adam {training['learning_rate']:g}"
+    return text + ", cosine decay to 0" if training.get("lr_schedule", "constant") == "cosine" else text
+
+
 def report_progress(epoch: int, loss: float) -> None:
     if epoch % 50 == 0:
         print(f"epoch {epoch} loss {loss:.4f}", flush=True)
 
 
-def train_model(train: dict, epochs: int, classifier: ClassifierConfig) -> DigitModel:
+def train_model(
+    train: dict, epochs: int, classifier: ClassifierConfig, *, lr_schedule: str = "constant", test_fraction: float = 0.3
+) -> DigitModel:
     """The ``classifier`` network, trained on the ``train`` dataset with the recipe in the module docstring."""
     training = TrainingConfig(
         epochs=epochs,
+        lr_schedule=lr_schedule,
+        test_fraction=test_fraction,
         augment="physical",
         reversed_copies=True,
         random_rotation=True,
@@ -312,6 +330,10 @@ def main() -> None:
     parser.add_argument(
         "--channels", choices=("wrench", "wrench+touch"), default="wrench+touch", help="the network's input channels"
     )
+    parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="constant", help="Adam's rate over the epochs")
+    parser.add_argument(
+        "--test-fraction", type=float, default=0.3, help="training cases kept out for the offline accuracy (0: none)"
+    )
     parser.add_argument("--per-case-scale", action="store_true", help="divide each digit's wrench by its mean press")
     parser.add_argument(
         "--train-writers", type=int, default=60, help="simulated writers in the fast-physics training set"
@@ -355,7 +377,9 @@ def main() -> None:
             hidden=args.hidden,
             per_case_scale=args.per_case_scale,
         )
-        model = train_model(train, args.epochs, classifier)
+        model = train_model(
+            train, args.epochs, classifier, lr_schedule=args.lr_schedule, test_fraction=args.test_fraction
+        )
         model.summary["training_sets"] = {
             name: {
                 **{key: getattr(DATASETS[name], key) for key in ("users", "per_digit", "poses", "physics")},
@@ -377,8 +401,9 @@ def main() -> None:
         "set, epochs); the held-out writers only score them.",
         "",
         f"- training data: {model.summary['cases']} digits: " + training_sets_text(model) + ";",
-        f"  offline accuracy on the held-out 30 %: {model.summary['offline_test_accuracy'] * 100:.1f} %",
-        f"- network: {network_text(model.config)}, {model.config.channels} input; {args.epochs} epochs, Adam 0.002;",
+        f"  {offline_text(model.summary)}",
+        f"- network: {network_text(model.config)}, {model.config.channels} input; {args.epochs} epochs, "
+        f"{optimizer_text(model.summary['training'])};",
         "  physical augmentation (reversal, random rotation ±180°)",
         f"- segments: resampled to 100 by {model.summary.get('resampling', 'linear-interpolation')}",
         f"- training time: {model.summary['training_seconds']:.0f} s on this machine (2 cores)",

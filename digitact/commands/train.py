@@ -15,7 +15,7 @@ from tqdm import tqdm
 
 from digitact.commands.common import CommandError
 from digitact.service.recognition.classifiers import ARCHITECTURES, CHANNEL_SETS, ClassifierConfig
-from digitact.service.recognition.model import AUGMENTATIONS, DigitModel, TrainingConfig
+from digitact.service.recognition.model import AUGMENTATIONS, LR_SCHEDULES, DigitModel, TrainingConfig
 from digitact.service.recognition.resampling import RESAMPLING
 
 __all__ = ["load_dataset", "register", "run"]
@@ -31,6 +31,15 @@ def register(subparsers) -> None:
     parser.add_argument("--hidden", type=int, default=ClassifierConfig.hidden, help="hidden units per direction")
     parser.add_argument("--epochs", type=int, default=TrainingConfig.epochs)
     parser.add_argument("--learning-rate", type=float, default=TrainingConfig.learning_rate)
+    parser.add_argument(
+        "--lr-schedule", choices=LR_SCHEDULES, default="constant", help="constant (the paper) or cosine decay to 0"
+    )
+    parser.add_argument(
+        "--test-fraction",
+        type=float,
+        default=TrainingConfig.test_fraction,
+        help="cases held out for the offline accuracy (0: train on all)",
+    )
     parser.add_argument("--batch-size", type=int, default=TrainingConfig.batch_size)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--augment", choices=AUGMENTATIONS, default="none", help="formulas for the copies below")
@@ -92,6 +101,8 @@ def run(args: argparse.Namespace) -> int:
         training = TrainingConfig(
             epochs=args.epochs,
             learning_rate=args.learning_rate,
+            lr_schedule=args.lr_schedule,
+            test_fraction=args.test_fraction,
             batch_size=args.batch_size,
             seed=args.seed,
             augment=args.augment,
@@ -125,9 +136,11 @@ def run(args: argparse.Namespace) -> int:
     model.summary["resampling"] = resampling
     model.save(args.output, extra={"dataset": str(args.dataset)})
     s = model.summary
-    print(
-        f"offline accuracy {s['offline_test_accuracy'] * 100:.2f} % on {s['test_cases']} held-out cases "
-        f"(train {s['train_accuracy'] * 100:.2f} %), {s['training_seconds']:.0f} s"
+    offline = (
+        f"offline accuracy {s['offline_test_accuracy'] * 100:.2f} % on {s['test_cases']} held-out cases"
+        if s["test_cases"]
+        else "no cases held out (--test-fraction 0)"
     )
+    print(f"{offline} (train {s['train_accuracy'] * 100:.2f} %), {s['training_seconds']:.0f} s")
     print(f"wrote {args.output}/model.json and weights.pt")
     return 0

@@ -29,11 +29,20 @@ from digitact.service.recognition.augmentation import (
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network, scale_cases, select_channels
 from digitact.service.recognition.online import CHANNEL_NAMES
 
-__all__ = ["FORMAT_VERSION", "DigitModel", "ModelFileError", "TrainingConfig", "augment_dataset", "split_cases"]
+__all__ = [
+    "FORMAT_VERSION",
+    "LR_SCHEDULES",
+    "DigitModel",
+    "ModelFileError",
+    "TrainingConfig",
+    "augment_dataset",
+    "split_cases",
+]
 
 FORMAT_VERSION = 1
 WRENCH_NAMES = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 AUGMENTATIONS = ("none", "paper", "physical")
+LR_SCHEDULES = ("constant", "cosine")
 
 
 class ModelFileError(ValueError):
@@ -46,6 +55,9 @@ class TrainingConfig:
 
     epochs: int = 500
     learning_rate: float = 0.002
+    lr_schedule: str = "constant"
+    """``constant`` (the paper) or ``cosine``: the rate falls from ``learning_rate`` to 0 over the epochs
+    along half a cosine, so the last epochs settle instead of jumping about at the full rate."""
     batch_size: int = 64
     seed: int = 0
     test_fraction: float = 0.3
@@ -71,6 +83,8 @@ class TrainingConfig:
     def __post_init__(self) -> None:
         if self.augment not in AUGMENTATIONS:
             raise ValueError(f"augment must be one of {AUGMENTATIONS}, got {self.augment!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
         check_inference_rotations(self.inference_rotations)
         if self.epochs < 1 or self.batch_size < 1 or not 0 <= self.test_fraction < 1:
             raise ValueError("epochs and batch_size must be ≥ 1 and test_fraction within [0, 1)")
@@ -209,7 +223,8 @@ class DigitModel:
         training: TrainingConfig | None = None,
         progress: Callable[[int, float], None] | None = None,
     ) -> "DigitModel":
-        """Trains on (X, y) with the paper's 70/30 split; the summary holds train/test accuracy.
+        """Trains on (X, y) split as ``training.test_fraction`` says (the paper's 70/30 by default); the
+        summary holds train/test accuracy (test NaN when nothing is held out).
 
         ``progress(epoch, loss)`` is called after each epoch. Deterministic for a seed.
         """
@@ -235,6 +250,11 @@ class DigitModel:
         std = inputs.reshape(-1, inputs.shape[-1]).std(axis=0) + 1e-6
         network = build_network(classifier)
         optimizer = torch.optim.Adam(network.parameters(), lr=training.learning_rate)
+        schedule = (
+            torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=training.epochs)
+            if training.lr_schedule == "cosine"
+            else None
+        )
         loss_fn = nn.CrossEntropyLoss()
         rotate = rotate_paper if training.augment == "paper" else rotate_physical
         reverse = reverse_paper if training.augment == "paper" else reverse_physical
@@ -264,6 +284,8 @@ class DigitModel:
                 optimizer.step()
                 total += float(loss.detach()) * len(batch)
             loss_value = total / len(order)
+            if schedule is not None:
+                schedule.step()
             if progress is not None:
                 progress(epoch + 1, loss_value)
         model = DigitModel(
