@@ -14,15 +14,18 @@
    choice to check it, and upheld it; the report scores the shipped model on the 800 reversed digits.
    When the segments became bin means instead of samples (service/recognition/resampling.py; every
    dataset here segmented again from its logs), the same rule chose the wrench + touch-path input
-   (``--channels wrench+touch``, 98.2 %) over the wrench alone retrained (97.7 %).
+   (``--channels wrench+touch``, 98.2 %) over the wrench alone retrained (97.7 %). Then a cosine decay
+   of Adam's rate to 0 over the epochs (``--lr-schedule cosine``, 98.36 %) beat the paper's constant
+   rate (98.21 %) and, by a hair, the same with every training case trained on (``--test-fraction 0
+   --epochs 140``, the same number of steps: 98.35 %).
    Held-out data: 12 writers never seen in training (user101..) drawing every digit 3 times standard,
    reversed, rotated +90, −90, 45, 135 and 180 degrees for real, at 4 other random poses, fast physics;
    and 6 + 6 + 20 more (user201.., user211.., user231..) once each at 3 other poses in full contact
    (the 20 were added after the choice, and scored once).
 3. Train: Bi-LSTM (64 hidden per direction) on the wrench and the touch path recovered from it (centred
-   on the digit, scaled to its size: ``wrench+touch``), the paper's optimizer settings (Adam 0.002,
-   70/30 split; 200 epochs), with our physical augmentation: a reversed copy of half the cases and a
-   fresh random rotation (±180°) of every case in every epoch.
+   on the digit, scaled to its size: ``wrench+touch``), Adam from the paper's rate 0.002 decaying to 0
+   along a cosine, the paper's 70/30 split, 200 epochs, with our physical augmentation: a reversed
+   copy of half the cases and a fresh random rotation (±180°) of every case in every epoch.
 4. Classify at 3 rotations 120° apart and average (``inference_rotations``): of the settings within
    0.85 ms per digit on one core (benchmarks/classifier.py), the best on the validation writers for the
    wrench network (kept for wrench+touch, which costs 1.1× as much), and
@@ -36,7 +39,7 @@ shipped folder by default): a minute instead of ten. ``--compare DIR …`` score
 validation writers alone and prints the rule's mean.
 
     python tools/make_default_model.py [--epochs 200] [--inference-rotations 3] [--train-writers 60]
-        [--full-contact-writers 40] [--hidden 64] [--channels wrench+touch]
+        [--full-contact-writers 40] [--hidden 64] [--channels wrench+touch] [--lr-schedule cosine]
     python tools/make_default_model.py --evaluate-only --inference-rotations 4 --out out/k4
     python tools/make_default_model.py --compare service/recognition/default_model out/cand/B
 """
@@ -231,7 +234,7 @@ def report_progress(epoch: int, loss: float) -> None:
 
 
 def train_model(
-    train: dict, epochs: int, classifier: ClassifierConfig, *, lr_schedule: str = "constant", test_fraction: float = 0.3
+    train: dict, epochs: int, classifier: ClassifierConfig, *, lr_schedule: str = "cosine", test_fraction: float = 0.3
 ) -> DigitModel:
     """The ``classifier`` network, trained on the ``train`` dataset with the recipe in the module docstring."""
     training = TrainingConfig(
@@ -330,7 +333,7 @@ def main() -> None:
     parser.add_argument(
         "--channels", choices=("wrench", "wrench+touch"), default="wrench+touch", help="the network's input channels"
     )
-    parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="constant", help="Adam's rate over the epochs")
+    parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="cosine", help="Adam's rate over the epochs")
     parser.add_argument(
         "--test-fraction", type=float, default=0.3, help="training cases kept out for the offline accuracy (0: none)"
     )
@@ -398,7 +401,7 @@ def main() -> None:
         "Written by `python tools/make_default_model.py` (see its docstring for the recipe). Accuracy on writers",
         "that were never in training, at poses never in training, every variant drawn for real in the simulation.",
         "The validation writers chose the settings (network size, rotations at inference, the full-contact training",
-        "set, epochs); the held-out writers only score them.",
+        "set, epochs, the learning-rate schedule); the held-out writers only score them.",
         "",
         f"- training data: {model.summary['cases']} digits: " + training_sets_text(model) + ";",
         f"  {offline_text(model.summary)}",
