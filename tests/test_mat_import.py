@@ -155,3 +155,72 @@ def test_evaluate_runs_on_imported_recordings(tmp_path, capsys):
         assert figure in report and (out / figure).stat().st_size > 5000, figure
     assert main([*arguments, "--test", "no-equals-sign"]) == 2
     assert "NAME=DATASET" in capsys.readouterr().err
+
+
+def paper_copies(series: np.ndarray, kind: str, reversal_signs=None) -> np.ndarray:
+    """The augmented copies the published files add: Eq. (1) or Eq. (2) at ±90° on the wrench channels
+    of raw series (torques copied as they are: the files' torques of copies are not known here)."""
+    from digitact.service.recognition.augmentation import PAPER_REVERSAL_SIGNS, rotate_paper
+
+    wrench = series[..., 7:]
+    if kind == "reversed":
+        copy = series[:, ::-1].copy()
+        copy[..., 7:] = wrench[:, ::-1] * (PAPER_REVERSAL_SIGNS if reversal_signs is None else reversal_signs)
+        return copy
+    copies = []
+    for angle in (90.0, -90.0):
+        copy = series.copy()
+        copy[..., 7:] = rotate_paper(wrench, angle)
+        copies.append(copy)
+    return np.concatenate(copies)
+
+
+def test_a_reversed_file_tells_recordings_from_copies(tmp_path, capsys):
+    # Raw series of 237 samples: the reversal must survive the resampling to 100, and with 83 cases the
+    # labels' length, not nearness to 100, tells the case axis from the time axis.
+    originals, labels = learnable_series(40, 3)
+    raw = np.repeat(originals, 3, axis=1)[:, :237] + np.random.default_rng(4).normal(0, 0.01, (40, 237, 13))
+    strays = np.random.default_rng(5).normal(size=(3, 237, 13))  # series with no partner
+    series = np.concatenate([raw, paper_copies(raw, "reversed"), strays])
+    path = tmp_path / "pHRI-DIGI-TACT_MultipleUsers_Reversed.mat"
+    scipy.io.savemat(path, {"X": series, "Y": np.r_[labels, labels, [1, 2, 3]][:, None].astype(float)})
+    data = import_mat(path)
+    assert data.variant == "reversed"
+    assert list(data.case_variant) == ["standard"] * 40 + ["reversed"] * 40 + ["reversed"] * 3
+    assert "40 recorded series and their copies by the paper's Eq. (1)" in data.copies_summary
+    assert "3 series matched nothing" in data.copies_summary
+    # A reversal that keeps Mx's sign (ours) is found as well, and named.
+    from digitact.service.recognition.augmentation import PHYSICAL_REVERSAL_SIGNS
+
+    physical = np.concatenate([raw, paper_copies(raw, "reversed", PHYSICAL_REVERSAL_SIGNS)])
+    scipy.io.savemat(path, {"X": physical, "Y": np.r_[labels, labels][:, None].astype(float)})
+    data = import_mat(path)
+    assert (data.case_variant[:40] == "standard").all() and (data.case_variant[40:] == "reversed").all()
+    assert "keeping Mx" in data.copies_summary
+    assert main(["import-mat", str(path), "-o", str(tmp_path / "rev")]) == 0
+    assert "variants: 40 recorded series" in capsys.readouterr().out
+    with np.load(tmp_path / "rev" / "dataset.npz") as saved:
+        assert list(saved["variant"]) == ["standard"] * 40 + ["reversed"] * 40
+        assert saved["reversed"].sum() == 40
+
+
+def test_a_rotated_file_places_every_copy_in_any_order(tmp_path):
+    originals, labels = learnable_series(30, 6)
+    series = np.concatenate([originals, paper_copies(originals, "rotated")])
+    truth = np.array(["standard"] * 30 + ["rot+90"] * 30 + ["rot-90"] * 30)
+    order = np.random.default_rng(7).permutation(90)  # the file's order must not matter here
+    path = tmp_path / "pHRI-DIGI-TACT_MultipleUsers_Rotated.mat"
+    scipy.io.savemat(path, {"X": series[order], "Y": np.tile(labels, 3)[order][:, None].astype(float)})
+    data = import_mat(path)
+    assert list(data.case_variant) == list(truth[order])
+    expected_angle = {"standard": 0.0, "rot+90": 90.0, "rot-90": -90.0}
+    np.testing.assert_array_equal(data.case_angle_deg, [expected_angle[v] for v in truth[order]])
+    assert "0 series matched nothing" in data.copies_summary
+
+
+def test_a_rotated_file_without_copies_keeps_its_name(tmp_path):
+    path = tmp_path / "SomethingRotated.mat"
+    scipy.io.savemat(path, {"X": SERIES, "Y": LABELS[:, None].astype(float)})
+    data = import_mat(path)
+    assert (data.case_variant == "rotated").all() and np.isnan(data.case_angle_deg).all()
+    assert data.copies_summary.startswith("0 recorded series")

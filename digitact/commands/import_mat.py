@@ -2,7 +2,8 @@
 
 Reads MATLAB v5 and v7.3 (HDF5) files, finds the series and the digit
 labels, resamples every series to 100 samples and writes a dataset file
-(``X`` (n, 100, 13) or (n, 100, 6) for wrench-only files, ``digit``, ...).
+(``X`` (n, 100, 13) or (n, 100, 6) for wrench-only files, ``digit``, ``variant`` per series:
+in the Reversed and Rotated files, the recordings are told from the paper's copies of them).
 When the layout cannot be understood, the error lists what the file contains.
 """
 
@@ -50,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
         "label_variable": data.label_variable,
         "cases": n,
         "variant": data.variant,
+        "variants_found": data.copies_summary,
         "features": {"resampling": RESAMPLING},
     }
     save_npz_atomic(
@@ -57,9 +59,9 @@ def run(args: argparse.Namespace) -> int:
         {
             "X": data.X,
             "digit": data.digit,
-            "variant": np.full(n, data.variant),
-            "reversed": np.full(n, data.variant == "reversed"),
-            "angle_deg": np.full(n, np.nan if data.variant == "rotated" else 0.0),
+            "variant": data.case_variant,
+            "reversed": data.case_variant == "reversed",
+            "angle_deg": data.case_angle_deg,
             "user": np.full(n, "unknown"),
             "pose": np.full(n, "unknown"),
             "session": np.full(n, -1, dtype=np.int64),
@@ -73,5 +75,8 @@ def run(args: argparse.Namespace) -> int:
         f"labels from '{data.label_variable}', variant {data.variant}"
     )
     print("per digit: " + ", ".join(f"{d}: {c}" for d, c in enumerate(counts)))
+    if data.copies_summary:
+        names, sizes = np.unique(data.case_variant, return_counts=True)
+        print(f"variants: {data.copies_summary}: " + ", ".join(f"{v} {c}" for v, c in zip(names, sizes, strict=True)))
     print(f"wrote {out}")
     return 0

@@ -6,6 +6,10 @@ it lists every variable, finds the series (a 3-D numeric array with a
 digit) and the labels (a vector of 0–9 / 1–10, numbers or strings, of the
 right length), and resamples each series to 100 samples. When it cannot
 tell, it fails with a message that lists what the file contains.
+
+A file named ``…Reversed…`` or ``…Rotated…`` holds recordings and the paper's
+augmented copies of them together; ``augmented_copies`` tells them apart, series
+by series.
 """
 
 from dataclasses import dataclass
@@ -13,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from digitact.service.recognition.augmented_copies import find_augmented_copies
 from digitact.service.recognition.online import CHANNEL_NAMES
 from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
 
@@ -36,6 +41,13 @@ class MatDataset:
     series_variable: str
     label_variable: str
     variant: str
+    """The file's variant, from its name: ``standard``, ``reversed`` or ``rotated``."""
+    case_variant: np.ndarray
+    """(n,) each series' own variant (``standard``, ``reversed``, ``rot+90``, ``rot-90``, or the file's)."""
+    case_angle_deg: np.ndarray
+    """(n,) each series' rotation [deg] (NaN where a rotated file's series could not be placed)."""
+    copies_summary: str = ""
+    """How the recordings were told from the copies (empty for a standard file)."""
 
 
 def read_mat_variables(path: str | Path) -> dict[str, object]:
@@ -109,6 +121,17 @@ def describe_variables(variables: dict[str, object]) -> str:
     return "; ".join(lines) or "(no variables)"
 
 
+def _series_readings(value) -> list[list[np.ndarray]]:
+    """Every way of reading ``value`` as series, the likeliest first: a 3-D array's two non-channel
+    axes can be (cases, time) or (time, cases), and the labels' length decides between them."""
+    first = _series_list(value)
+    if first is None:
+        return []
+    if isinstance(value, np.ndarray) and value.dtype != object and len(first) != first[0].shape[0]:
+        return [first, list(np.stack(first).transpose(1, 0, 2))]
+    return [first]
+
+
 def _series_list(value) -> list[np.ndarray] | None:
     """The series held by ``value`` as (time, channels) arrays, or None if it holds none."""
     if isinstance(value, np.ndarray) and value.dtype == object:
@@ -159,6 +182,8 @@ def _labels(value, n: int) -> np.ndarray | None:
             return None
     if array.dtype.kind not in "fiu" or not np.all(np.isfinite(array)) or not np.all(array == np.round(array)):
         return None
+    if np.abs(array).max(initial=0) > 10:  # no digit label; also keeps the cast below in range
+        return None
     array = array.astype(np.int64)
     if array.min() >= 0 and array.max() <= 9:
         return array
@@ -182,14 +207,16 @@ def import_mat(path: str | Path) -> MatDataset:
             flat.update({f"{name}.{key}": item for key, item in value.items()})
     variant = next((v for v in ("reversed", "rotated") if v in path.stem.lower()), "standard")
 
-    candidates = {name: s for name, value in flat.items() if (s := _series_list(value)) is not None}
-    for name, series in sorted(candidates.items(), key=lambda item: -len(item[1])):
-        for label_name, value in flat.items():
-            if label_name == name:
-                continue
-            labels = _labels(value, len(series))
-            if labels is not None:
-                return _assemble(series, labels, name, label_name, variant)
+    readings = {name: r for name, value in flat.items() if (r := _series_readings(value))}
+    candidates = {name: r[0] for name, r in readings.items()}
+    for name, series_readings in sorted(readings.items(), key=lambda item: -len(item[1][0])):
+        for series in series_readings:
+            for label_name, value in flat.items():
+                if label_name == name:
+                    continue
+                labels = _labels(value, len(series))
+                if labels is not None:
+                    return _assemble(series, labels, name, label_name, variant)
     # One variable per digit ("digit0", "N_3", …): the name carries the label.
     per_digit = {name: s for name, s in candidates.items() if _digit_in_name(name.split(".")[-1]) is not None}
     if len(per_digit) >= 2 and len({len(s[0][0]) for s in per_digit.values()}) == 1:
@@ -220,10 +247,16 @@ def _assemble(series: list[np.ndarray], labels: np.ndarray, series_name: str, la
         ]
     )
     # Checked after the cast: values beyond float32's range (a corrupt file) would become Inf there.
-    X = X.astype(np.float32)
+    with np.errstate(over="ignore"):  # overflow becomes Inf, refused just below
+        X = X.astype(np.float32)
     if not np.isfinite(X).all():
         raise MatImportError(f"series '{series_name}' holds NaN or Inf values (or values beyond ±3.4e38)")
     channels = CHANNEL_NAMES if X.shape[2] == 13 else WRENCH_NAMES
+    if variant == "standard":
+        case_variant, case_angle, summary = np.full(len(X), "standard"), np.zeros(len(X)), ""
+    else:
+        copies = find_augmented_copies(X[..., [channels.index(name) for name in WRENCH_NAMES]], variant)
+        case_variant, case_angle, summary = copies.variant, copies.angle_deg, copies.summary
     return MatDataset(
         X=X,
         digit=labels,
@@ -231,4 +264,7 @@ def _assemble(series: list[np.ndarray], labels: np.ndarray, series_name: str, la
         series_variable=series_name,
         label_variable=label_name,
         variant=variant,
+        case_variant=case_variant,
+        case_angle_deg=case_angle,
+        copies_summary=summary,
     )
