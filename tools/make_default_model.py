@@ -21,7 +21,9 @@
    Held-out data: 12 writers never seen in training (user101..) drawing every digit 3 times standard,
    reversed, rotated +90, −90, 45, 135 and 180 degrees for real, at 4 other random poses, fast physics;
    and 6 + 6 + 20 more (user201.., user211.., user231..) once each at 3 other poses in full contact
-   (the 20 were added after the choice, and scored once).
+   (the 20 were added after the choice, and scored once). Confirmation data, declared after the
+   cosine-schedule model was chosen (every set above had been read by earlier shipped models): 12 more
+   writers (user121..) on the fast path and 20 (user261..) in full contact, drawn as the held-out ones.
 3. Train: Bi-LSTM (64 hidden per direction) on the wrench and the touch path recovered from it (centred
    on the digit, scaled to its size: ``wrench+touch``), Adam from the paper's rate 0.002 decaying to 0
    along a cosine, the paper's 70/30 split, 200 epochs, with our physical augmentation: a reversed
@@ -111,6 +113,11 @@ DATASETS = {
     "more held-out writers, full physics": every_variant(6, 1, "random:3", "full", seed=3100, first_user=211),
     # Added after the full-contact training set was chosen: 20 writers never scored before, for the targets.
     "fresh held-out writers, full physics": every_variant(20, 1, "random:3", "full", seed=3200, first_user=231),
+    # Declared after the cosine-schedule model was chosen, and scored once with it: every set above had
+    # been read by earlier shipped models, so a model chosen after them is scored here on writers no
+    # model or choice had seen.
+    "confirmation writers, fast physics": every_variant(12, 3, "random:4", "fast", seed=2100, first_user=121),
+    "confirmation writers, full physics": every_variant(20, 1, "random:3", "full", seed=3300, first_user=261),
 }
 
 
@@ -434,7 +441,7 @@ def main() -> None:
             label = title if rotations == args.inference_rotations else f"{title}, as drawn only"
             lines.append(f"| {label} | " + " | ".join(cells) + f" | {segmented} |")
         model.inference_rotations = args.inference_rotations
-        if not name.startswith("train"):
+        if "held-out" in name:
             pooled_row_at = len(lines)  # the pooled row below goes after the last held-out set's rows
         predicted = readings[name][1][0]
         errors.append(error_summary(name, data, predicted))

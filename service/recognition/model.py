@@ -57,7 +57,7 @@ class TrainingConfig:
     learning_rate: float = 0.002
     lr_schedule: str = "constant"
     """``constant`` (the paper) or ``cosine``: the rate falls from ``learning_rate`` to 0 over the epochs
-    along half a cosine, so the last epochs settle instead of jumping about at the full rate."""
+    along half a cosine, so the last epochs take small steps instead of full-rate ones."""
     batch_size: int = 64
     seed: int = 0
     test_fraction: float = 0.3
