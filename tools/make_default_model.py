@@ -241,7 +241,7 @@ def report_progress(epoch: int, loss: float) -> None:
 
 
 def train_model(
-    train: dict, epochs: int, classifier: ClassifierConfig, *, lr_schedule: str = "cosine", test_fraction: float = 0.3
+    train: dict, epochs: int, classifier: ClassifierConfig, *, lr_schedule: str, test_fraction: float
 ) -> DigitModel:
     """The ``classifier`` network, trained on the ``train`` dataset with the recipe in the module docstring."""
     training = TrainingConfig(
@@ -342,7 +342,10 @@ def main() -> None:
     )
     parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="cosine", help="Adam's rate over the epochs")
     parser.add_argument(
-        "--test-fraction", type=float, default=0.3, help="training cases kept out for the offline accuracy (0: none)"
+        "--test-fraction",
+        type=float,
+        default=TrainingConfig.test_fraction,
+        help="training cases kept out for the offline accuracy (0: none)",
     )
     parser.add_argument("--per-case-scale", action="store_true", help="divide each digit's wrench by its mean press")
     parser.add_argument(
