@@ -224,3 +224,12 @@ def test_a_rotated_file_without_copies_keeps_its_name(tmp_path):
     data = import_mat(path)
     assert (data.case_variant == "rotated").all() and np.isnan(data.case_angle_deg).all()
     assert data.copies_summary.startswith("0 recorded series")
+
+
+def test_finding_copies_refuses_bad_input():
+    from digitact.service.recognition.augmented_copies import find_augmented_copies
+
+    with pytest.raises(ValueError, match="file_variant must be 'reversed' or 'rotated'"):
+        find_augmented_copies(np.zeros((3, 100, 6)), "standard")
+    with pytest.raises(ValueError, match=r"W must be \(n, T, 6\) wrench series, got shape \(3, 100, 13\)"):
+        find_augmented_copies(np.zeros((3, 100, 13)), "reversed")
