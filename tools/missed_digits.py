@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from digitact.clients.simulation.dataset import LABEL_KEYS, match_touches
+from digitact.clients.simulation.dataset import load_session, match_touches
 from digitact.service.logs import validate_robot_log
 from digitact.service.models import RobotModel
 from digitact.service.recognition.online import PipelineConfig, Touch, touches_in_log
@@ -29,17 +29,14 @@ def overlapping(touches: list[Touch], start: float, end: float) -> list[Touch]:
 
 def missed_in_session(model: RobotModel, path: Path) -> tuple[int, list[str]]:
     """(digits drawn, one line per digit not found) for one session log."""
-    with np.load(path) as stored:
-        data = {key: stored[key] for key in stored.files}
-    log = {key: value for key, value in data.items() if not key.startswith(LABEL_KEYS)}
+    log, labels = load_session(path)
     touches = touches_in_log(model, validate_robot_log(log), PipelineConfig())
-    digit_touches = [touch for touch in touches if touch.is_digit]
-    matches = match_touches(digit_touches, data["label_t_start"], data["label_t_end"])
+    matches = match_touches(touches, labels["label_t_start"], labels["label_t_end"])  # digit touches only
     lines = []
     for j, match in enumerate(matches):
         if match is not None:
             continue
-        start, end = float(data["label_t_start"][j]), float(data["label_t_end"][j])
+        start, end = float(labels["label_t_start"][j]), float(labels["label_t_end"][j])
         during = (log["t"] >= start) & (log["t"] <= end)
         press = float(np.median(-log["wrench_true"][during, FZ_TRUE])) if during.any() else float("nan")
         found = ", ".join(
@@ -47,8 +44,8 @@ def missed_in_session(model: RobotModel, path: Path) -> tuple[int, list[str]]:
             for t in overlapping(touches, start, end)
         )
         lines.append(
-            f"{path.name}: {data['label_user'][j]} digit {data['label_digit'][j]} {data['label_variant'][j]} "
-            f"at {data['pose_name']}, {start:.2f}–{end:.2f} s, applied press {press:.2f} N: {found or 'no touch'}"
+            f"{path.name}: {labels['label_user'][j]} digit {labels['label_digit'][j]} {labels['label_variant'][j]} "
+            f"at {labels['pose_name']}, {start:.2f}–{end:.2f} s, applied press {press:.2f} N: {found or 'no touch'}"
         )
     return len(matches), lines
 

@@ -54,6 +54,7 @@ __all__ = [
     "cached_dataset",
     "extract_dataset",
     "generate_dataset",
+    "load_session",
     "match_touches",
     "pose_set",
 ]
@@ -235,12 +236,18 @@ def _segment_session(log: dict, labels: dict, index: int) -> tuple[dict[str, lis
 LABEL_KEYS = ("label_", "touch_", "motion_", "pose_")
 
 
-def _segment_stored_session(path: Path) -> tuple[dict[str, list], int, int, int]:
-    """``_segment_session`` of a session file written by ``_run_session``."""
+def load_session(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(robot log, labels) of a session file written by ``generate_dataset`` (``sessions/session_NNNN.npz``)."""
     with np.load(path) as data:
         stored = {key: data[key] for key in data.files}
     labels = {key: value for key, value in stored.items() if key.startswith(LABEL_KEYS)}
     log = {key: value for key, value in stored.items() if key not in labels}
+    return log, labels
+
+
+def _segment_stored_session(path: Path) -> tuple[dict[str, list], int, int, int]:
+    """``_segment_session`` of a session file written by ``_run_session``."""
+    log, labels = load_session(path)
     return _segment_session(log, labels, int(path.stem.rsplit("_", 1)[1]))
 
 

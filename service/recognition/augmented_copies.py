@@ -22,11 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from digitact.service.recognition.augmentation import (
-    PAPER_REVERSAL_SIGNS,
-    PHYSICAL_REVERSAL_SIGNS,
-    rotate_paper,
-)
+from digitact.service.recognition.augmentation import reverse_paper, reverse_physical, rotate_paper
 
 __all__ = ["MATCH_TOLERANCE", "AugmentedCopies", "find_augmented_copies"]
 
@@ -67,7 +63,7 @@ def find_augmented_copies(W: np.ndarray, file_variant: str) -> AugmentedCopies:
         how = "the paper's Eq. (2) at +90° and −90°"
     else:
         # Eq. (1) as printed, or with Mx kept (physics): whichever pairs more series.
-        found = {name: matcher.find(W[:, ::-1, :] * signs) for name, signs in _REVERSALS.items()}
+        found = {name: matcher.find(reverse(W)) for name, reverse in _REVERSALS.items()}
         name = max(found, key=lambda key: int((found[key] >= 0).sum()))
         partner = found[name]
         originals = np.flatnonzero((partner > np.arange(n)) & (partner[np.maximum(partner, 0)] == np.arange(n)))
@@ -82,7 +78,7 @@ def find_augmented_copies(W: np.ndarray, file_variant: str) -> AugmentedCopies:
     return AugmentedCopies(variant=variant.astype(str), angle_deg=angle, summary=summary)
 
 
-_REVERSALS = {"the paper's Eq. (1)": PAPER_REVERSAL_SIGNS, "a reversal keeping Mx": PHYSICAL_REVERSAL_SIGNS}
+_REVERSALS = {"the paper's Eq. (1)": reverse_paper, "a reversal keeping Mx": reverse_physical}
 
 
 class _Matcher:
