@@ -89,7 +89,8 @@ def main() -> None:
     true_model = RobotModel(true_config)
     q = home_pose(true_model)
     profile = StrokeForceProfile()
-    sim_config = ArmSimulationConfig(model=true_config)
+    # The simulated arm has its rotors; the estimator models the link side (what the sensors see).
+    sim_config = ArmSimulationConfig(model=dataclasses.replace(true_config, reflected_inertia=True))
     log = simulate_pad_stroke(q, profile, config=sim_config)
     rng = np.random.default_rng(args.seed)
     noisy = dict(log, tau_measured=log["tau_measured"] + rng.normal(0.0, NOISE_NM, log["tau_measured"].shape))

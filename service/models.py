@@ -82,12 +82,13 @@ class RobotModelConfig:
     """Mass of the touchpad assembly (plate + printed frame) [kg]."""
     payload: Optional[PayloadConfig] = None  # noqa: UP045 (Drake's YAML loader needs typing.Optional)
     """Optional payload on the flange; None for none."""
-    reflected_inertia: bool = True
+    reflected_inertia: bool = False
     """Include each drive's reflected rotor inertia (gear_ratio² · rotor_inertia) in M(q).
 
-    Keep True when the torques are the drives' commanded torques (as in our
-    simulation). Set False for link-side torque sensors (the iiwa's): the
-    rotor sits on the other side of the sensor and is not seen in its signal.
+    False (default) for link-side torque sensors, as the iiwa's: the rotor sits
+    on the other side of the sensor and is not seen in its signal. True when the
+    torques are the drives' commanded torques, and for the simulated plant
+    itself (its rotors are real: ``ArmSimulationConfig.model``).
     """
 
     @staticmethod

@@ -29,7 +29,9 @@ def test_rate_jitter_and_drops():
 
 
 def test_noise_offsets_and_quantization():
-    config = SensorConfig(torque_noise_nm=0.05, offset_pose_nm=0.3, drift_nm=0.0, torque_quantum_nm=0.01)
+    config = SensorConfig(
+        torque_noise_nm=0.05, offset_pose_nm=0.3, drift_nm=0.0, torque_quantum_nm=0.01, ripple_nm=[0.0] * 7
+    )
     out = SensorModel(config, seed=2).apply(clean_log(), touches_s=np.array([[0.2, 0.4], [3.2, 3.6]]))
     tau = out["tau_measured"]
     np.testing.assert_allclose(np.round(tau / 0.01) * 0.01, tau, atol=1e-12)
@@ -44,7 +46,7 @@ def test_noise_offsets_and_quantization():
 
 def test_positions_only_and_the_vendor_channel():
     log = clean_log()
-    out = SensorModel(SensorConfig(velocity=False, vendor_tau_ext=True), seed=3).apply(
+    out = SensorModel(SensorConfig(velocity="none", vendor_tau_ext=True), seed=3).apply(
         log, tau_ext_true=np.ones((log["t"].size, 7))
     )
     assert "v" not in out
@@ -57,7 +59,7 @@ def test_positions_only_and_the_vendor_channel():
 @pytest.mark.parametrize("rate", [50.0, 2000.0])
 def test_rates_outside_100_to_1000_hz_are_refused(rate):
     with pytest.raises(ValueError, match="rate_hz"):
-        SensorModel(SensorConfig(rate_hz=rate))
+        SensorConfig(rate_hz=rate)
 
 
 def test_same_seed_same_stream():

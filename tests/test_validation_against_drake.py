@@ -48,12 +48,16 @@ def test_stroke_on_the_pad_is_recovered(model, stroke_log, offset_stroke_log, st
 
 
 def test_stroke_is_recovered_from_positions_alone(model, stroke_log, stroke_profile):
-    """No v in the stream (KUKA FRI): the filtered derivative adds lag, so the bound is looser (5 %, 3 mm)."""
+    """No v in the stream (KUKA FRI): the split estimator's dynamic part comes from q through a filter.
+
+    The compliant arm's quick rebound at lift-off is followed a few ms late there, which is where
+    the touch point errs most (~11 mm as the press falls through 1–2 N); elsewhere it is sub-mm."""
     log = {k: v for k, v in stroke_log.items() if k != "v"}
     _, _, accuracy = judge(model, log, stroke_profile)
-    assert accuracy.force_relative < 0.05, accuracy
-    assert accuracy.moment_relative < 0.05, accuracy
-    assert accuracy.touch_point_max_error_mm < 3.0, accuracy
+    assert accuracy.force_relative < 0.03, accuracy
+    assert accuracy.moment_relative < 0.03, accuracy
+    assert accuracy.touch_point_rms_error_mm < 1.0, accuracy
+    assert accuracy.touch_point_max_error_mm < 15.0, accuracy
 
 
 def test_observer_torques_match_drakes_generalized_forces(model, stroke_log, stroke_profile):
@@ -84,17 +88,26 @@ def test_a_slow_observer_lags_the_stroke(model, stroke_log, stroke_profile):
 
 @pytest.mark.parametrize("with_v", [True, False], ids=["v", "no v"])
 def test_free_motion_shows_no_external_torque(model, free_motion_log, with_v):
+    """The arm swings from rest at the stream's first sample. With v (exact here) the momentum
+    observer takes over within 4 samples; without, the split estimator shows the start of the
+    motion until its filtered kinematics see it (~10 ms), then nothing."""
     log = free_motion_log if with_v else {k: v for k, v in free_motion_log.items() if k != "v"}
     assert np.abs(free_motion_log["v"]).max() > 0.5  # the arm really moves
-    result = estimate_log(ContactEstimator(model), validate_robot_log(log))
-    assert np.abs(result["tau_ext"]).max() < 0.1
-    assert (result["contact_link"] == NO_CONTACT).all()
+    estimator = ContactEstimator(model)
+    result = estimate_log(estimator, validate_robot_log(log))
+    started = result["t"] >= (0.005 if with_v else 0.05)
+    assert np.abs(result["tau_ext"][started]).max() < 0.02
+    assert (result["contact_link"][started] == NO_CONTACT).all()
+    assert np.abs(result["tau_ext"]).max() < (0.3 if with_v else 0.6)
+    assert estimator.observer.method_in_use == ("momentum" if with_v else "split")
 
 
 def test_free_motion_with_the_wrong_quadrature_shows_its_error(model, free_motion_log):
     """The trapezoid rule on a zero-order-hold stream errs by about half a sample of torque change."""
     result = estimate_log(
-        ContactEstimator(model, EstimatorConfig(observer=MomentumObserverConfig(quadrature="trapezoid"))),
+        ContactEstimator(
+            model, EstimatorConfig(observer=MomentumObserverConfig(method="momentum", quadrature="trapezoid"))
+        ),
         validate_robot_log(free_motion_log),
     )
     worst = np.abs(result["tau_ext"]).max()

@@ -21,6 +21,7 @@ from digitact.clients.simulation.arm_touch import ArmTouch, ArmTouchSource, Conc
 from digitact.clients.simulation.contact_truth import PadContactMonitor
 from digitact.clients.simulation.controllers import DEFAULT_STIFFNESS, JointImpedanceController
 from digitact.clients.simulation.finger import AddFinger, FingerConfig, FingerController, FingerHandles, FingerScript
+from digitact.clients.simulation.model_error import ApplyModelPerturbation, ModelPerturbation
 from digitact.clients.simulation.pad_force import PadForceProfile, PadForceSource
 from digitact.service.models import (
     NUM_JOINTS,
@@ -39,6 +40,8 @@ __all__ = [
     "MakeArmDiagram",
     "PrepareArmContext",
     "hold_trajectory",
+    "link_side_torque",
+    "reflected_inertia",
     "simulate_arm",
 ]
 
@@ -55,8 +58,9 @@ class ArmSimulationConfig:
     """Joint impedance stiffness [N·m/rad]."""
     damping_ratio: float = 1.0
     """Joint impedance damping ratio."""
-    model: RobotModelConfig = field(default_factory=RobotModelConfig)
-    """The robot that is simulated (the estimator may use another, to study model error)."""
+    model: RobotModelConfig = field(default_factory=lambda: RobotModelConfig(reflected_inertia=True))
+    """The robot that is simulated, its drives' rotors included (they are real). The estimator uses
+    its own model (by default link-side, without them: the torque sensors do not see the rotors)."""
 
 
 @dataclass
@@ -79,6 +83,27 @@ class ArmSystems:
     finger_controller: FingerController | None = None
     contact_monitor: PadContactMonitor | None = None
     arm_touch: ArmTouchSource | None = None
+
+
+def reflected_inertia(plant: MultibodyPlant) -> np.ndarray:
+    """(7,) each iiwa drive's reflected rotor inertia, gear_ratio² · rotor_inertia [kg m²] (0 without rotors)."""
+    iiwa = plant.GetModelInstanceByName("iiwa")
+    actuators = [plant.get_joint_actuator(index) for index in plant.GetJointActuatorIndices(iiwa)]
+    return np.array([actuator.default_reflected_inertia() for actuator in actuators])
+
+
+def link_side_torque(tau_drive: np.ndarray, v: np.ndarray, dt: float, reflected: np.ndarray) -> np.ndarray:
+    """What link-side joint torque sensors read, (N, 7) [N·m], from the drives' torques (N, 7).
+
+    The sensor sits between the gear and the link: it sees the drive's torque minus what
+    accelerates the rotor, τ_J = τ_drive − B q̈ (no gear friction is simulated). q̈ over the
+    step that starts at sample k is (v[k+1] − v[k]) / dt, exact for Drake's discrete plant when
+    samples are its time steps; the last sample keeps the one before.
+    """
+    acceleration = np.diff(v, axis=0, append=v[-1:]) / dt
+    if len(acceleration) > 1:
+        acceleration[-1] = acceleration[-2]
+    return tau_drive - acceleration * reflected
 
 
 def hold_trajectory(q: np.ndarray) -> PiecewisePolynomial:
@@ -209,8 +234,8 @@ def MakeArmDiagram(
     iiwa = plant.GetModelInstanceByName("iiwa")
     loggers = {
         "state": LogVectorOutput(plant.get_state_output_port(iiwa), builder, period),
-        # The torque the drives apply is what the robot's sensors would report.
-        "tau_measured": LogVectorOutput(systems.controller.actuation_output, builder, period),
+        # The torque the drives apply; the link-side sensors' reading is worked out from it.
+        "tau_drive": LogVectorOutput(systems.controller.actuation_output, builder, period),
     }
     truth = systems.pad_force or systems.contact_monitor
     if truth is not None:
@@ -230,12 +255,20 @@ def MakeArmDiagram(
 
 
 def PrepareArmContext(
-    arm_plant: MultibodyPlant, root_context, *, desired: PiecewisePolynomial, config: ArmSimulationConfig | None = None
+    arm_plant: MultibodyPlant,
+    root_context,
+    *,
+    desired: PiecewisePolynomial,
+    config: ArmSimulationConfig | None = None,
+    perturbation: ModelPerturbation | None = None,
 ) -> None:
-    """Sets the model's mass parameters and starts the arm at rest at the desired start (finger hovering)."""
+    """Sets the model's mass parameters (and a model error, if given) and starts the arm at rest at
+    the desired start (finger hovering)."""
     config = config or ArmSimulationConfig()
     plant_context = arm_plant.GetMyMutableContextFromRoot(root_context)
     ApplyRobotModelParameters(arm_plant, plant_context, config=config.model)
+    if perturbation is not None:
+        ApplyModelPerturbation(arm_plant, plant_context, perturbation)
     iiwa = arm_plant.GetModelInstanceByName("iiwa")
     start = desired.start_time()
     arm_plant.SetPositions(plant_context, iiwa, desired.value(start).ravel())
@@ -255,11 +288,17 @@ def simulate_arm(
     config: ArmSimulationConfig | None = None,
     meshcat: Meshcat | None = None,
     realtime_rate: float = 0.0,
+    perturbation: ModelPerturbation | None = None,
 ) -> dict[str, np.ndarray]:
     """Runs the world for ``duration_s`` and returns a robot log at the sample rate.
 
+    ``perturbation``: the simulated robot's masses differ from the model's by this (model error;
+    the controller keeps the nominal model, as a real arm's does).
+
     Keys: ``t`` (N,), ``q``, ``v``, ``tau_measured`` (N, 7) as the log format
-    defines them; with a pad force or a finger ``wrench_true`` (N, 6) and
+    defines them (``tau_measured``: what the iiwa's link-side torque sensors read, without the
+    rotors' inertia), ``tau_drive`` (N, 7) the drives' torques (rotors included); with a pad
+    force or a finger ``wrench_true`` (N, 6) and
     ``contact_point_true`` (N, 2) (for a known force: what is applied over the
     step starting at each sample; for the finger: Drake's contact results of
     the step ending there); with a finger ``pressing`` (N,); with arm touches
@@ -276,7 +315,7 @@ def simulate_arm(
     simulator = Simulator(arm.diagram)
     simulator.set_target_realtime_rate(realtime_rate)
     context = simulator.get_mutable_context()
-    PrepareArmContext(arm.plant, context, desired=desired, config=config)
+    PrepareArmContext(arm.plant, context, desired=desired, config=config, perturbation=perturbation)
     if meshcat is not None:
         arm.diagram.ForcedPublish(context)
     simulator.AdvanceTo(duration_s)
@@ -291,4 +330,6 @@ def simulate_arm(
     for key, log in logs.items():
         data = log.data().T.copy()
         out[key] = data[:, 0] if data.shape[1] == 1 else data
+    period = 1.0 / (config or ArmSimulationConfig()).sample_rate_hz
+    out["tau_measured"] = link_side_torque(out["tau_drive"], out["v"], period, reflected_inertia(arm.plant))
     return out

@@ -20,12 +20,14 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 from pydrake.math import RigidTransform
 
 from digitact.clients.simulation.arm import ArmSimulationConfig
 from digitact.clients.simulation.finger import FingerConfig
+from digitact.clients.simulation.model_error import ModelErrorConfig, ModelPerturbation, draw_perturbation
 from digitact.clients.simulation.poses import (
     HOME_FLANGE_ABC_DEG,
     HOME_FLANGE_XYZ_M,
@@ -34,7 +36,7 @@ from digitact.clients.simulation.poses import (
     flange_pose_from_kuka,
     solve_flange_pose,
 )
-from digitact.clients.simulation.sensors import SensorConfig, SensorModel
+from digitact.clients.simulation.sensors import STREAM_KINDS, SensorConfig, SensorModel, stream_sensor
 from digitact.clients.simulation.sessions import (
     SessionConfig,
     SessionPlan,
@@ -85,10 +87,28 @@ class DatasetSpec:
     writer_seed: int | None = None
     """Seed of the writers alone (None: from ``seed``): the same writers with fresh trials and poses."""
     sensor: SensorConfig = field(default_factory=SensorConfig)
+    """The sensors' settings; each session overrides its kind of joint stream and its rate."""
+    streams: list[str] = field(default_factory=lambda: list(STREAM_KINDS))
+    """Kinds of joint stream (``sensors.STREAM_KINDS``), taken in turn by the sessions: every kind a
+    real robot sends, so that a network trained on the data has seen them all."""
+    rates_hz: Optional[list[float]] = field(  # noqa: UP045 (Drake's YAML loader needs typing.Optional)
+        default_factory=lambda: [100.0, 200.0, 250.0, 500.0, 1000.0]
+    )
+    """Sample rates drawn per session [Hz] (FRI's 1–10 ms periods, Drake's iiwa driver's 5 ms, the
+    paper's streams); None: ``sensor.rate_hz`` for every session."""
+    model_error: Optional[ModelErrorConfig] = field(default_factory=ModelErrorConfig)  # noqa: UP045
+    """How far each session's simulated robot is from the estimator's model (drawn per session);
+    None for none."""
     session: SessionConfig = field(default_factory=SessionConfig)
     finger: FingerConfig = field(default_factory=FingerConfig)
 
     def __post_init__(self) -> None:
+        if not self.streams or any(kind not in STREAM_KINDS for kind in self.streams):
+            raise ValueError(f"streams must be a non-empty list of {', '.join(STREAM_KINDS)}; got {self.streams!r}")
+        if self.rates_hz is not None and (
+            not self.rates_hz or any(not 100.0 <= rate <= 1000.0 for rate in self.rates_hz)
+        ):
+            raise ValueError(f"rates_hz must be rates within 100..1000 Hz, got {self.rates_hz!r}")
         if self.physics not in ("full", "fast"):
             raise ValueError(f"physics must be full or fast, got {self.physics!r}")
         if self.users < 1 or self.per_digit < 1 or self.digits_per_session < 1:
@@ -173,7 +193,20 @@ def _sessions(spec: DatasetSpec, poses, rng: np.random.Generator):
                 yield writer, pose_name, q, mine[s : s + spec.digits_per_session]
 
 
-CASE_FIELDS = ("X", "digit", "variant", "reversed", "angle", "user", "pose", "session", "t_start", "t_end")
+CASE_FIELDS = (
+    "X",
+    "digit",
+    "variant",
+    "reversed",
+    "angle",
+    "user",
+    "pose",
+    "session",
+    "t_start",
+    "t_end",
+    "stream",
+    "rate",
+)
 
 
 @dataclass
@@ -185,6 +218,10 @@ class _SessionJob:
     sensor_seed: int
     spec: DatasetSpec
     out: Path
+    sensor: SensorConfig
+    """The session's sensors: the spec's, with its kind of stream and rate."""
+    stream: str
+    perturbation: ModelPerturbation | None
 
 
 def _run_session(job: _SessionJob, meshcat=None) -> tuple[dict[str, list], int, int, int]:
@@ -198,12 +235,19 @@ def _run_session(job: _SessionJob, meshcat=None) -> tuple[dict[str, list], int, 
         finger_config=spec.finger,
         meshcat=meshcat,
         realtime_rate=1.0 if meshcat is not None else 0.0,
+        perturbation=job.perturbation,
     )
     plan = job.plan
     touches_s = np.array([(d.start_s, d.end_s) for d in plan.digits] + [(x.start_s, x.end_s) for x in plan.touches])
-    sensor = SensorModel(spec.sensor, seed=job.sensor_seed)
+    sensor = SensorModel(job.sensor, seed=job.sensor_seed)
     log = sensor.apply(clean, touches_s=touches_s.reshape(-1, 2), tau_ext_true=clean["tau_ext_true"])
-    labels = session_labels(plan)
+    log.pop("tau_drive", None)  # what the drives applied: not a sensor reading, and 1/5 of the file
+    labels = session_labels(plan) | {
+        "stream_kind": np.array(job.stream),
+        "stream_rate_hz": np.array(job.sensor.rate_hz),
+    }
+    if job.perturbation is not None:
+        labels["model_error_true"] = job.perturbation.as_array()
     save_npz_atomic(job.out / "sessions" / f"session_{job.index:04d}.npz", {**log, **labels})
     return _segment_session(log, labels, job.index)
 
@@ -230,10 +274,13 @@ def _segment_session(log: dict, labels: dict, index: int) -> tuple[dict[str, lis
         cases["session"].append(index)
         cases["t_start"].append(touch.segment.t_start)
         cases["t_end"].append(touch.segment.t_end)
+        # Sessions written before stream kinds were recorded streamed exact joints at one rate.
+        cases["stream"].append(str(labels.get("stream_kind", "exact")))
+        cases["rate"].append(float(labels.get("stream_rate_hz", np.nan)))
     return cases, len(matches), matches.count(None), spurious
 
 
-LABEL_KEYS = ("label_", "touch_", "motion_", "pose_")
+LABEL_KEYS = ("label_", "touch_", "motion_", "pose_", "stream_", "model_error_")
 
 
 def load_session(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
@@ -296,9 +343,15 @@ def generate_dataset(
     sessions = list(_sessions(spec, poses, rng))  # all of it first: it draws from rng too
     jobs = []
     for index, (writer, pose_name, q, items) in enumerate(sessions):
-        # Plan and sensor seed drawn in this order, session by session, whatever the number of workers.
+        # Plan, sensor seed, rate and model error drawn in this order, session by session, whatever
+        # the number of workers.
         plan = plan_session(writer, items, q, rng, pose_name=pose_name, config=spec.session)
-        jobs.append(_SessionJob(index, plan, int(rng.integers(2**31)), spec, out))
+        sensor_seed = int(rng.integers(2**31))
+        rate = None if spec.rates_hz is None else float(rng.choice(spec.rates_hz))
+        stream = spec.streams[index % len(spec.streams)]
+        perturbation = None if spec.model_error is None else draw_perturbation(spec.model_error, rng)
+        sensor = stream_sensor(spec.sensor, stream, rate)
+        jobs.append(_SessionJob(index, plan, sensor_seed, spec, out, sensor, stream, perturbation))
     total = sum(len(job.plan.digits) for job in jobs)
     summary = {"sessions": len(jobs), "poses": [name for name, _ in poses], "spec": _jsonable(asdict(spec))}
     return _collect(_run_session, jobs, total, out, summary, progress=progress, meshcat=meshcat, workers=workers)
@@ -375,6 +428,8 @@ def _collect(run, jobs: list, total: int, out: Path, summary: dict, *, progress,
             "session": np.array(cases["session"], dtype=np.int64),
             "t_start": np.array(cases["t_start"], dtype=float),
             "t_end": np.array(cases["t_end"], dtype=float),
+            "stream": np.array(cases["stream"], dtype=str),
+            "rate_hz": np.array(cases["rate"], dtype=float),
             "channels": np.array(CHANNEL_NAMES, dtype=str),
             "metadata": np.array(json.dumps(summary)),
         },

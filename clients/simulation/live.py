@@ -14,7 +14,14 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, DiagramBuilder, EventStatus, LeafSystem
 
-from digitact.clients.simulation.arm import AddArm, ArmSimulationConfig, FingerSetup, PrepareArmContext, hold_trajectory
+from digitact.clients.simulation.arm import (
+    AddArm,
+    ArmSimulationConfig,
+    FingerSetup,
+    PrepareArmContext,
+    hold_trajectory,
+    reflected_inertia,
+)
 from digitact.clients.simulation.arm_touch import ArmTouch
 from digitact.clients.simulation.finger import FingerConfig, FingerScript
 from digitact.clients.simulation.motion import MotionPlanner, MotionReference
@@ -38,26 +45,38 @@ class LiveSamples:
 
 
 class SampleRecorder(LeafSystem):
-    """Keeps the arm's state and drive torques at the sample rate until ``drain`` takes them.
+    """Keeps the arm's state and link-side joint torques at the sample rate until ``drain`` takes them.
 
     .. code-block:: yaml
 
         name: SampleRecorder
         input_ports:
         - state          # [q; v] (14,)
-        - tau_measured   # (7,) N·m
+        - tau_drive      # (7,) N·m, the drives' torques
+        - acceleration   # (7,) rad/s², the plant's generalized acceleration (of the step just ended)
+
+    The link-side sensors read τ_drive − B q̈ (``arm.link_side_torque``), and the acceleration of
+    the step that starts at a sample is known one sample later: each sample is handed out once the
+    next one is recorded (1 ms later at 1 kHz). Samples must be the plant's time steps.
     """
 
-    def __init__(self, rate_hz: float) -> None:
+    def __init__(self, rate_hz: float, reflected: np.ndarray) -> None:
         super().__init__()
         self.state_input = self.DeclareVectorInputPort("state", 2 * NUM_JOINTS)
-        self.tau_input = self.DeclareVectorInputPort("tau_measured", NUM_JOINTS)
+        self.tau_input = self.DeclareVectorInputPort("tau_drive", NUM_JOINTS)
+        self.acceleration_input = self.DeclareVectorInputPort("acceleration", NUM_JOINTS)
         self.DeclarePeriodicPublishEvent(1.0 / rate_hz, 0.0, self._record)
+        self._reflected = np.asarray(reflected, float)
+        self._pending: np.ndarray | None = None  # the last sample, waiting for its step's acceleration
         self._rows: list[np.ndarray] = []
 
     def _record(self, context: Context) -> EventStatus:
         row = np.concatenate([[context.get_time()], self.state_input.Eval(context), self.tau_input.Eval(context)])
-        self._rows.append(row)
+        if self._pending is not None:
+            # The acceleration now on the port is that of the step from the pending sample to this one.
+            self._pending[1 + 2 * NUM_JOINTS :] -= self._reflected * self.acceleration_input.Eval(context)
+            self._rows.append(self._pending)
+        self._pending = row
         return EventStatus.Succeeded()
 
     def drain(self) -> LiveSamples:
@@ -93,9 +112,15 @@ class LiveArm:
             reference=MotionReference(self.planner),
         )
         plant = self.systems.plant
-        self.recorder = builder.AddNamedSystem("recorder", SampleRecorder(self.config.sample_rate_hz))
-        builder.Connect(plant.get_state_output_port(plant.GetModelInstanceByName("iiwa")), self.recorder.state_input)
+        if abs(self.config.sample_rate_hz * self.config.time_step_s - 1.0) > 1e-9:
+            raise ValueError("LiveArm records one sample per plant step: sample_rate_hz must be 1 / time_step_s")
+        self.recorder = builder.AddNamedSystem(
+            "recorder", SampleRecorder(self.config.sample_rate_hz, reflected_inertia(plant))
+        )
+        iiwa = plant.GetModelInstanceByName("iiwa")
+        builder.Connect(plant.get_state_output_port(iiwa), self.recorder.state_input)
         builder.Connect(self.systems.controller.actuation_output, self.recorder.tau_input)
+        builder.Connect(plant.get_generalized_acceleration_output_port(iiwa), self.recorder.acceleration_input)
         if meshcat is not None:
             from digitact.clients.simulation.view import AddTouchView  # only when a view is asked for
 

@@ -14,9 +14,16 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.trajectories import PiecewisePolynomial
 
-from digitact.clients.simulation.arm import ArmSimulationConfig, FingerSetup, hold_trajectory, simulate_arm
+from digitact.clients.simulation.arm import (
+    ArmSimulationConfig,
+    FingerSetup,
+    hold_trajectory,
+    reflected_inertia,
+    simulate_arm,
+)
 from digitact.clients.simulation.arm_touch import TOUCH_SITES, ArmTouch, double_tap, push, tap
 from digitact.clients.simulation.finger import FingerConfig, FingerScript
+from digitact.clients.simulation.model_error import ApplyModelPerturbation, ModelPerturbation
 from digitact.clients.simulation.writers import StrokePlan, Variant, Writer
 from digitact.service.estimation.wrench import pad_jacobian
 from digitact.service.models import NUM_JOINTS, RobotModel
@@ -184,15 +191,18 @@ def simulate_session(
     finger_config: FingerConfig | None = None,
     meshcat=None,
     realtime_rate: float = 0.0,
+    perturbation: ModelPerturbation | None = None,
 ) -> dict[str, np.ndarray]:
-    """The clean 1 kHz log of a session: ``t``, ``q``, ``v``, ``tau_measured``, ``wrench_true``,
+    """The clean 1 kHz log of a session (of a robot whose masses differ from the model's by
+    ``perturbation``, if given): ``t``, ``q``, ``v``, ``tau_measured`` (link side),
+    ``tau_drive``, ``wrench_true``,
     ``contact_point_true``, ``pressing``, ``arm_touch_true``, and ``tau_ext_true`` (the external
     torque from the pad and arm contacts, Jᵀ F)."""
     config = config or SessionConfig()
     arm_config = arm_config or ArmSimulationConfig()
     desired = plan.desired_trajectory(config)
     if fast:
-        return _quasi_static_session(plan, desired, arm_config, finger_config or FingerConfig())
+        return _quasi_static_session(plan, desired, arm_config, finger_config or FingerConfig(), perturbation)
     script = FingerScript(plan.strokes)
     for motion in plan.motions:
         # Park from before the motion starts until after it ends, clear of the moving pad.
@@ -205,6 +215,7 @@ def simulate_session(
         config=arm_config,
         meshcat=meshcat,
         realtime_rate=realtime_rate,
+        perturbation=perturbation,
     )
     if "arm_touch_true" not in log:
         log["arm_touch_true"] = np.zeros((log["t"].size, 2))
@@ -265,11 +276,17 @@ def _touch_torque_per_newton(model: RobotModel, context, link: int) -> np.ndarra
 
 
 def _quasi_static_session(
-    plan: SessionPlan, desired: PiecewisePolynomial, arm_config: ArmSimulationConfig, finger: FingerConfig
+    plan: SessionPlan,
+    desired: PiecewisePolynomial,
+    arm_config: ArmSimulationConfig,
+    finger: FingerConfig,
+    perturbation: ModelPerturbation | None = None,
 ) -> dict[str, np.ndarray]:
     """The fast path: the finger's intended force applied exactly, the arm exactly where it is told."""
     model = _model_for(arm_config.model)
     plant, context = model.plant, model.create_context()
+    if perturbation is not None:
+        ApplyModelPerturbation(plant, context, perturbation)
     rate = arm_config.sample_rate_hz
     t = np.arange(0.0, plan.duration_s, 1.0 / rate)
     n = t.size
@@ -334,7 +351,9 @@ def _quasi_static_session(
         plant.SetVelocities(context, v[k])
         plant.CalcForceElementsContribution(context, forces)
         tau[k] = plant.CalcInverseDynamics(context, a[k], forces)
-    log["tau_measured"] = tau - tau_ext
+    log["tau_drive"] = tau - tau_ext
+    # The link-side sensors do not see the rotors' share of the acceleration (arm.link_side_torque).
+    log["tau_measured"] = log["tau_drive"] - a * reflected_inertia(plant)
     log["tau_ext_true"] = tau_ext
     return log
 

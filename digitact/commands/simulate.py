@@ -15,7 +15,8 @@ import time
 from tqdm import tqdm
 
 from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
-from digitact.clients.simulation.sensors import SensorConfig
+from digitact.clients.simulation.model_error import ModelErrorConfig
+from digitact.clients.simulation.sensors import STREAM_KINDS, SensorConfig
 from digitact.clients.simulation.writers import parse_variant
 from digitact.commands.common import CommandError, add_workers_argument, check_workers
 
@@ -35,13 +36,35 @@ def register(subparsers) -> None:
     parser.add_argument("--poses", default="home", help="home, or random:N poses around it (the paper's ranges)")
     parser.add_argument("--seed", type=int, default=0, help="seed of everything random")
     parser.add_argument("--physics", choices=("full", "fast"), default="full", help="Drake contact or quasi-static")
-    parser.add_argument("--rate", type=float, default=SensorConfig.rate_hz, help="sensor sample rate [Hz], 100..1000")
-    parser.add_argument("--no-velocity", action="store_true", help="stream no v (like KUKA FRI)")
+    parser.add_argument(
+        "--streams",
+        default=",".join(STREAM_KINDS),
+        help="kinds of joint stream the sessions take in turn: exact (q, v as simulated), noisy_v (encoder "
+        "noise, a controller's noisy v: Drake's iiwa driver), no_v (encoder noise, no v: KUKA FRI)",
+    )
+    parser.add_argument(
+        "--rates",
+        default=",".join(f"{rate:g}" for rate in DatasetSpec().rates_hz),
+        help="sensor sample rates drawn per session [Hz], each 100..1000",
+    )
+    parser.add_argument(
+        "--no-model-error", action="store_true", help="simulate the exact model (no link/pad mass or COM error)"
+    )
     parser.add_argument("--vendor-tau-ext", action="store_true", help="add the controller's own tau_ext channel")
     parser.add_argument("--meshcat", action="store_true", help="show it in Meshcat, in real time (full physics)")
     add_workers_argument(parser)
     parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
     parser.set_defaults(run=run)
+
+
+def _rate(text: str) -> float:
+    try:
+        rate = float(text)
+    except ValueError:
+        raise ValueError(f"--rates: {text.strip()!r} is not a number") from None
+    if not 100.0 <= rate <= 1000.0:
+        raise ValueError(f"--rates: each rate must be within 100..1000 Hz, got {rate:g}")
+    return rate
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,8 +74,12 @@ def run(args: argparse.Namespace) -> int:
         if not variants:
             raise ValueError("--variants: give at least one")
         check_workers(args.workers)
-        if not 100.0 <= args.rate <= 1000.0:
-            raise ValueError(f"--rate must be within 100..1000 Hz, got {args.rate:g}")
+        streams = [kind.strip() for kind in args.streams.split(",") if kind.strip()]
+        if not streams or any(kind not in STREAM_KINDS for kind in streams):
+            raise ValueError(f"--streams: give some of {', '.join(STREAM_KINDS)}; got {args.streams!r}")
+        rates = [_rate(text) for text in args.rates.split(",") if text.strip()]
+        if not rates:
+            raise ValueError("--rates: give at least one rate")
         spec = DatasetSpec(
             users=args.users,
             per_digit=args.per_digit,
@@ -60,7 +87,10 @@ def run(args: argparse.Namespace) -> int:
             poses=args.poses,
             seed=args.seed,
             physics=args.physics,
-            sensor=SensorConfig(rate_hz=args.rate, velocity=not args.no_velocity, vendor_tau_ext=args.vendor_tau_ext),
+            sensor=SensorConfig(vendor_tau_ext=args.vendor_tau_ext),
+            streams=streams,
+            rates_hz=rates,
+            model_error=None if args.no_model_error else ModelErrorConfig(),
         )
     except ValueError as error:
         raise CommandError(str(error)) from error

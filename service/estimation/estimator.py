@@ -5,7 +5,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from digitact.service.estimation.isolation import ContactIsolationConfig, isolate_contact
-from digitact.service.estimation.observer import MomentumObserver, MomentumObserverConfig
+from digitact.service.estimation.observer import MomentumObserverConfig
+from digitact.service.estimation.split_observer import make_observer
 from digitact.service.estimation.wrench import PadWrenchConfig, PadWrenchSolver, touch_point_from_wrench
 from digitact.service.logs import RobotLog
 from digitact.service.models import RobotModel
@@ -128,7 +129,7 @@ class ContactEstimator:
     def __init__(self, model: RobotModel, config: EstimatorConfig | None = None) -> None:
         self.config = config or EstimatorConfig()
         self.model = model
-        self.observer = MomentumObserver(model, self.config.observer)
+        self.observer = make_observer(model, self.config.observer)
         self.wrench_solver = PadWrenchSolver(model, self.config.wrench)
         self._joint_threshold = np.asarray(self.config.isolation.joint_threshold_nm, float)
         self._passthrough = self.config.mode == "passthrough"

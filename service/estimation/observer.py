@@ -11,7 +11,7 @@ Drake's actuation input), τ_g the gravity generalized forces
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.multibody.tree import MultibodyForces
@@ -20,6 +20,7 @@ from digitact.service.filters import first_order_run
 from digitact.service.models import NUM_JOINTS, RobotModel
 
 __all__ = [
+    "OBSERVER_METHODS",
     "QUADRATURES",
     "FirstOrderFilter",
     "MomentumObserver",
@@ -29,22 +30,78 @@ __all__ = [
 ]
 
 QUADRATURES = ("hold", "trapezoid")
+OBSERVER_METHODS = ("auto", "split", "momentum")
 
 
 @dataclass
 class MomentumObserverConfig:
-    """Settings of the momentum observer."""
+    """How external joint torques are estimated from q, (v) and the measured torques."""
 
+    method: str = "auto"
+    """``auto`` (default): ``momentum`` when the stream's v is clean enough for it (learnt over
+    its first ``noise_learning_s``: the momentum observer's noise from v's noise within
+    ``dynamic_noise_nm``), ``split`` otherwise (noisy v, or none).
+    ``split``: the static part −τ − τ_g(q) and the dynamic part M q̈ + C q̇ apart, the dynamic one
+    from the positions through a 4th-order filter (``split_observer``): the joints' noise does not
+    reach the estimate, with or without v in the stream.
+    ``momentum``: the classic first-order generalized-momentum observer (De Luca; Haddadin et
+    al. 2017) with gain K; exact with noise-free q and v, but it passes velocity noise times K·M
+    (1–1.5 N·m for a controller's 5e-4 rad/s noise), so use it only with clean kinematics."""
     gain: float = 500.0
-    """Observer gain K [1/s]: τ̂_ext follows τ_ext as a first-order lag of time constant 1/K.
+    """K [1/s]: the lag 1/K of the torque path (``split``: of the static part while the arm holds
+    still; ``momentum``: of the whole observer).
 
     500 s⁻¹ (2 ms) keeps the lag error over a 2 s digit stroke, lift-off
     included, below 2 % (``benchmarks/estimator_accuracy.py``; 300 s⁻¹ gives
-    2.6 %). The observer does not differentiate the torque signal, so a high
-    gain passes sensor noise with bandwidth K/2π ≈ 80 Hz but does not amplify it.
+    2.6 %). It does not differentiate the torque signal, so a high gain
+    passes sensor noise with bandwidth K/2π ≈ 80 Hz but does not amplify it.
     """
+    kinematic_bandwidth_hz: float = 30.0
+    """``split``: bandwidth of the filter H on q (and on the static part while the arm moves) [Hz],
+    until the position noise is learnt (``adapt_bandwidth``), or for good. 30 Hz: 21 ms of delay and
+    an acceleration noise of 0.005 rad/s² for 2 µrad encoder noise at 1 kHz (20 Hz: 32 ms, 0.002;
+    45 Hz: 14 ms, 0.015; 60 Hz: 11 ms, 0.030)."""
+    kinematic_lead: bool = True
+    """``split``: advance H's outputs by L = n/ω − 1/K (x̂ = x_f + L ẋ_f, from the chain's next
+    derivative), so the dynamic part lags the torque by the static path's 1/K, not by H's n/ω: a
+    compliant arm's quick response to a press and a lift-off is not left behind. It costs noise,
+    which the learnt bandwidth (``adapt_bandwidth``) pays for with a narrower filter."""
+    adapt_bandwidth: bool = True
+    """``split``: after ``noise_learning_s`` of a stream, set H's bandwidth from the position noise
+    learnt there: the widest in ``kinematic_bandwidth_range_hz`` whose acceleration noise, times
+    M(q), stays within ``dynamic_noise_nm`` on every joint. Clean encoders get a wide filter (less
+    delay on a compliant arm's response to a press), noisy ones a narrow one."""
+    kinematic_bandwidth_range_hz: list[float] = field(default_factory=lambda: [10.0, 100.0])
+    """``split``: the range the learnt bandwidth is chosen in [Hz] (the top is capped at a quarter of
+    the sample rate)."""
+    dynamic_noise_nm: float = 0.03
+    """``split``: the noise the dynamic part may add per joint [N·m]: about what 0.05 N·m of
+    torque-sensor noise leaves after the 2 ms lag at 500 Hz (0.034 N·m), so the total grows by
+    ~30 %. Chosen on the stroke benchmark (``benchmarks/estimator_noise.py``): 0.02 leaves a
+    compliant arm's response to the press less well followed (force 3.0 % against 2.8 % after 20 ms
+    averaging, no v), 0.05 adds noise for no gain (2.6 %, idle noise 1.6× instead of 1.3×)."""
+    noise_learning_s: float = 0.25
+    """``split``, ``auto``: how much of a stream's start the joints' noise is learnt from [s] (and
+    at least 32 samples): long enough for a robust statistic (250 samples at 1 kHz), short enough to
+    be over before anyone touches the robot."""
+    kinematic_order: int = 4
+    """``split``: order n of H = ωⁿ/(s + ω)ⁿ (≥ 3; with 3 the acceleration does not stay in step
+    with H applied to the torques over held samples, 4 does)."""
+    motion_velocity_rad_s: float = 0.03
+    """``split``: the arm moves when a filtered joint speed exceeds this [rad/s] (a finger's press
+    deflects a compliant arm at under 0.01 rad/s; a commanded motion is ten times faster)."""
+    motion_acceleration_rad_s2: float = 0.3
+    """``split``: ...or a filtered joint acceleration exceeds this [rad/s²] (a press on our
+    compliant simulated arm: under 0.25; a motion from rest crosses it within ~10 ms, and until then
+    its torques show, up to 0.5 N·m in ``simulate_free_motion``)."""
+    motion_hold_s: float = 0.3
+    """``split``: the torque path stays matched to H this long after the last motion [s]."""
+    motion_fade_s: float = 0.05
+    """``split``: then it returns to the fast lag with this time constant [s]."""
+    max_gap_s: float = 0.1
+    """``split``: a longer pause in the stream restarts the filters at the next sample [s]."""
     quadrature: str = "hold"
-    """How the known forces act between two samples.
+    """``momentum``: how the known forces act between two samples.
 
     ``hold``: each sample's torque acts until the next one (zero-order hold),
     as a torque-controlled drive applies its command over a control cycle and
@@ -54,9 +111,35 @@ class MomentumObserverConfig:
     delay of about half a sample.
     """
     velocity_cutoff_hz: float = 40.0
-    """Cut-off of the filtered derivative of q used when a stream carries no v [Hz]."""
+    """``momentum``: cut-off of the filtered derivative of q used when a stream carries no v [Hz]."""
 
     def __post_init__(self) -> None:
+        if self.method not in OBSERVER_METHODS:
+            raise ValueError(f"method must be one of {', '.join(OBSERVER_METHODS)}; got {self.method!r}")
+        if not (isinstance(self.kinematic_order, int) and self.kinematic_order >= 3):
+            raise ValueError(f"kinematic_order must be an integer ≥ 3, got {self.kinematic_order!r}")
+        if len(self.kinematic_bandwidth_range_hz) != 2:
+            raise ValueError(
+                f"kinematic_bandwidth_range_hz must be [low, high], got {self.kinematic_bandwidth_range_hz!r}"
+            )
+        low, high = self.kinematic_bandwidth_range_hz
+        if not 0 < low <= high:
+            raise ValueError(
+                f"kinematic_bandwidth_range_hz must be 0 < low ≤ high, got {self.kinematic_bandwidth_range_hz!r}"
+            )
+        for name in (
+            "kinematic_bandwidth_hz",
+            "dynamic_noise_nm",
+            "noise_learning_s",
+            "motion_velocity_rad_s",
+            "motion_acceleration_rad_s2",
+            "motion_fade_s",
+            "max_gap_s",
+        ):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if not self.motion_hold_s >= 0:
+            raise ValueError(f"motion_hold_s must be ≥ 0, got {self.motion_hold_s!r}")
         if self.quadrature not in QUADRATURES:
             raise ValueError(f"quadrature must be one of {', '.join(QUADRATURES)}; got {self.quadrature!r}")
         if not self.gain > 0:

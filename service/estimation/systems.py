@@ -13,10 +13,11 @@ from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, Disc
 from digitact.service.estimation.estimator import EstimatorConfig
 from digitact.service.estimation.isolation import isolate_contact
 from digitact.service.estimation.observer import MomentumObserverConfig, momentum_innovation, smoothing_factor
+from digitact.service.estimation.split_observer import SplitObserver
 from digitact.service.estimation.wrench import PadWrenchSolver, touch_point_from_wrench
 from digitact.service.models import NUM_JOINTS, RobotModel
 
-__all__ = ["AddContactEstimator", "MomentumObserverSystem", "PadWrenchSystem"]
+__all__ = ["AddContactEstimator", "MomentumObserverSystem", "PadWrenchSystem", "SplitObserverSystem"]
 
 N = NUM_JOINTS
 # Discrete state layout of MomentumObserverSystem.
@@ -85,6 +86,59 @@ class MomentumObserverSystem(LeafSystem):
         output.SetFromVector(context.get_discrete_state(self._state_index).get_value()[_R])
 
 
+class SplitObserverSystem(LeafSystem):
+    """The split estimator (``split_observer``), sampled every ``period_s``, at a fixed bandwidth.
+
+    .. code-block:: yaml
+
+        name: SplitObserverSystem
+        input_ports:
+        - q              # (7,) rad
+        - v              # (7,) rad/s: accepted for a common wiring, never read (may stay unconnected)
+        - tau_measured   # (7,) N·m, Drake's actuation sign (link-side sensors: a model without rotors)
+        output_ports:
+        - tau_external   # (7,) N·m, τ̂_ext = Jᵀ F_ext (from the state: no direct feedthrough)
+
+    The filters' memory lives in the context's discrete state (``SplitObserver.state_vector``), so
+    contexts clone and restore as usual. Learning the bandwidth from the stream's noise and the
+    ``auto`` hand-over to the momentum observer need the stream's history, which a periodic system
+    does not keep: here the bandwidth is ``config.kinematic_bandwidth_hz`` throughout.
+    """
+
+    def __init__(self, model: RobotModel, *, period_s: float, config: MomentumObserverConfig | None = None) -> None:
+        super().__init__()
+        if not period_s > 0:
+            raise ValueError(f"period_s must be positive, got {period_s}")
+        config = dataclasses.replace(config or MomentumObserverConfig(), method="split", adapt_bandwidth=False)
+        self._observer = SplitObserver(model, config)
+        self._period = period_s
+        self.q_input = self.DeclareVectorInputPort("q", N)
+        self.v_input = self.DeclareVectorInputPort("v", N)
+        self.tau_measured_input = self.DeclareVectorInputPort("tau_measured", N)
+        # [state | τ̂]: the output is kept beside the memory, so evaluating it needs no Drake calls.
+        self._memory_size = self._observer.state_size()
+        state = self.DeclareDiscreteState(self._memory_size + N)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+        self.tau_external_output = self.DeclareVectorOutputPort(
+            "tau_external", N, self._calc_tau_external, prerequisites_of_calc={self.discrete_state_ticket(state)}
+        )
+        self._state_index = state
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        x = context.get_discrete_state(self._state_index).get_value()
+        observer = self._observer
+        observer.set_state_vector(x[: self._memory_size])
+        q = np.array(self.q_input.Eval(context))
+        tau = np.array(self.tau_measured_input.Eval(context))
+        tau_external = observer.step(context.get_time(), q, None, tau)
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
+            np.concatenate([observer.state_vector(), tau_external])
+        )
+
+    def _calc_tau_external(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(self._state_index).get_value()[self._memory_size :])
+
+
 class PadWrenchSystem(LeafSystem):
     """Pad wrench, touch point and contact link from external torques (no state).
 
@@ -143,15 +197,22 @@ def AddContactEstimator(
     *,
     period_s: float,
     config: EstimatorConfig | None = None,
-) -> tuple[MomentumObserverSystem, PadWrenchSystem]:
-    """Adds a MomentumObserverSystem feeding a PadWrenchSystem; the caller connects q, v and tau_measured.
+) -> tuple[MomentumObserverSystem | SplitObserverSystem, PadWrenchSystem]:
+    """Adds the observer ``config.estimator.observer.method`` names (``momentum``: a
+    MomentumObserverSystem; ``split`` or ``auto``: a SplitObserverSystem) feeding a PadWrenchSystem;
+    the caller connects q, v (read by the momentum observer only) and tau_measured.
 
     ``q`` must go to both systems' ``q`` inputs.
     """
     config = config or EstimatorConfig()
-    observer = builder.AddNamedSystem(
-        "momentum_observer", MomentumObserverSystem(model, period_s=period_s, config=config.observer)
-    )
+    if config.observer.method == "momentum":
+        observer = builder.AddNamedSystem(
+            "momentum_observer", MomentumObserverSystem(model, period_s=period_s, config=config.observer)
+        )
+    else:
+        observer = builder.AddNamedSystem(
+            "split_observer", SplitObserverSystem(model, period_s=period_s, config=config.observer)
+        )
     wrench = builder.AddNamedSystem("pad_wrench", PadWrenchSystem(model, config=config))
     builder.Connect(observer.tau_external_output, wrench.tau_external_input)
     return observer, wrench

@@ -1,0 +1,165 @@
+"""What joint noise does to the external-torque estimate, per estimator and kind of joint stream (issue 15).
+
+Three Drake simulations of the arm (rotors included; the torques are what the
+iiwa's link-side sensors read): a known stroke on the pad (1–4 N, friction,
+moving point) while the arm holds the home pose under joint impedance; the
+arm holding still with nothing touching it; and the arm swinging every joint
+with nothing touching it (``simulate_free_motion``). Each goes through the
+sensor model with one of the three kinds of joint stream:
+
+- exact: q (quantized to 1 µrad) and v as simulated;
+- noisy v: q with 2 µrad white noise, v with 5e-4 rad/s (a controller's estimate);
+- no v: q with 2 µrad white noise and no v (KUKA FRI).
+
+and through each estimator: the split estimator (the default), and the
+classic momentum observer at K = 500 s⁻¹ (the old default) and 50 s⁻¹.
+Figures:
+
+- stroke (1 kHz, exact torques): force and moment RMS errors against what
+  Drake applied, per sample and after 20 ms averaging, over the touch; the
+  estimate's delay behind the true Fz (the shift that best aligns them);
+- idle (500 Hz, 0.05 N·m torque noise): the std of τ_ext on joints 1–4 (the
+  largest) and of Fz;
+- free motion (500 Hz, 0.05 N·m torque noise and the default transmission
+  ripple): the largest |τ_ext|, the largest per-joint RMS, and the share of
+  samples the estimator reports any contact.
+
+Prints a table, then one JSON object on the last line.
+
+    python benchmarks/estimator_noise.py [--seed 0]
+"""
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from digitact.clients.simulation.arm import hold_trajectory, simulate_arm
+from digitact.clients.simulation.pad_force import StrokeForceProfile
+from digitact.clients.simulation.scenarios import contact_window, home_pose, simulate_free_motion, simulate_pad_stroke
+from digitact.clients.simulation.sensors import STREAM_KINDS, SensorConfig, SensorModel, stream_sensor
+from digitact.service.estimation.accuracy import wrench_accuracy
+from digitact.service.estimation.estimator import ContactEstimator, EstimatorConfig, estimate_log
+from digitact.service.estimation.isolation import NO_CONTACT
+from digitact.service.estimation.observer import MomentumObserverConfig
+from digitact.service.logs import validate_robot_log
+from digitact.service.models import RobotModel
+
+SMOOTH_S = 0.02
+ESTIMATORS = {
+    "split (default)": MomentumObserverConfig(),
+    "momentum K=500": MomentumObserverConfig(method="momentum", gain=500.0),
+    "momentum K=50": MomentumObserverConfig(method="momentum", gain=50.0),
+}
+# Only what the figure is about: no offsets, drift, jitter or drops (their effects are the baseline's).
+QUIET = SensorConfig(
+    jitter_s=0.0,
+    drop_probability=0.0,
+    offset_pose_nm=0.0,
+    offset_touch_nm=0.0,
+    drift_nm=0.0,
+    torque_quantum_nm=0.0,
+    ripple_nm=[0.0] * 7,
+    torque_noise_nm=0.0,
+)
+
+
+def _smooth(x: np.ndarray, samples: int) -> np.ndarray:
+    kernel = np.ones(samples) / samples
+    return np.stack([np.convolve(x[:, j], kernel, mode="same") for j in range(x.shape[1])], axis=1)
+
+
+def _delay_ms(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, window: np.ndarray) -> float:
+    """The shift [ms] (0..40) that best aligns the estimated Fz with the true one over ``window``."""
+    dt = float(np.median(np.diff(t)))
+    k = np.flatnonzero(window)
+    errors = [np.mean((estimate[k + s] - truth[k]) ** 2) for s in range(int(0.04 / dt))]
+    return float(np.argmin(errors) * dt * 1e3)
+
+
+def stream(clean: dict, kind: str, rate_hz: float, seed: int, *, torque_noise_nm: float, ripple: bool) -> dict:
+    """``clean`` through the sensor model for one kind of joint stream."""
+    base = QUIET if not ripple else SensorConfig(**{**QUIET.__dict__, "ripple_nm": SensorConfig().ripple_nm})
+    config = stream_sensor(base, kind, rate_hz)
+    config.torque_noise_nm = torque_noise_nm
+    return SensorModel(config, seed=seed).apply(clean)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    args = parser.parse_args()
+    started = time.perf_counter()
+    model = RobotModel()
+    q = home_pose(model)
+    profile = StrokeForceProfile()
+    clean = {
+        "stroke": simulate_pad_stroke(q, profile),
+        "idle": simulate_arm(4.0, desired=hold_trajectory(q)),
+        "free": simulate_free_motion(q),
+    }
+    results: dict[str, dict] = {}
+    for estimator_name, observer in ESTIMATORS.items():
+        for kind in STREAM_KINDS:
+            row: dict[str, float] = {}
+            # Stroke at 1 kHz with exact torques: only the joints' noise and the estimator's own errors.
+            log = stream(clean["stroke"], kind, 1000.0, args.seed, torque_noise_nm=0.0, ripple=False)
+            estimate = estimate_log(
+                ContactEstimator(model, EstimatorConfig(observer=observer)), validate_robot_log(log)
+            )
+            window = contact_window(log["t"], profile)
+            n = round(SMOOTH_S * 1000.0)
+            raw = wrench_accuracy(estimate["wrench"], estimate["contact_point"], log["wrench_true"],
+                                  log["contact_point_true"], window)  # fmt: skip
+            smooth = wrench_accuracy(_smooth(estimate["wrench"], n), estimate["contact_point"],
+                                     _smooth(log["wrench_true"], n), log["contact_point_true"], window)  # fmt: skip
+            row |= {
+                "stroke_force_pct": 100 * raw.force_relative,
+                "stroke_moment_pct": 100 * raw.moment_relative,
+                "stroke_force_20ms_pct": 100 * smooth.force_relative,
+                "stroke_moment_20ms_pct": 100 * smooth.moment_relative,
+                "stroke_fz_delay_ms": _delay_ms(log["t"], estimate["wrench"][:, 2], log["wrench_true"][:, 2], window),
+            }
+            # Idle at 500 Hz with the torque sensors' noise.
+            log = stream(clean["idle"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=False)
+            estimate = estimate_log(
+                ContactEstimator(model, EstimatorConfig(observer=observer)), validate_robot_log(log)
+            )
+            settled = log["t"] > 1.0
+            row |= {
+                "idle_tau_std_nm": float(estimate["tau_ext"][settled, :4].std(axis=0).max()),
+                "idle_fz_std_n": float(estimate["wrench"][settled, 2].std()),
+            }
+            # Free motion at 500 Hz: torque noise and the transmission ripple.
+            log = stream(clean["free"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
+            estimate = estimate_log(
+                ContactEstimator(model, EstimatorConfig(observer=observer)), validate_robot_log(log)
+            )
+            settled = log["t"] > 0.1
+            tau = estimate["tau_ext"][settled]
+            row |= {
+                "free_tau_max_nm": float(np.abs(tau).max()),
+                "free_tau_rms_nm": float(np.sqrt((tau**2).mean(axis=0)).max()),
+                "free_contact_pct": 100 * float(np.mean(estimate["contact_link"][settled] != NO_CONTACT)),
+            }
+            results[f"{estimator_name} | {kind}"] = row
+
+    header = (
+        f"{'estimator | stream':28s} {'force %':>8s} {'moment %':>9s} {'F 20ms %':>9s} {'M 20ms %':>9s} "
+        f"{'delay ms':>9s} {'idle τ':>8s} {'idle Fz':>8s} {'free max':>9s} {'free rms':>9s} {'contact %':>10s}"
+    )
+    print(header)
+    for name, r in results.items():
+        print(
+            f"{name:28s} {r['stroke_force_pct']:8.2f} {r['stroke_moment_pct']:9.2f} {r['stroke_force_20ms_pct']:9.2f} "
+            f"{r['stroke_moment_20ms_pct']:9.2f} {r['stroke_fz_delay_ms']:9.1f} {r['idle_tau_std_nm']:8.4f} "
+            f"{r['idle_fz_std_n']:8.4f} {r['free_tau_max_nm']:9.3f} {r['free_tau_rms_nm']:9.3f} "
+            f"{r['free_contact_pct']:10.1f}"
+        )
+    print(f"({time.perf_counter() - started:.0f} s)")
+    print(json.dumps({name: {k: round(v, 4) for k, v in r.items()} for name, r in results.items()}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,162 @@
+"""A critically damped low-pass of any order whose state carries the filtered signal's derivatives.
+
+``ChainFilter`` runs n identical first-order lags in series, H(s) = ωⁿ/(s + ω)ⁿ,
+on m channels at once. With x₁ … xₙ the stages' outputs, y = xₙ = H[u] and
+
+    ẏ = ω (xₙ₋₁ − xₙ) = H[u̇],      ÿ = ω² (xₙ₋₂ − 2xₙ₋₁ + xₙ) = H[ü],
+
+so one pass over joint positions gives a position, a velocity and an
+acceleration that are the *same* filter applied to q, q̇ and q̈, with no
+numerical differentiation: the noise of q is amplified by |s² H(s)|, which
+falls off as ω⁴/|s|² for n = 4 instead of growing. The same H applied to
+another signal (a torque) stays in step with them exactly, which is what the
+split estimator (``split_observer``) relies on while the arm moves.
+
+Each step is the exact discretization of the chain for an input that runs
+linearly from one sample to the next (first-order hold, ``chain_coefficients``),
+so non-uniform and dropped samples are handled without approximation. A held
+(staircase) input would not do: the second derivative of a staircase is a
+train of doublets, and H of it drifts out of step with H applied to another
+held signal as ω·dt grows (measured: 1 N·m on a swinging arm at 15 Hz and
+100 samples/s); with linear pieces the mismatch is of order (ω·dt)².
+"""
+
+import math
+
+import numpy as np
+from scipy.linalg import solve_discrete_lyapunov
+
+__all__ = [
+    "ChainFilter",
+    "acceleration_noise_gain",
+    "chain_coefficients",
+    "difference_matrix",
+    "readout_noise_gain",
+]
+
+
+def _lower_gamma(k: int, z: float) -> float:
+    """P(k, z) = 1 − e^{−z} Σ_{m<k} z^m / m!, the regularized lower incomplete gamma function."""
+    term, total = 1.0, 1.0
+    for m in range(1, k):
+        term *= z / m
+        total += term
+    return 1.0 - math.exp(-z) * total
+
+
+def chain_coefficients(order: int, omega: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Φ, g₀, g₁): x_new = Φ @ x + g₀ ⊗ u_old + g₁ ⊗ u_new over a step ``dt`` [s], the input running
+    linearly from u_old to u_new.
+
+    The chain is ẋ = ω(−I + S)x + ω e₁ u with S the shift down one stage. Its matrix exponential
+    is e^{−ωdt} Σ_k (ωdt S)^k / k!, a lower-triangular Toeplitz matrix. Stage i's weight of a
+    constant input is γᵢ = P(i + 1, ωdt) and of the input's slope (per step) γ¹ᵢ = γᵢ −
+    (i + 1) P(i + 2, ωdt) / (ωdt), with P the regularized lower incomplete gamma function; then
+    g₀ = γ − γ¹ and g₁ = γ¹. Φ: (order, order); g₀, g₁: (order,).
+    """
+    z = omega * dt
+    decay = math.exp(-z)
+    c = [decay]
+    for k in range(1, order):
+        c.append(c[-1] * z / k)
+    phi = np.zeros((order, order))
+    for k in range(order):
+        phi[np.arange(k, order), np.arange(0, order - k)] = c[k]
+    held = np.array([_lower_gamma(i + 1, z) for i in range(order)])
+    slope = held - np.array([(i + 1) * _lower_gamma(i + 2, z) for i in range(order)]) / z
+    return phi, held - slope, slope
+
+
+class ChainFilter:
+    """``order`` identical first-order lags of bandwidth ``bandwidth_hz`` in series, on m channels.
+
+    Starts at rest at its first input (every stage equal to it: zero derivatives).
+    """
+
+    def __init__(self, order: int, bandwidth_hz: float) -> None:
+        if order < 3:
+            # ÿ needs three stages; with exactly three it has a direct path from the held input's
+            # jumps and does not stay in step with H applied to another signal (measured: n = 4).
+            raise ValueError(f"order must be at least 3, got {order}")
+        if not bandwidth_hz > 0:
+            raise ValueError(f"bandwidth_hz must be positive, got {bandwidth_hz}")
+        self.order = order
+        self.omega = 2.0 * math.pi * bandwidth_hz
+        self.state: np.ndarray | None = None
+        """(order, m) the stages' outputs; None before the first input."""
+        self.last_input: np.ndarray | None = None
+        """(m,) the last input: where the next linear piece starts."""
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.difference_matrix = difference_matrix(order, self.omega)
+        """(order, order): row k reads the k-th derivative of the output off the state."""
+
+    @property
+    def delay_s(self) -> float:
+        """Group delay at low frequencies [s]: n/ω."""
+        return self.order / self.omega
+
+    def reset(self, u: np.ndarray | None = None) -> None:
+        """Forgets the history; with ``u``, starts at rest there."""
+        self.state = None if u is None else np.tile(np.asarray(u, float), (self.order, 1))
+        self.last_input = None if u is None else np.array(u, dtype=float)
+
+    def coefficients(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``chain_coefficients`` for this filter, cached per step length (streams repeat a few)."""
+        cached = self._cache.get(dt)
+        if cached is None:
+            if len(self._cache) > 4096:  # a jittery stream: keep the cache bounded
+                self._cache.clear()
+            cached = self._cache[dt] = chain_coefficients(self.order, self.omega, dt)
+        return cached
+
+    def step(self, dt: float, u: np.ndarray) -> np.ndarray:
+        """Feeds ``u`` (m,), reached linearly over the ``dt`` [s] since the previous input; returns the state."""
+        if self.state is None:
+            self.reset(u)
+        else:
+            phi, g0, g1 = self.coefficients(dt)
+            self.state = phi @ self.state + g0[:, None] * self.last_input + g1[:, None] * u
+            self.last_input = np.array(u, dtype=float)
+        return self.state
+
+    def output(self) -> np.ndarray:
+        """y = H[u] (m,)."""
+        return self.state[-1]
+
+    def derivatives(self, count: int = 3) -> np.ndarray:
+        """(count, m): H[u], H[u̇], H[ü], … (at most ``order`` of them)."""
+        return self.difference_matrix[:count] @ self.state
+
+
+def difference_matrix(order: int, omega: float) -> np.ndarray:
+    """(order, order) D with D[k] @ x = the k-th derivative of the chain's output y = xₙ.
+
+    d^k y / dt^k = ωᵏ Σᵢ (−1)ⁱ C(k, i) x_{n−k+i}: a k-th difference down the stages (x_{n−1} − xₙ for
+    the velocity, x_{n−2} − 2x_{n−1} + xₙ for the acceleration).
+    """
+    D = np.zeros((order, order))
+    for k in range(order):
+        D[k, order - 1 - k :] = omega**k * np.array([(-1) ** i * math.comb(k, i) for i in range(k + 1)])
+    return D
+
+
+def readout_noise_gain(order: int, omega: float, dt: float, row: np.ndarray) -> float:
+    """Standard deviation of ``row`` @ state per unit of white noise on the input (std 1 per sample).
+
+    For u sampled every ``dt`` [s]: the chain's state and its last input, z = [x; u], evolve as
+    z_new = F z + h u_new with F = [[Φ, g₀], [0, 0]] and h = [g₁; 1], so the stationary covariance P
+    of z solves P = F P Fᵀ + h hᵀ (a discrete Lyapunov equation), and the readout's variance is
+    c P cᵀ with c = [row, 0]. Exact for the discretized filter, with no simulation.
+    """
+    phi, g0, g1 = chain_coefficients(order, omega, dt)
+    F = np.zeros((order + 1, order + 1))
+    F[:order, :order], F[:order, order] = phi, g0
+    h = np.append(g1, 1.0)
+    covariance = solve_discrete_lyapunov(F, np.outer(h, h))
+    c = np.append(np.asarray(row, float), 0.0)
+    return float(np.sqrt(max(c @ covariance @ c, 0.0)))
+
+
+def acceleration_noise_gain(order: int, omega: float, dt: float) -> float:
+    """``readout_noise_gain`` of the acceleration H[ü]."""
+    return readout_noise_gain(order, omega, dt, difference_matrix(order, omega)[2])

@@ -1,0 +1,397 @@
+"""External joint torques that survive noisy joint readings: the static and the dynamic part apart.
+
+The arm's balance (Drake's signs, see ``observer``) splits into
+
+    τ_ext = s + d,   s = −τ_measured − τ_g(q)   (static: torques and positions only)
+                     d = M(q) q̈ + C(q, q̇) q̇       (dynamic: needs velocity and acceleration)
+
+s is as clean as the torque sensors: the encoders' noise reaches it only
+through ∂τ_g/∂q (~60 N·m/rad × 2 µrad ≈ 1e-4 N·m). d is where a momentum
+observer turns joint noise into torque noise: its M Δv/dt passes velocity
+noise times K·M (1–1.5 N·m at K = 500 s⁻¹ with a controller's 5e-4 rad/s
+velocity noise). So the two parts are estimated apart:
+
+- d from the positions alone, through a 4th-order critically damped chain
+  (``ChainFilter``, 30 Hz by default): q_f, v_f, a_f = H[q], H[q̇], H[q̈], and
+  d̂ = M(q_f) a_f + C(q_f, v_f) v_f by inverse dynamics. The streamed v is not
+  used: the derivative of q through H is less noisy than a controller's
+  velocity estimate, and streams without v (KUKA FRI) get the same estimate.
+- s through a fast first-order lag (gain K, 2 ms) while the arm holds still,
+  so a finger's force reaches the pad wrench with the same small lag as
+  before; and through the same H as d while the arm moves, so that the large
+  static and dynamic torques of a swinging arm (±8 N·m) cancel in step
+  instead of leaving their lag difference behind. The switch is a weight β:
+  1 as soon as |v_f| or |a_f| exceed motion thresholds, back to 0 with a
+  short fade once the arm has held still for ``motion_hold_s``.
+
+While the arm holds still, τ̂ = F_K[s] + d̂: the finger's torque with a 2 ms
+lag, plus the arm's small dynamic response to the press (a compliant arm
+deflects a little; d̂ follows it with H's ~21 ms delay). While it moves,
+τ̂ ≈ H[τ_ext]: everything delayed ~21 ms, free motion cancels to the
+nonlinear remainder. What it cannot do: a motion whose acceleration jumps
+(a trajectory without jerk limits, tracked exactly) shows M·Δa until the
+kinematics reveal the motion, a few milliseconds.
+"""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+from pydrake.multibody.tree import MultibodyForces
+
+from digitact.service.estimation.chain_filter import ChainFilter, readout_noise_gain
+from digitact.service.estimation.observer import MomentumObserver, MomentumObserverConfig
+from digitact.service.models import NUM_JOINTS, RobotModel
+
+__all__ = ["SplitObserver", "choose_kinematic_bandwidth", "make_observer", "momentum_noise", "position_noise"]
+
+# Third differences of white noise of std σ have std √20·σ; of a smooth motion, jerk·dt³ (≈ 0).
+_THIRD_DIFFERENCE_GAIN = math.sqrt(20.0)
+# Standard deviation from the median absolute deviation, for normally distributed samples.
+_MAD_TO_STD = 1.4826
+
+
+def position_noise(q: np.ndarray) -> np.ndarray:
+    """(7,) the white noise of each joint's position stream [rad], from (m, 7) samples (m ≥ 4).
+
+    The median of the third differences' absolute values: a smooth motion leaves jerk·dt³ there,
+    far below an encoder's noise, so the estimate holds whether the arm stands or moves; the median
+    shrugs off a few outliers (a step, a dropped sample).
+    """
+    third = np.diff(np.asarray(q, float), n=3, axis=0)
+    return _MAD_TO_STD * np.median(np.abs(third), axis=0) / _THIRD_DIFFERENCE_GAIN
+
+
+MIN_LEARNING_SAMPLES = 32
+"""Noise is learnt from at least this many samples (0.32 s at 100 Hz), however short the window."""
+
+POSITION_NOISE_FLOOR_RAD = 5e-7
+"""The least position noise assumed [rad]: a still arm's quantized readings repeat exactly (no third
+differences at all), yet once it moves, a 1 µrad resolution errs by up to ±0.5 µrad (std 0.29 µrad)."""
+
+
+def momentum_noise(mass_matrix: np.ndarray, velocity_noise: np.ndarray, dt: float, gain: float) -> float:
+    """The largest joint noise [N·m] the momentum observer makes of white velocity noise (7,) [rad/s].
+
+    Its innovation M Δv/dt carries √2 σ_v/dt through M; the first-order filter of weight α = 1 −
+    e^{−K dt} keeps √(α / (2 − α)) of white noise.
+    """
+    alpha = -math.expm1(-gain * dt)
+    per_joint = np.sqrt((mass_matrix**2) @ (np.asarray(velocity_noise, float) ** 2))
+    return float(per_joint.max() * math.sqrt(2.0) / dt * math.sqrt(alpha / (2.0 - alpha)))
+
+
+def readout_matrix(chain: ChainFilter, lead_s: float) -> np.ndarray:
+    """(6, order): rows reading q̂, v̂, â advanced by ``lead_s`` [s] (x + L ẋ: for the arm holding
+    still), then the plain H[q], H[q̇], H[q̈] (for the arm moving, when the static part goes through
+    the same plain H, and for telling motion: the lead's extra noise is not wanted there)."""
+    D = chain.difference_matrix
+    return np.vstack([D[0:3] + lead_s * D[1:4], D[0:3]])
+
+
+def lead_for(order: int, bandwidth_hz: float, gain: float) -> float:
+    """The lead [s] that brings H's delay n/ω down to the static path's 1/K (never below 0)."""
+    return max(order / (2.0 * math.pi * bandwidth_hz) - 1.0 / gain, 0.0)
+
+
+def choose_kinematic_bandwidth(
+    noise_rad: np.ndarray,
+    mass_matrix: np.ndarray,
+    dt: float,
+    *,
+    order: int,
+    budget_nm: float,
+    range_hz,
+    lead_of=lambda hz: 0.0,
+) -> float:
+    """The widest bandwidth [Hz] in ``range_hz`` whose acceleration noise, times M, stays within budget.
+
+    noise_rad: (7,) position noise per joint; mass_matrix: (7, 7) [kg m²] at the pose; dt: the
+    stream's sample step [s]. The dynamic part's noise on joint i is
+    g(ω)·√Σ_j M_ij² σ_j², with g the chain's acceleration noise gain (exact for the discretized
+    filter, with the lead ``lead_of(hz)`` [s] the observer applies at that bandwidth); g grows
+    with ω, so the widest bandwidth within budget is found by bisection. The top of the range is
+    capped at a quarter of the sample rate.
+    """
+    low, high = float(range_hz[0]), min(float(range_hz[1]), 0.25 / dt)
+    if high <= low:
+        return low
+    torque_per_gain = float(np.sqrt((mass_matrix**2) @ (np.asarray(noise_rad, float) ** 2)).max())
+
+    def noise(hz: float) -> float:
+        chain = ChainFilter(order, hz)
+        row = readout_matrix(chain, lead_of(hz))[2]
+        return torque_per_gain * readout_noise_gain(order, chain.omega, dt, row)
+
+    if noise(high) <= budget_nm:
+        return high
+    if noise(low) >= budget_nm:
+        return low
+    for _ in range(30):
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if noise(middle) <= budget_nm else (low, middle)
+    return low
+
+
+class SplitObserver:
+    """τ̂_ext from q and the measured torques, sample by sample (one instance per robot stream).
+
+    The same interface as ``MomentumObserver``: ``step``, ``step_block``, ``reset`` and ``context``.
+    ``config`` is a ``MomentumObserverConfig`` with ``method == "split"``.
+    """
+
+    def __init__(self, model: RobotModel, config: MomentumObserverConfig) -> None:
+        self.config = config
+        self.model = model
+        self._plant = model.plant
+        self._context = model.create_context()  # at the raw q: gravity, and the wrench fit's Jacobian
+        self._filtered_context = model.create_context()  # at (q_f, v_f): the dynamic part
+        self._no_forces = MultibodyForces(self._plant)
+        self.position_noise_rad: np.ndarray | None = None
+        """(7,) the joints' position noise learnt at the stream's start [rad] (None: not yet)."""
+        self.velocity_noise_rad_s: np.ndarray | None = None
+        """(7,) the streamed v's noise learnt there [rad/s] (None: not yet, or no v)."""
+        # ``auto``: the classic observer runs beside while the noise is learnt, and takes over if v
+        # turns out clean enough for it.
+        self._momentum = (
+            MomentumObserver(model, replace(config, method="momentum")) if config.method == "auto" else None
+        )
+        self._inverse_velocity = 1.0 / config.motion_velocity_rad_s
+        self._inverse_acceleration = 1.0 / config.motion_acceleration_rad_s2
+        self.reset()
+
+    @property
+    def context(self):
+        """The plant context at the last sample's raw positions (shared with the wrench fit)."""
+        return self._momentum.context if self._use_momentum else self._context
+
+    @property
+    def method_in_use(self) -> str:
+        """``learning`` (the stream's first ``noise_learning_s``), then ``split`` or ``momentum``."""
+        if self._use_momentum:
+            return "momentum"
+        return "learning" if self._learning is not None else "split"
+
+    @property
+    def kinematic_bandwidth_hz(self) -> float:
+        """The bandwidth of H in use [Hz] (the configured one until the position noise is learnt)."""
+        return self._chain.omega / (2.0 * math.pi)
+
+    @property
+    def motion_weight(self) -> float:
+        """β after the last sample: 0 while the arm holds still, 1 while it moves."""
+        return self._beta
+
+    def reset(self) -> None:
+        """Forgets the history; the next sample starts the filters at rest there."""
+        self._t_prev: float | None = None
+        self._fast: np.ndarray | None = None
+        self._beta = 0.0
+        self._last_motion_t = -math.inf
+        self._set_chain(ChainFilter(self.config.kinematic_order, self.config.kinematic_bandwidth_hz))
+        self._use_momentum = False
+        self._momentum_provisional = False
+        if self._momentum is not None:
+            self._momentum.reset()
+        self._learning: list[tuple[float, np.ndarray, np.ndarray]] | None = None
+
+    def _set_chain(self, chain: ChainFilter) -> None:
+        """Uses ``chain``, on [q (7) | s (7)]: the kinematics and the static torque through the same H."""
+        self._chain = chain
+        lead = (
+            lead_for(chain.order, self.kinematic_bandwidth_hz, self.config.gain) if self.config.kinematic_lead else 0.0
+        )
+        self.lead_s = lead
+        """The lead applied to H's outputs [s] (0 without ``kinematic_lead``)."""
+        self._readout = readout_matrix(chain, lead)
+
+    def _restart(self, t: float, q: np.ndarray, s: np.ndarray, v: np.ndarray | None) -> None:
+        if self._momentum is not None:
+            self._momentum.reset()
+        self._chain.reset(np.concatenate([q, s]))
+        self._fast = s.copy()
+        self._beta = 0.0
+        self._last_motion_t = -math.inf
+        self._learning = [(t, q, s, v)] if self.config.adapt_bandwidth or self._momentum is not None else None
+
+    def _velocity_is_clean(self, learning: list, mass_matrix: np.ndarray, dt: float) -> bool:
+        """Whether every sample so far carried v and the momentum observer would make its noise
+        small enough (``momentum_noise`` within ``dynamic_noise_nm``); records the noise."""
+        if not all(sample[3] is not None for sample in learning):
+            self.velocity_noise_rad_s = None
+            return False
+        # The same third-difference statistic as for q: white noise on v, not the arm's motion.
+        self.velocity_noise_rad_s = position_noise(np.array([sample[3] for sample in learning]))
+        noise = momentum_noise(mass_matrix, self.velocity_noise_rad_s, dt, self.config.gain)
+        return noise <= self.config.dynamic_noise_nm
+
+    def _learn_noise(self, t: float, q: np.ndarray, s: np.ndarray, v: np.ndarray | None) -> None:
+        """Collects the stream's first ``noise_learning_s``; then sets H's bandwidth from the position
+        noise and, for ``auto``, hands over to the momentum observer if v is clean enough.
+
+        With ``auto`` a provisional verdict on v, every 4 samples from the 4th on, lets a clean
+        stream use the momentum observer within milliseconds of its start (a noisy v is plain from
+        a single third difference: ~1e-3 rad/s against ~1e-9 for an exact one)."""
+        learning = self._learning
+        learning.append((t, q, s, v))
+        config = self.config
+        done = t - learning[0][0] >= config.noise_learning_s and len(learning) >= MIN_LEARNING_SAMPLES
+        if self._momentum is not None and not done and len(learning) % 4 == 0:
+            times = np.array([learning[0][0], learning[-1][0]])
+            dt = float(np.diff(times)[0]) / (len(learning) - 1)
+            self._momentum_provisional = self._velocity_is_clean(
+                learning, self._plant.CalcMassMatrix(self._context), dt
+            )
+        if not done:
+            return
+        self._learning = None
+        self._momentum_provisional = False
+        times = np.array([sample[0] for sample in learning])
+        dt = float(np.median(np.diff(times)))
+        mass_matrix = self._plant.CalcMassMatrix(self._context)
+        self.position_noise_rad = np.maximum(
+            position_noise(np.array([sample[1] for sample in learning])), POSITION_NOISE_FLOOR_RAD
+        )
+        if self._momentum is not None and self._velocity_is_clean(learning, mass_matrix, dt):
+            self._use_momentum = True  # it has run on every sample since the start: no jump
+            return
+        if not config.adapt_bandwidth:
+            return
+        bandwidth = choose_kinematic_bandwidth(
+            self.position_noise_rad,
+            mass_matrix,
+            dt,
+            order=config.kinematic_order,
+            budget_nm=config.dynamic_noise_nm,
+            range_hz=config.kinematic_bandwidth_range_hz,
+            lead_of=(lambda hz: lead_for(config.kinematic_order, hz, config.gain))
+            if config.kinematic_lead
+            else (lambda hz: 0.0),
+        )
+        if abs(bandwidth - self.kinematic_bandwidth_hz) > 0.02 * bandwidth:
+            # Run the new filter over the whole window from the stream's start, as if it had been
+            # there all along: its state is then consistent with the motion (a filter started at
+            # rest mid-motion would ring at ω² times the lag it finds, tens of N·m at 100 Hz).
+            chain = ChainFilter(config.kinematic_order, bandwidth)
+            chain.reset(np.concatenate(learning[0][1:3]))
+            for k in range(1, len(learning)):
+                chain.step(learning[k][0] - learning[k - 1][0], np.concatenate(learning[k][1:3]))
+            self._set_chain(chain)
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
+        """τ̂_ext [N·m], (7,), after the sample at time ``t`` [s].
+
+        q [rad] and tau_measured [N·m] are (7,) arrays in Drake's sign convention; v [rad/s] is used
+        only by ``auto`` once it has been found clean (see the module docstring). Raises ValueError
+        when ``t`` does not increase.
+        """
+        config = self.config
+        t_prev = self._t_prev
+        if t_prev is not None and not t > t_prev:
+            raise ValueError(f"t must increase: {t!r} after {t_prev!r}")
+        if self._use_momentum:
+            if v is not None and t - t_prev <= config.max_gap_s:
+                self._t_prev = t
+                return self._momentum.step(t, q, v, tau_measured)
+            t_prev = None  # v stopped coming, or a gap: learn the stream again
+            self.reset()
+        self._t_prev = t
+        plant, context = self._plant, self._context
+        plant.SetPositions(context, q)
+        s = -tau_measured - plant.CalcGravityGeneralizedForces(context)
+        restart = t_prev is None or t - t_prev > config.max_gap_s
+        if restart:
+            # Stream start or a gap the filters should not bridge: start at rest at this sample.
+            self._restart(t, q, s, v)
+        else:
+            dt = t - t_prev
+            self._chain.step(dt, np.concatenate([q, s]))
+            self._fast += (1.0 - math.exp(-config.gain * dt)) * (s - self._fast)
+            self._update_motion_weight(t, dt)
+        if self._learning is not None:
+            momentum = None
+            if self._momentum is not None:
+                # Beside, in case v proves clean; a stream that leaves v out once cannot use it.
+                momentum = None if v is None else self._momentum.step(t, q, v, tau_measured)
+                if v is None:
+                    self._momentum.reset()
+            if not restart:
+                self._learn_noise(t, q, s, v)
+                if self._use_momentum or (self._momentum_provisional and momentum is not None):
+                    return momentum
+        out = self._readout @ self._chain.state
+        beta = self._beta
+        # Holding still: the fast static path and the dynamic part with the lead. Moving: both
+        # through the plain H, in step. Between (a fade after a motion): the blend of the two.
+        dynamic = self._dynamic(out[0:3, :NUM_JOINTS]) if beta < 1.0 else 0.0
+        if beta == 0.0:
+            return self._fast + dynamic
+        matched = out[3, NUM_JOINTS:] + self._dynamic(out[3:6, :NUM_JOINTS])
+        return (1.0 - beta) * (self._fast + dynamic) + beta * matched
+
+    def _dynamic(self, kinematics: np.ndarray) -> np.ndarray:
+        """M(q̂) â + C(q̂, v̂) v̂ by inverse dynamics with no applied forces; ``kinematics`` (3, 7)."""
+        plant, filtered = self._plant, self._filtered_context
+        plant.SetPositions(filtered, kinematics[0])
+        plant.SetVelocities(filtered, kinematics[1])
+        return plant.CalcInverseDynamics(filtered, kinematics[2], self._no_forces)
+
+    def _update_motion_weight(self, t: float, dt: float) -> None:
+        """β: 1 at once when the filtered kinematics show motion; fades to 0 after a still spell."""
+        plain = self._readout[1:3] @ self._chain.state[:, :NUM_JOINTS]  # v̂, â with the lead: motion seen soonest
+        speed, acceleration = float(np.abs(plain[0]).max()), float(np.abs(plain[1]).max())
+        if speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0:
+            self._last_motion_t = t
+            self._beta = 1.0
+        elif t - self._last_motion_t > self.config.motion_hold_s and self._beta > 0.0:
+            self._beta *= math.exp(-dt / self.config.motion_fade_s)
+            if self._beta < 1e-3:
+                self._beta = 0.0
+
+    def state_size(self) -> int:
+        """Length of ``state_vector`` (for a Drake system's discrete state)."""
+        return 4 + NUM_JOINTS + (self._chain.order + 1) * 2 * NUM_JOINTS
+
+    def state_vector(self) -> np.ndarray:
+        """The filters' memory as one vector: [started, t_prev, β, last motion t, fast path (7),
+        chain state (order × 14), chain input (14)]. Only for a fixed bandwidth and ``split``: the
+        noise learning of ``adapt_bandwidth`` and ``auto`` keeps lists, not a vector."""
+        if self._t_prev is None:
+            return np.zeros(self.state_size())
+        chain = self._chain
+        return np.concatenate(
+            [
+                [1.0, self._t_prev, self._beta, max(self._last_motion_t, -1e300)],
+                self._fast,
+                chain.state.ravel(),
+                chain.last_input,
+            ]
+        )
+
+    def set_state_vector(self, x: np.ndarray) -> None:
+        """Restores what ``state_vector`` gave."""
+        if x[0] < 0.5:
+            self.reset()
+            return
+        n, m = self._chain.order, 2 * NUM_JOINTS
+        self._t_prev, self._beta, self._last_motion_t = float(x[1]), float(x[2]), float(x[3])
+        self._fast = np.array(x[4 : 4 + NUM_JOINTS])
+        start = 4 + NUM_JOINTS
+        self._chain.state = np.array(x[start : start + n * m]).reshape(n, m)
+        self._chain.last_input = np.array(x[start + n * m : start + n * m + m])
+        self._learning = None
+
+    def step_block(self, t: np.ndarray, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
+        """``step`` for n samples: t (n,), q, tau_measured (n, 7) → τ̂_ext (n, 7) after each sample."""
+        out = np.empty((len(t), NUM_JOINTS))
+        for k in range(len(t)):
+            out[k] = self.step(float(t[k]), q[k], None if v is None else v[k], tau_measured[k])
+        return out
+
+
+def make_observer(model: RobotModel, config: MomentumObserverConfig | None = None):
+    """The observer ``config.method`` names: a SplitObserver (``auto``, ``split``) or a MomentumObserver."""
+    config = config or MomentumObserverConfig()
+    if config.method == "momentum":
+        return MomentumObserver(model, config)
+    return SplitObserver(model, config)
