@@ -59,6 +59,7 @@ class RobotSession:
         self._max_samples = max_samples_per_message
         self._last_t: float | None = None
         self._sequence = 0
+        self._running_commands: set[str] = set()
         passthrough = recognizer.config.pipeline.estimator.mode == "passthrough"
         self._need_tau_measured = not passthrough
         self._need_tau_ext = passthrough
@@ -92,8 +93,15 @@ class RobotSession:
         return []
 
     def report_command_status(self, statuses: list[CommandStatus]) -> None:
+        """Publishes what the robot said of its commands, and tells the recognizer while a motion
+        runs (the estimator then expects the arm's inertial torques before it sees the motion)."""
         for status in statuses:
+            if status.state == "running":
+                self._running_commands.add(status.command_id)
+            elif status.state in ("done", "paused", "failed", "cancelled"):
+                self._running_commands.discard(status.command_id)
             self.publish(status)
+        self.recognizer.set_motion_hint(bool(self._running_commands))
 
     def close(self, reason: str = "") -> None:
         """Flushes what was waiting (a pending tap, an open number) and says the robot left."""

@@ -138,6 +138,13 @@ class ContactEstimator:
         """Forgets the stream's history (observer state)."""
         self.observer.reset()
 
+    def set_motion_hint(self, moving: bool) -> None:
+        """Tells the observer that a commanded motion runs (True) or has ended (False); observers
+        that need no such hint (the momentum observer, passthrough) ignore it."""
+        hint = getattr(self.observer, "set_motion_hint", None)
+        if hint is not None:
+            hint(moving)
+
     def step(
         self,
         t: float,

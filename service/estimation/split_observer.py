@@ -156,6 +156,7 @@ class SplitObserver:
         self._momentum = (
             MomentumObserver(model, replace(config, method="momentum")) if config.method == "auto" else None
         )
+        self._motion_hint = False  # the robot's word: it outlives a reset of the filters
         self._inverse_velocity = 1.0 / config.motion_velocity_rad_s
         self._inverse_acceleration = 1.0 / config.motion_acceleration_rad_s2
         self.reset()
@@ -181,6 +182,17 @@ class SplitObserver:
     def motion_weight(self) -> float:
         """β after the last sample: 0 while the arm holds still, 1 while it moves."""
         return self._beta
+
+    def set_motion_hint(self, moving: bool) -> None:
+        """A commanded motion runs (True) or has ended (False), as the robot reports it.
+
+        While it runs, the torques go through the matched path whatever the kinematics show yet:
+        the start of a motion, before the filtered kinematics reveal it (~10 ms), is where the split
+        estimator otherwise shows the arm's inertial torques. After it ends, the usual hold and fade
+        follow, from the kinematics."""
+        self._motion_hint = bool(moving)
+        if moving:
+            self._beta = 1.0
 
     def reset(self) -> None:
         """Forgets the history; the next sample starts the filters at rest there."""
@@ -340,7 +352,8 @@ class SplitObserver:
         """β: 1 at once when the filtered kinematics show motion; fades to 0 after a still spell."""
         plain = self._readout[1:3] @ self._chain.state[:, :NUM_JOINTS]  # v̂, â with the lead: motion seen soonest
         speed, acceleration = float(np.abs(plain[0]).max()), float(np.abs(plain[1]).max())
-        if speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0:
+        moving = speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0
+        if moving or self._motion_hint:
             self._last_motion_t = t
             self._beta = 1.0
         elif t - self._last_motion_t > self.config.motion_hold_s and self._beta > 0.0:

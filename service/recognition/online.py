@@ -5,8 +5,15 @@ Each sample goes through the ContactEstimator; the 13 channels
 corrected Fz and τ₂; when a touch ends, its corrected channels come out as
 a ``Touch`` with where it was (pad or arm link, by isolating the corrected
 signals) and whether it is long enough to be a digit.
+
+After a (re)start and after a touch is cut, the segmenter first learns the
+noise floor (``SegmenterConfig.noise_learning_s``), and the pipeline learns
+each joint's for the arm level over the same samples; a cut touch also
+starts a new baseline, so the level shift that ran it to the cut is the new
+zero.
 """
 
+import logging
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -19,12 +26,14 @@ from digitact.service.filters import first_order_run
 from digitact.service.logs import RobotLog
 from digitact.service.models import NUM_JOINTS, RobotModel
 from digitact.service.recognition.baseline import BaselineConfig, SlidingBaseline
-from digitact.service.recognition.segmentation import Segment, Segmenter, SegmenterConfig
+from digitact.service.recognition.segmentation import NoiseLearner, Segment, Segmenter, SegmenterConfig
 
 __all__ = ["CHANNEL_NAMES", "OnlinePipeline", "PipelineConfig", "Touch", "touches_in_log"]
 
 CHANNEL_NAMES = (*(f"tau{j}" for j in range(1, NUM_JOINTS + 1)), "Fx", "Fy", "Fz", "Mx", "My", "Mz")
 FZ, TAU2 = NUM_JOINTS + 2, 1
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass
@@ -76,6 +85,11 @@ class OnlinePipeline:
         self._joint_variance: np.ndarray | None = None
         self._level2 = self._joint_threshold2
         self._noise_t: float | None = None
+        # The joints' noise in the segmenter's learning periods, on the samples it learns from.
+        self._joint_learner = NoiseLearner(self.config.segmenter.noise_learning_s, NUM_JOINTS)
+        # Touches cut at the maximum duration since the reset (each starts a new learning period), for
+        # callers to count; each is also returned as a Touch whose segment has ``cut`` set.
+        self.cut_touches = 0
 
     def step(
         self,
@@ -110,11 +124,22 @@ class OnlinePipeline:
             # Nothing to compare against yet (stream start): no touch can be told from an offset.
             return None
         tau = corrected[:NUM_JOINTS]
+        learnt_now = False
+        if self.segmenter.learning_noise:
+            if self._learn_noise_floor(t, tau, corrected):
+                return None
+            learnt_now = True
         if not self.segmenter.in_contact:
             self._learn_joint_noise(t, tau)
+        else:
+            # The memory runs on idle time, as the segmenter's: weighted by the touch's length, the
+            # first sample after it would replace the learnt noise with its own τ² (levels at floors).
+            self._noise_t = t
         # max_j |τ_j| / level_j, from squares (level² is kept up to date by the noise estimate).
         arm_level = math.sqrt(float((tau * tau / self._level2).max()))
         ended = self.segmenter.step(t, corrected[FZ], corrected[TAU2], arm_level)
+        if learnt_now:
+            self._report_noise_floor(t)
         if self.segmenter.in_contact or ended is not None:
             if not was_touching:
                 self._touch_t, self._touch_x, self._touch_links = [], [], Counter()
@@ -122,20 +147,68 @@ class OnlinePipeline:
             self._touch_x.append(corrected)
             self._touch_links[self._isolate(q, corrected)] += 1
         if ended is not None and ended.cut:
-            # Too long for a touch: more likely the signal's level moved (a payload, a drift).
-            # Start a new baseline from here rather than stay frozen on the old one.
+            # Too long for a touch: more likely the signal's level moved (a payload, a drift) or the
+            # noise rose above the thresholds. Start a new baseline from here rather than stay frozen
+            # on the old one, and learn the noise again (the segmenter has gone back to learning): the
+            # same shift cannot start the next touch, and that can start only after a learning period.
             self.baseline.reset()
+            self._joint_learner.reset()
+            self.cut_touches += 1
+            logger.warning(
+                "a touch ran to the %.3g s cut (the level moved, or the noise is above the thresholds): "
+                "a new baseline, and the noise floor is learnt again (%d cut touches since the start)",
+                self.config.segmenter.max_duration_s,
+                self.cut_touches,
+                extra={"stream_t": t},
+            )
         return self._finish(ended) if ended is not None else None
+
+    def _learn_noise_floor(self, t: float, tau: np.ndarray, corrected: np.ndarray) -> bool:
+        """In the segmenter's learning period: learns the sample as noise (joints here, Fz and τ₂ in the
+        segmenter) and returns True; at the first sample past the period, sets the joints' levels from
+        what was learnt and returns False (the sample is then segmented as usual)."""
+        segmenter = self.segmenter
+        if segmenter.learning_noise_at(t):
+            if not self._joint_learner.started:
+                logger.info(
+                    "learning the noise floor (%.3g s): no touch is segmented meanwhile",
+                    self.config.segmenter.noise_learning_s,
+                    extra={"stream_t": t},
+                )
+            self._joint_learner.add(t, tau)
+            self._noise_t = t
+            # No arm level while its joint levels are learnt: one on the levels of before (the floors,
+            # after a start) would, on noisy joints, leave samples in the detection window that start
+            # a touch at the first sample past the period.
+            segmenter.step(t, corrected[FZ], corrected[TAU2], 0.0)
+            return True
+        self._joint_variance = self._joint_learner.variance()
+        self._set_joint_levels()
+        return False
+
+    def _report_noise_floor(self, t: float) -> None:
+        if not self._joint_learner.started:
+            return  # no learning period (noise_learning_s = 0)
+        fz, tau2 = self.segmenter.thresholds()
+        logger.info(
+            "noise floor learnt: touches start above |Fz| %.3g N, |τ₂| %.3g N·m, or a joint above %s N·m",
+            fz,
+            tau2,
+            np.array2string(self.joint_levels(), precision=3, separator=", "),
+            extra={"stream_t": t},
+        )
 
     def advance_idle(self, t: np.ndarray, raw: np.ndarray) -> int | None:
         """``advance`` for the samples of a block while nothing touches, on whole arrays: stops before
         the first sample that would start a touch (run that one through ``advance``).
 
         t (n,), raw (n, 13) as for ``advance``. Returns how many samples it took (0..n), or None when
-        the block cannot run this way (a touch is on, the baseline or a noise estimate is not ready,
-        the block is too long for the baseline's guard): ``advance`` them one by one."""
-        if self.segmenter.in_contact or self._joint_variance is None or self._noise_t is None:
-            return None
+        the block cannot run this way (a touch is on, the noise floor is being learnt, the baseline or
+        a noise estimate is not ready, the block is too long for the baseline's guard): ``advance``
+        them one by one."""
+        segmenter = self.segmenter
+        if segmenter.in_contact or segmenter.learning_noise or self._joint_variance is None or self._noise_t is None:
+            return None  # the learning period runs through ``advance``
         baseline = self.baseline.preview_unfrozen(t, raw)
         if baseline is None:
             return None
@@ -157,6 +230,11 @@ class OnlinePipeline:
             self._joint_variance, self._level2, self._noise_t = variance[m - 1], level2[m - 1], float(t[m - 1])
         return m
 
+    def joint_levels(self) -> np.ndarray:
+        """(7,) each joint's level for the arm level [N·m]: its contact threshold, raised to k·σ of its
+        learnt idle noise."""
+        return np.sqrt(self._level2)
+
     def current_touch_link(self) -> int:
         """Where the touch in progress is so far (most samples), or NO_CONTACT when none is or it is unclear."""
         links = {link: n for link, n in self._touch_links.items() if link != NO_CONTACT}
@@ -170,9 +248,15 @@ class OnlinePipeline:
         else:
             weight = min(dt / self.config.segmenter.noise_time_constant_s, 1.0)
             self._joint_variance = self._joint_variance + weight * (tau * tau - self._joint_variance)
+        self._set_joint_levels()
+
+    def _set_joint_levels(self) -> None:
         # Each joint's contact threshold, raised to k·σ of its idle noise where that is higher (a low
         # sample rate passes more of the sensors' noise through the observer); squared.
-        self._level2 = np.maximum(self._joint_threshold2, self.config.segmenter.k_sigma**2 * self._joint_variance)
+        if self._joint_variance is None:
+            self._level2 = self._joint_threshold2
+        else:
+            self._level2 = np.maximum(self._joint_threshold2, self.config.segmenter.k_sigma**2 * self._joint_variance)
 
     def _isolate(self, q: np.ndarray, corrected: np.ndarray) -> int:
         tau = corrected[:NUM_JOINTS]

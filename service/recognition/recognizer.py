@@ -134,6 +134,11 @@ class DigitRecognizer:
         self._pending_tap: Touch | None = None
         self.last_estimate: ContactEstimate | None = None
 
+    def set_motion_hint(self, moving: bool) -> None:
+        """The robot says a commanded motion is running (or no longer is): the estimator treats the
+        arm as moving from now, before its kinematics show it (``ContactEstimator.set_motion_hint``)."""
+        self.pipeline.estimator.set_motion_hint(moving)
+
     def step(self, t, q, v=None, tau_measured=None, tau_ext=None) -> list[Event]:
         """Feeds one sample; returns the events that became due with it (its estimate: ``last_estimate``)."""
         was_touching = self.pipeline.segmenter.in_contact

@@ -6,6 +6,12 @@ than a short gap (so a finger that lightens for an instant does not split a
 digit). Touches shorter than a minimum are not digits (taps); a touch is cut
 at a maximum duration. Thresholds are k·σ of the idle noise, learnt while
 nothing touches, and never below a floor; each can be overridden.
+
+After a (re)start, and after a touch is cut, no touch starts for a learning
+period in which the segmenter only learns the noise of what it sees (robustly:
+a finger may already be pressing): thresholds on floors that the noise exceeds
+would start a touch that never ends, and a cut touch would be followed by
+another from the same noise or level, for ever.
 """
 
 import math
@@ -16,10 +22,15 @@ import numpy as np
 
 from digitact.service.filters import first_order_run
 
-__all__ = ["IdlePreview", "Segment", "Segmenter", "SegmenterConfig"]
+__all__ = ["IdlePreview", "NoiseLearner", "Segment", "Segmenter", "SegmenterConfig"]
 
 RESUM_EVERY = 1000
 """Samples between exact recomputations of the detection window's running sums."""
+
+LEARNING_PIECES = 5
+"""The learning period is cut into this many stretches of equal time, each with its own variance."""
+OUTLIER_RATIO = 4.0
+"""A stretch whose variance is above this many times the stretches' median is not idle noise."""
 
 
 @dataclass
@@ -51,6 +62,11 @@ class SegmenterConfig:
     """A touch is cut here [s]."""
     noise_time_constant_s: float = 2.0
     """Memory of the idle-noise estimate [s]."""
+    noise_learning_s: float = 0.5
+    """After a (re)start and after a cut touch, no touch starts for this long [s] while the idle noise is
+    learnt: on the floors, before the noise is known, noise above them starts a touch that never ends
+    (and noise is only learnt while idle), so the stream would be cut touch after cut touch. 0: none
+    (the first touch may start with the first sample; only for clean streams)."""
     smoothing_window_s: float = 0.01
     """The detection signals are the mean over this window [s] (at least the newest sample): a digit's
     force changes over tenths of a second, sensor noise over milliseconds. A moving average cuts
@@ -59,7 +75,7 @@ class SegmenterConfig:
     of a press one window after lift-off."""
 
     def __post_init__(self) -> None:
-        for name in ("merge_gap_s", "smoothing_window_s", "noise_time_constant_s"):
+        for name in ("merge_gap_s", "smoothing_window_s", "noise_time_constant_s", "noise_learning_s"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be ≥ 0, got {getattr(self, name)!r}")
         if not 0 < self.release_fraction <= 1:
@@ -94,8 +110,76 @@ class IdlePreview:
         self.t, self.history, self.lows, self.variance, self.starts = t, history, lows, variance, starts
 
 
+class NoiseLearner:
+    """The idle-noise variance of a few signals over a learning period of ``duration_s`` from the first sample.
+
+    Robust to what is not noise, as the signal need not be idle while it learns: the period is cut
+    into LEARNING_PIECES stretches of equal time, each stretch's variance is taken about its own mean,
+    and the noise is, per signal, the mean of the stretches' variances leaving out those above
+    OUTLIER_RATIO times their median. A finger already pressing when the stream starts is a level,
+    not a spread, and is not learnt; a press or a lift within the period (a step), a tap or a spike
+    spoils only the stretch it falls in, and the median that tells the spoiled ones stays clean with
+    up to two of five spoiled.
+
+    Not a median-based σ over the whole period (the MAD): it breaks down when a step falls near the
+    period's middle. Not first differences: they tell the signal's variance only for white noise, and
+    the estimator's is coloured. Not the median of the stretches' variances alone: it comes out lower
+    (a median of variances is below their mean) and scatters more. The price of taking each stretch
+    about its own mean: that mean takes a little of coloured noise with it (σ comes out a few % low
+    for 0.1 s stretches of the 10 ms moving average), which the idle tracking that follows (mean
+    squares, ``noise_time_constant_s``) does not have. Nothing is kept but each stretch's count,
+    mean and sum of squared deviations.
+    """
+
+    def __init__(self, duration_s: float, channels: int) -> None:
+        self.duration_s = duration_s
+        self._channels = channels
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets what was learnt: the next sample starts a new period."""
+        self._t0: float | None = None
+        self._count = np.zeros(LEARNING_PIECES)
+        self._mean = np.zeros((LEARNING_PIECES, self._channels))
+        self._m2 = np.zeros((LEARNING_PIECES, self._channels))
+
+    @property
+    def started(self) -> bool:
+        """Whether the period has its first sample."""
+        return self._t0 is not None
+
+    def takes(self, t: float) -> bool:
+        """Whether a sample at ``t`` falls in the period (any does before the first; none if it lasts 0 s)."""
+        return self.duration_s > 0 and (self._t0 is None or t - self._t0 < self.duration_s)
+
+    def add(self, t: float, x) -> None:
+        """Learns one sample ``x`` (channels,) at ``t`` (``takes(t)`` must hold)."""
+        if self._t0 is None:
+            self._t0 = t
+        piece = min(int((t - self._t0) / self.duration_s * LEARNING_PIECES), LEARNING_PIECES - 1)
+        # Welford's update: exact however large a press's offset is next to the noise.
+        x = np.asarray(x, float)
+        self._count[piece] += 1
+        delta = x - self._mean[piece]
+        self._mean[piece] += delta / self._count[piece]
+        self._m2[piece] += delta * (x - self._mean[piece])
+
+    def variance(self) -> np.ndarray | None:
+        """(channels,) the learnt variances; None when no stretch has two samples."""
+        full = self._count >= 2
+        if not full.any():
+            return None
+        variances = self._m2[full] / (self._count[full, None] - 1)
+        # Never none: the lower middle variance is at most the median.
+        idle = variances <= OUTLIER_RATIO * np.median(variances, axis=0)
+        return (variances * idle).sum(axis=0) / idle.sum(axis=0)
+
+
 class Segmenter:
-    """Per-sample touch detection on the corrected Fz and τ₂. ``step`` returns a Segment when one ends."""
+    """Per-sample touch detection on the corrected Fz and τ₂. ``step`` returns a Segment when one ends.
+
+    It starts (and, after a cut touch, starts again) in its learning period (``learning_noise``): for
+    ``noise_learning_s`` from the first sample it sees, it learns the noise and starts no touch."""
 
     def __init__(self, config: SegmenterConfig | None = None) -> None:
         self.config = config or SegmenterConfig()
@@ -113,15 +197,37 @@ class Segmenter:
         self._window: deque[tuple[float, float, float, float]] = deque()
         self._sums = [0.0, 0.0, 0.0]
         self._until_resum = RESUM_EVERY
-        self._update_thresholds()
+        self._learner = NoiseLearner(self.config.noise_learning_s, 2)
+        self._begin_learning()
 
     @property
     def in_contact(self) -> bool:
         """Whether a touch is in progress (including a gap that may still merge)."""
         return self._active
 
+    @property
+    def learning_noise(self) -> bool:
+        """Whether the learning period is on (since the (re)start or the last cut touch): no touch starts."""
+        return self._learning
+
+    def learning_noise_at(self, t: float) -> bool:
+        """Whether ``step`` at ``t`` would learn the sample as noise (the first past the period ends it)."""
+        return self._learning and self._learner.takes(t)
+
+    def _begin_learning(self) -> None:
+        self._learning = True
+        self._learner.reset()
+        self._variance = None  # what the noise was before does not hold at the new level
+        self._update_thresholds()
+
+    def _end_learning(self) -> None:
+        self._learning = False
+        variance = self._learner.variance()
+        self._variance = None if variance is None else (float(variance[0]), float(variance[1]))
+        self._update_thresholds()
+
     def thresholds(self) -> tuple[float, float]:
-        """Current (|Fz| [N], |τ₂| [N·m]) start thresholds."""
+        """Current (|Fz| [N], |τ₂| [N·m]) start thresholds (the floors while the noise is being learnt)."""
         return self._on
 
     def _update_thresholds(self) -> None:
@@ -146,13 +252,19 @@ class Segmenter:
         ``arm_level``: the largest corrected |τ_j| over the joints in units of each joint's
         contact threshold (≥ 1: some joint feels a contact), so that touches the paper's rule
         cannot see (a tap on link 1 moves no τ₂ and no Fz) are still segmented. The signals are
-        averaged over ``smoothing_window_s`` before the thresholds and the noise estimate."""
+        averaged over ``smoothing_window_s`` before the thresholds and the noise estimate. In the
+        learning period the sample is only learnt (``learning_noise_at``)."""
         config = self.config
         self._k += 1
         k = self._k
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         fz, tau2, arm_level = self._smooth(t, float(fz), float(tau2), float(arm_level))
+        if self._learning:
+            if self._learner.takes(t):
+                self._learner.add(t, (fz, tau2))
+                return None
+            self._end_learning()  # and this sample is the first one segmented
         fz_on, tau2_on = self._on
         release = config.release_fraction
         above_start = abs(fz) > fz_on or abs(tau2) > tau2_on or arm_level > 1.0
@@ -199,8 +311,9 @@ class Segmenter:
         self, t: np.ndarray, fz: np.ndarray, tau2: np.ndarray, arm_level: np.ndarray
     ) -> IdlePreview | None:
         """What ``step`` would do for n samples (arrays), without changing anything, if no touch is on
-        and none starts before ``starts``. None when a touch is on or the noise is not learnt yet."""
-        if self._active or self._variance is None or self._t_prev is None:
+        and none starts before ``starts``. None when a touch is on or the noise is not learnt yet (the
+        learning period runs through ``step``)."""
+        if self._active or self._learning or self._variance is None or self._t_prev is None:
             return None
         config = self.config
         n = len(t)
@@ -257,6 +370,10 @@ class Segmenter:
         segment = Segment(start=self._start[0], end=end[0], t_start=self._start[1], t_end=end[1], cut=cut)
         self._active = False
         self._start = self._last_above = None
+        if cut:
+            # The level moved (a payload, a drift) or the noise rose above the thresholds: learn again
+            # before anything may start, or the same shift starts the next touch at once.
+            self._begin_learning()
         return segment
 
     def _learn_noise(self, dt: float, fz: float, tau2: float) -> None:
