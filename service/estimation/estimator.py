@@ -46,7 +46,7 @@ class ContactEstimate:
     some samples' estimates back, and this is made for every sample of every robot.
     """
 
-    __slots__ = ("_link", "_point", "_source", "residual", "t", "tau_ext", "wrench")
+    __slots__ = ("_link", "_point", "_source", "motion", "residual", "t", "tau_ext", "wrench")
 
     def __init__(
         self,
@@ -58,6 +58,7 @@ class ContactEstimate:
         contact_point: tuple[float, float] | None = None,
         contact_link: int | None = None,
         source: "ContactEstimator | None" = None,
+        motion: float = 0.0,
     ) -> None:
         self.t = t
         """Sample time [s], on the stream's clock."""
@@ -67,6 +68,8 @@ class ContactEstimate:
         """(6,) [Fx, Fy, Fz, Mx, My, Mz] the finger applies to the pad [N, N·m], in ``touchpad_surface``."""
         self.residual = residual
         """|τ_ext − J_Pᵀ F_P| [N·m]: what a pad wrench cannot explain."""
+        self.motion = motion
+        """How much the estimator took the arm to be moving, 0 (still) to 1 (``SplitObserver.motion_weight``)."""
         if (contact_point is None or contact_link is None) and source is None:
             raise ValueError("give contact_point and contact_link, or the estimator that made the estimate")
         self._point, self._link, self._source = contact_point, contact_link, source
@@ -93,15 +96,24 @@ class ContactEstimate:
 class EstimateBlock:
     """The estimates of n consecutive samples, as arrays (``estimate(k)`` gives one as a ContactEstimate)."""
 
-    __slots__ = ("_source", "raw", "residual", "t")
+    __slots__ = ("_source", "motion", "raw", "residual", "t")
 
-    def __init__(self, t: np.ndarray, raw: np.ndarray, residual: np.ndarray, source: "ContactEstimator") -> None:
+    def __init__(
+        self,
+        t: np.ndarray,
+        raw: np.ndarray,
+        residual: np.ndarray,
+        source: "ContactEstimator",
+        motion: np.ndarray | None = None,
+    ) -> None:
         self.t = t
         """(n,) sample times [s]."""
         self.raw = raw
         """(n, 13) [τ_ext (7) | pad wrench (6)] per sample: the online chain's input, in one array."""
         self.residual = residual
         """(n,) what a pad wrench cannot explain [N·m]."""
+        self.motion = np.zeros(len(t)) if motion is None else motion
+        """(n,) how much the estimator took the arm to be moving after each sample, 0..1."""
         self._source = source
 
     def __len__(self) -> int:
@@ -120,7 +132,14 @@ class EstimateBlock:
     def estimate(self, k: int) -> ContactEstimate:
         """Sample ``k``'s estimate."""
         raw = self.raw[k]
-        return ContactEstimate(float(self.t[k]), raw[:7], raw[7:], float(self.residual[k]), source=self._source)
+        return ContactEstimate(
+            float(self.t[k]),
+            raw[:7],
+            raw[7:],
+            float(self.residual[k]),
+            source=self._source,
+            motion=float(self.motion[k]),
+        )
 
 
 class ContactEstimator:
@@ -167,7 +186,13 @@ class ContactEstimator:
         else:
             tau_ext = self.observer.step(t, q, v, tau_measured)
         wrench, residual = self.wrench_solver.solve(q, tau_ext, context)
-        return ContactEstimate(t, tau_ext, wrench, residual, source=self)
+        return ContactEstimate(t, tau_ext, wrench, residual, source=self, motion=self.motion_weight)
+
+    @property
+    def motion_weight(self) -> float:
+        """0 while the observer takes the arm to hold still, 1 while moving (0 for observers that do
+        not tell: the momentum observer, passthrough)."""
+        return 0.0 if self._passthrough else float(getattr(self.observer, "motion_weight", 0.0))
 
     def _check_inputs(self, tau_measured, tau_ext) -> None:
         if self._passthrough and tau_ext is None:
@@ -188,12 +213,14 @@ class ContactEstimator:
         The same estimates as n calls of ``step``, at a fraction of the interpreter's cost per sample
         (the observer's filter and the wrench fit run on whole arrays)."""
         self._check_inputs(tau_measured, tau_ext)
+        motion = None
         if not self._passthrough:
             tau_ext = self.observer.step_block(t, q, v, tau_measured)
+            motion = getattr(self.observer, "block_motion_weights", None)
         else:
             self.model.plant.SetPositions(self.observer.context, q[-1])
         wrench, residual = self.wrench_solver.solve_block(q, tau_ext)
-        return EstimateBlock(t, np.hstack([tau_ext, wrench]), residual, self)
+        return EstimateBlock(t, np.hstack([tau_ext, wrench]), residual, self, motion)
 
 
 def estimate_log(estimator: ContactEstimator, log: RobotLog) -> dict[str, np.ndarray]:

@@ -157,6 +157,7 @@ class SplitObserver:
             MomentumObserver(model, replace(config, method="momentum")) if config.method == "auto" else None
         )
         self._motion_hint = False  # the robot's word: it outlives a reset of the filters
+        self.block_motion_weights: np.ndarray | None = None
         self._inverse_velocity = 1.0 / config.motion_velocity_rad_s
         self._inverse_acceleration = 1.0 / config.motion_acceleration_rad_s2
         self.reset()
@@ -397,8 +398,12 @@ class SplitObserver:
     def step_block(self, t: np.ndarray, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
         """``step`` for n samples: t (n,), q, tau_measured (n, 7) → τ̂_ext (n, 7) after each sample."""
         out = np.empty((len(t), NUM_JOINTS))
+        motion = np.empty(len(t))
         for k in range(len(t)):
             out[k] = self.step(float(t[k]), q[k], None if v is None else v[k], tau_measured[k])
+            motion[k] = self._beta
+        self.block_motion_weights = motion
+        """(n,) β after each sample of the last ``step_block``."""
         return out
 
 

@@ -45,6 +45,15 @@ class PipelineConfig:
     segmenter: SegmenterConfig = field(default_factory=SegmenterConfig)
     press_span_fraction: float = 0.15
     """A digit's series spans where the press exceeds this fraction of its peak (the same rule at both ends)."""
+    motion_onset_s: float = 0.03
+    """A touch that began this little before the estimator saw the arm start to move is the motion's
+    own inertial torque, not a contact (the split estimator shows it for ~10 ms, until its filtered
+    kinematics reveal the motion): it is dropped [s]. A touch is confirmed (``touch_confirmed``) once it
+    has lasted this long, or at once if the arm was already moving when it began."""
+
+    def __post_init__(self) -> None:
+        if not self.motion_onset_s >= 0:
+            raise ValueError(f"motion_onset_s must be ≥ 0, got {self.motion_onset_s!r}")
 
 
 @dataclass(frozen=True)
@@ -83,6 +92,7 @@ class OnlinePipeline:
         self._touch_x: list[np.ndarray] = []
         self._touch_links: Counter = Counter()
         self._joint_variance: np.ndarray | None = None
+        self._t_last = -math.inf
         self._level2 = self._joint_threshold2
         self._noise_t: float | None = None
         # The joints' noise in the segmenter's learning periods, on the samples it learns from.
@@ -90,6 +100,11 @@ class OnlinePipeline:
         # Touches cut at the maximum duration since the reset (each starts a new learning period), for
         # callers to count; each is also returned as a Touch whose segment has ``cut`` set.
         self.cut_touches = 0
+        self.motion_onsets = 0
+        """Touches dropped since the reset because the arm started moving under them."""
+        self._touch_start: tuple[float, bool] | None = None  # (t, whether the arm was moving then)
+        self.confirmed_now = False
+        """Whether the last ``advance`` confirmed the touch in progress (``touch_confirmed`` turned True)."""
 
     def step(
         self,
@@ -101,7 +116,7 @@ class OnlinePipeline:
     ) -> tuple[ContactEstimate, Touch | None]:
         """The sample's estimate, and the touch that ended with it (or None)."""
         estimate = self.estimator.step(t, q, v, tau_measured, tau_ext)
-        return estimate, self.advance(t, q, np.concatenate([estimate.tau_ext, estimate.wrench]))
+        return estimate, self.advance(t, q, np.concatenate([estimate.tau_ext, estimate.wrench]), estimate.motion)
 
     def estimate_block(
         self,
@@ -115,9 +130,25 @@ class OnlinePipeline:
         ``raw`` row to ``advance`` next, in order."""
         return self.estimator.estimate_block(t, q, v, tau_measured, tau_ext)
 
-    def advance(self, t: float, q: np.ndarray, raw: np.ndarray) -> Touch | None:
+    @property
+    def touch_confirmed(self) -> bool:
+        """Whether a touch is in progress and confirmed: it has lasted ``motion_onset_s``, or the arm was
+        already moving when it began (no motion onset can explain it then)."""
+        start = self._touch_start
+        return start is not None and (start[1] or self._t_last - start[0] >= self.config.motion_onset_s)
+
+    @property
+    def touch_start_t(self) -> float | None:
+        """When the touch in progress began [s] (None when none is)."""
+        return None if self._touch_start is None else self._touch_start[0]
+
+    def advance(self, t: float, q: np.ndarray, raw: np.ndarray, motion: float = 0.0) -> Touch | None:
         """Baseline, segmentation and touch bookkeeping for one estimated sample: ``raw`` (13,) is
-        [τ_ext | pad wrench] at time ``t`` [s] and positions ``q``. Returns the touch that ended."""
+        [τ_ext | pad wrench] at time ``t`` [s] and positions ``q``; ``motion`` the estimate's motion
+        weight (``ContactEstimate.motion``). Returns the touch that ended."""
+        self.confirmed_now = False
+        was_confirmed = self.touch_confirmed
+        self._t_last = t
         was_touching = self.segmenter.in_contact
         corrected = self.baseline.step(t, raw, frozen=was_touching)
         if not self.baseline.ready:
@@ -140,6 +171,20 @@ class OnlinePipeline:
         ended = self.segmenter.step(t, corrected[FZ], corrected[TAU2], arm_level)
         if learnt_now:
             self._report_noise_floor(t)
+        if self.segmenter.in_contact and not was_touching:
+            self._touch_start = (t, motion > 0.0)
+        elif (
+            self.segmenter.in_contact
+            and not self._touch_start[1]
+            and motion > 0.0
+            and t - self._touch_start[0] <= self.config.motion_onset_s
+        ):
+            # The arm began to move under a touch that just began: the touch was its inertia.
+            self.segmenter.abort()
+            self._touch_start = None
+            self.motion_onsets += 1
+            logger.debug("dropped a touch at a motion onset", extra={"stream_t": t})
+            return None
         if self.segmenter.in_contact or ended is not None:
             if not was_touching:
                 self._touch_t, self._touch_x, self._touch_links = [], [], Counter()
@@ -161,7 +206,11 @@ class OnlinePipeline:
                 self.cut_touches,
                 extra={"stream_t": t},
             )
-        return self._finish(ended) if ended is not None else None
+        if ended is not None:
+            self._touch_start = None
+            return self._finish(ended)
+        self.confirmed_now = self.touch_confirmed and not was_confirmed
+        return None
 
     def _learn_noise_floor(self, t: float, tau: np.ndarray, corrected: np.ndarray) -> bool:
         """In the segmenter's learning period: learns the sample as noise (joints here, Fz and τ₂ in the

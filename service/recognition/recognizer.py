@@ -51,8 +51,10 @@ class RecognizerConfig:
     fixed_window_s: float | None = None
     """The paper's fixed-window mode: the series is this long from touch-down [s] (None: until lift-off)."""
     report_contacts: bool = False
-    """Also report every contact's start (at once) and end as ``contact_start`` / ``contact_end`` touch
-    events: what a safety layer stops on, before the touch is known to be a tap, a push or a digit."""
+    """Also report every contact's start and end as ``contact_start`` / ``contact_end`` touch events:
+    what a safety layer stops on, before the touch is known to be a tap, a push or a digit. The start
+    goes out once the touch is confirmed (``PipelineConfig.motion_onset_s`` after it began, at once if
+    the arm was already moving), so that the torques of the arm starting to move are never reported."""
 
 
 @dataclass(frozen=True)
@@ -132,6 +134,7 @@ class DigitRecognizer:
         self.pipeline.reset()
         self._number: list[DigitEvent] = []
         self._pending_tap: Touch | None = None
+        self._contact_open = False  # a contact_start went out for the touch in progress
         self.last_estimate: ContactEstimate | None = None
 
     def set_motion_hint(self, moving: bool) -> None:
@@ -160,7 +163,7 @@ class DigitRecognizer:
         if len(t) < BLOCK_MIN_SAMPLES:
             return self._step_each(t, q, v, tau_measured, tau_ext)
         block = pipeline.estimate_block(t, q, v, tau_measured, tau_ext)
-        raw = block.raw
+        raw, motion = block.raw, block.motion.tolist()
         times = t.tolist()
         events: list[Event] = []
         n, k = len(times), 0
@@ -177,8 +180,8 @@ class DigitRecognizer:
                     if k >= n:
                         break
             was_touching = segmenter.in_contact
-            touch = advance(times[k], q[k], raw[k])
-            if touch is not None or segmenter.in_contact != was_touching or self._waiting():
+            touch = advance(times[k], q[k], raw[k], motion[k])
+            if touch is not None or segmenter.in_contact != was_touching or pipeline.confirmed_now or self._waiting():
                 events += self._events(times[k], was_touching, touch)
             k += 1
         self.last_estimate = block.estimate(n - 1)
@@ -220,11 +223,17 @@ class DigitRecognizer:
         """The events due after a sample at ``t`` that ended ``touch`` (or None)."""
         events: list[Event] = []
         if self.config.report_contacts:
-            if not was_touching and self.pipeline.segmenter.in_contact:
-                events.append(TouchEvent(t, t, "contact_start", self.pipeline.current_touch_link()))
+            pipeline = self.pipeline
+            if pipeline.confirmed_now:
+                # Once confirmed (a motion onset can no longer explain it): from its start until now.
+                events.append(TouchEvent(pipeline.touch_start_t, t, "contact_start", pipeline.current_touch_link()))
+                self._contact_open = True
             if touch is not None:
                 segment = touch.segment
+                if not self._contact_open:  # over before it was confirmed (a very short tap)
+                    events.append(TouchEvent(segment.t_start, segment.t_start, "contact_start", touch.contact_link))
                 events.append(TouchEvent(segment.t_start, segment.t_end, "contact_end", touch.contact_link))
+                self._contact_open = False
         if touch is not None:
             events += self._on_touch(touch)
         events += self._expire(t, touching=self.pipeline.segmenter.in_contact)

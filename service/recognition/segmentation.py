@@ -365,6 +365,16 @@ class Segmenter:
         self._variance = (float(preview.variance[m - 1, 0]), float(preview.variance[m - 1, 1]))
         self._update_thresholds()
 
+    def abort(self) -> None:
+        """Drops the touch in progress as if it had never started (its samples were something else: the
+        torques of the arm starting to move). The detection window is emptied too, or the samples that
+        started the touch would start it again at once."""
+        self._active = False
+        self._start = self._last_above = None
+        self._window.clear()
+        self._sums = [0.0, 0.0, 0.0]
+        self._until_resum = RESUM_EVERY
+
     def _finish(self, end: tuple[int, float], *, cut: bool = False) -> Segment:
         assert self._start is not None
         segment = Segment(start=self._start[0], end=end[0], t_start=self._start[1], t_end=end[1], cut=cut)
