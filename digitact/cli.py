@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 from digitact import __version__
 from digitact.commands import (
+    check_signals,
     demo,
     estimate,
     evaluate,
@@ -35,6 +36,7 @@ COMMANDS = (
     replay,
     stroke_demo,
     estimate,
+    check_signals,
     simulate,
     import_mat,
     train,

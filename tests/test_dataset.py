@@ -75,9 +75,18 @@ def test_session_logs_are_robot_logs_with_labels_and_truth(dataset):
         "motion_t_start",
         "pose_q",
         "sensor_offset_true",
+        "stream_kind",
+        "stream_rate_hz",
+        "model_error_true",
     ):
         assert key in log.extras, key
-    assert 450 < 1 / np.median(np.diff(log.t)) < 550  # the sensor's 500 Hz
+    # Each session streams at its own rate, one of the spec's, and in turn each kind of joint stream.
+    rate = float(log.extras["stream_rate_hz"])
+    assert rate in DatasetSpec().rates_hz
+    assert 0.95 * rate < 1 / np.median(np.diff(log.t)) < 1.05 * rate
+    kinds = [str(load_robot_log(path).extras["stream_kind"]) for path in logs]
+    assert kinds == ["exact", "noisy_v"]
+    assert (log.v is None) == (kinds[0] == "no_v")
 
 
 def test_same_seed_same_dataset(tmp_path):
@@ -206,9 +215,10 @@ def test_simulate_command(tmp_path, capsys):
                 "1",
                 "--physics",
                 "fast",
-                "--rate",
+                "--rates",
                 "250",
-                "--no-velocity",
+                "--streams",
+                "no_v",
                 "-o",
                 str(out),
             ]
@@ -218,7 +228,7 @@ def test_simulate_command(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "10 digits segmented of 10 drawn" in printed
     log = load_robot_log(next((out / "sessions").glob("*.npz")))
-    assert log.v is None
+    assert log.v is None and float(log.extras["stream_rate_hz"]) == 250.0
 
 
 @pytest.mark.parametrize(
@@ -226,7 +236,9 @@ def test_simulate_command(tmp_path, capsys):
     [
         (["--variants", "mirror"], "variant 'mirror'"),
         (["--poses", "random:zero"], "poses must be"),
-        (["--rate", "5000"], "--rate must be within"),
+        (["--rates", "5000"], "--rates: each rate must be within"),
+        (["--rates", "fast"], "--rates: 'fast' is not a number"),
+        (["--streams", "fri"], "--streams: give some of"),
         (["--users", "0"], "at least 1"),
         (["--workers", "0"], "--workers must be at least 1"),
     ],

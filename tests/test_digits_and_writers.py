@@ -18,6 +18,7 @@ from digitact.clients.simulation.digits import (
     variant_path,
 )
 from digitact.clients.simulation.writers import (
+    DROP_FLOOR_N,
     DROP_FRACTION,
     DROP_S,
     PAD_HALF_SIZE_M,
@@ -356,9 +357,13 @@ def test_pauses_and_pressure_drops_keep_the_finger_on_the_pad():
         assert plan.press[still & ~dropping].min() > 0.3 * writer.press_n
         assert DROP_S[0] - 1e-9 <= drop_end - drop_start <= DROP_S[1] + 1e-9
         floor = plan.press[dropping].min()
-        # Down to 20–50 % of the trial's level (within ±15 % of the writer's), never to zero.
-        assert 0.85 * DROP_FRACTION[0] * writer.press_n <= floor <= 1.15 * DROP_FRACTION[1] * writer.press_n
-        assert floor < 0.75 * np.median(plan.press[~dropping])
+        # Down to 30–60 % of the trial's level (within ±15 % of the writer's), never below the floor
+        # that keeps the touch one touch (or 80 % of a lighter writer's level).
+        lowest = max(0.85 * DROP_FRACTION[0] * writer.press_n, min(DROP_FLOOR_N, 0.8 * 0.85 * writer.press_n))
+        highest = max(1.15 * DROP_FRACTION[1] * writer.press_n, min(DROP_FLOOR_N, 0.8 * 1.15 * writer.press_n))
+        assert lowest - 1e-9 <= floor <= highest + 1e-9
+        assert floor >= min(DROP_FLOOR_N, 0.8 * 0.85 * writer.press_n) - 1e-9
+        assert floor < 0.85 * np.median(plan.press[~dropping])
 
 
 def test_pauses_and_drops_happen_now_and_then():

@@ -111,8 +111,9 @@ def test_masses_and_inertias_match_the_table(model):
     assert plant.CalcTotalMass(context) == pytest.approx(table_mass + 0.35)
 
 
-def test_joints_drives_and_limits_match_the_table(model):
-    plant = model.plant
+def test_joints_drives_and_limits_match_the_table():
+    # The drives' rotors are in the files; the default (link-side) model leaves them out of M(q).
+    plant = RobotModel(RobotModelConfig(reflected_inertia=True)).plant
     for name, joint in PARAMS["joints"].items():
         j = plant.GetJointByName(name)
         assert j.position_lower_limits()[0] == pytest.approx(joint["lower"])
@@ -126,6 +127,8 @@ def test_joints_drives_and_limits_match_the_table(model):
 
 
 def test_reflected_inertia_is_in_the_mass_matrix_and_can_be_left_out(model):
+    assert not model.config.reflected_inertia  # the default: the iiwa's link-side torque sensors
+    with_rotors = RobotModel(RobotModelConfig(reflected_inertia=True))
     reflected = np.array(
         [
             PARAMS["drives"][f"iiwa_joint_{i}"]["rotor_inertia"]
@@ -136,7 +139,7 @@ def test_reflected_inertia_is_in_the_mass_matrix_and_can_be_left_out(model):
     link_side = RobotModel(RobotModelConfig(reflected_inertia=False))
     q = np.array([0.3, 0.5, -0.2, -1.2, 0.4, 0.8, 0.1])
     M = []
-    for m in (model, link_side):
+    for m in (with_rotors, link_side):
         context = m.create_context()
         m.plant.SetPositions(context, q)
         M.append(m.plant.CalcMassMatrix(context))

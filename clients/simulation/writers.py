@@ -20,7 +20,7 @@ displacement field).
 - the chance of a pause and of a pressure drop in a trial, each uniform in
   0–30 % (15 % on average). A pause: the finger decelerates to a stop, mostly at
   a corner or tight curve, stays still (still pressing) for 0.1–0.4 s, and goes
-  on; the trial lasts that much longer. A drop: the press falls to 20–50 % of the
+  on; the trial lasts that much longer. A drop: the press falls to 30–60 % of the
   trial's level for 50–200 ms and comes back; the finger never leaves the pad.
 
 Coordinates are ``touchpad_surface``'s: metres, x to the writer's right, y up.
@@ -57,8 +57,12 @@ PAUSE_RAMP_S = 0.06
 """Time to slow into a pause, and to get going again after it [s]."""
 DROP_S = (0.05, 0.2)
 """How long a pressure drop lasts, its fall and recovery included [s]."""
-DROP_FRACTION = (0.2, 0.5)
-"""The press at the bottom of a drop, as a fraction of the trial's level."""
+DROP_FRACTION = (0.3, 0.6)
+"""The press at the bottom of a drop, as a fraction of the trial's level..."""
+DROP_FLOOR_N = 0.45
+"""...and never below this [N] (or 80 % of a lighter level): a finger that lightens mid-stroke still
+presses; one that lets go lifts, which the protocol's one-stroke digits exclude. The segmenter's
+release level is 0.15–0.25 N, so a lighter drop would split the digit."""
 EVENT_CHANCE_MAX = 0.3
 """Writers' chances of a pause, and of a drop, in a trial are uniform in [0, this]."""
 
@@ -298,7 +302,7 @@ class Writer:
         drops: tuple[tuple[float, float], ...] = ()
         if rng.random() < self.drop_chance:
             length = float(rng.uniform(*DROP_S))
-            floor = level * float(rng.uniform(*DROP_FRACTION))
+            floor = max(level * float(rng.uniform(*DROP_FRACTION)), min(DROP_FLOOR_N, 0.8 * level))
             # Well inside the stroke, clear of touch-down and lift-off.
             earliest = max(0.15 * total, self.ramp_s + length)
             latest = max(earliest, min(0.85 * total, total - self.ramp_s - length))
