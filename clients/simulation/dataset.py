@@ -16,6 +16,7 @@ import multiprocessing
 import os
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
@@ -84,6 +85,9 @@ class DatasetSpec:
     digits_per_session: int = 20
     first_user: int = 1
     """Writers are named user<first_user>, user<first_user + 1>, …: give held-out sets other names."""
+    styles: Optional[list[str]] = None  # noqa: UP045 (Drake's YAML loader needs typing.Optional)
+    """The writers' style families (``digits.STYLE_FAMILIES``); None: the training families, every one but
+    ``digits.HELD_OUT_FAMILY``. Name that one alone for the "unseen style" sets."""
     writer_seed: int | None = None
     """Seed of the writers alone (None: from ``seed``): the same writers with fresh trials and poses."""
     sensor: SensorConfig = field(default_factory=SensorConfig)
@@ -181,7 +185,7 @@ def match_touches(touches: list[Touch], t_start: np.ndarray, t_end: np.ndarray) 
 def _sessions(spec: DatasetSpec, poses, rng: np.random.Generator):
     """(writer, pose name, q, [(digit, variant)]) for every session."""
     writer_rng = rng if spec.writer_seed is None else np.random.default_rng(spec.writer_seed)
-    writers = [Writer.random(f"user{spec.first_user + u}", writer_rng) for u in range(spec.users)]
+    writers = [Writer.random(f"user{spec.first_user + u}", writer_rng, families=spec.styles) for u in range(spec.users)]
     for writer in writers:
         items = [(d, v) for v in spec.variants for d in range(10) for _ in range(spec.per_digit)]
         order = rng.permutation(len(items))
@@ -206,6 +210,7 @@ CASE_FIELDS = (
     "t_end",
     "stream",
     "rate",
+    "style",
 )
 
 
@@ -224,8 +229,8 @@ class _SessionJob:
     perturbation: ModelPerturbation | None
 
 
-def _run_session(job: _SessionJob, meshcat=None) -> tuple[dict[str, list], int, int, int]:
-    """Simulates ``job``, writes its log and segments it: (cases, digits drawn, missed, spurious)."""
+def _run_session(job: _SessionJob, meshcat=None) -> tuple[dict[str, list], dict[str, int]]:
+    """Simulates ``job``, writes its log and segments it: (cases, counts by SESSION_COUNTS)."""
     spec = job.spec
     clean = simulate_session(
         job.plan,
@@ -252,13 +257,43 @@ def _run_session(job: _SessionJob, meshcat=None) -> tuple[dict[str, list], int, 
     return _segment_session(log, labels, job.index)
 
 
-def _segment_session(log: dict, labels: dict, index: int) -> tuple[dict[str, list], int, int, int]:
+SESSION_COUNTS = (
+    "digits_drawn",
+    "missed",
+    "spurious",
+    "arm_touches",
+    "arm_touches_found",
+    "arm_touches_right_link",
+    "digits_on_arm_or_motion",
+)
+"""What each session adds up (the dataset's summary holds their sums): digits drawn, missed (no digit
+touch found for them) and spurious (digit touches that match no drawn digit); hands on the arm
+(taps, double taps, pushes), those the chain found (a touch that is no digit over it), and on the
+labelled link; digit touches during a hand on the arm or an arm motion (counted as spurious too)."""
+
+
+def _overlaps(touch: Touch, start: float, end: float, margin: float = 0.05) -> bool:
+    return touch.segment.t_start <= end + margin and touch.segment.t_end >= start - margin
+
+
+def _segment_session(log: dict, labels: dict, index: int) -> tuple[dict[str, list], dict[str, int]]:
     """Runs the online chain over one session's ``log`` and keeps the digits matching its ``labels``:
-    (cases, digits drawn, missed, spurious)."""
+    (cases, counts by SESSION_COUNTS)."""
     touches = touches_in_log(_robot_model(), validate_robot_log(log), PipelineConfig())
     matches = match_touches(touches, labels["label_t_start"], labels["label_t_end"])
     used = {m for m in matches if m is not None}
-    spurious = sum(1 for i, touch in enumerate(touches) if touch.is_digit and i not in used)
+    spurious = [touch for i, touch in enumerate(touches) if touch.is_digit and i not in used]
+    counts = dict.fromkeys(SESSION_COUNTS, 0)
+    counts |= {"digits_drawn": len(matches), "missed": matches.count(None), "spurious": len(spurious)}
+    for start, end, link in zip(labels["touch_t_start"], labels["touch_t_end"], labels["touch_link"], strict=True):
+        over = [touch for touch in touches if not touch.is_digit and _overlaps(touch, start, end)]
+        counts["arm_touches"] += 1
+        counts["arm_touches_found"] += bool(over)
+        links = Counter(touch.contact_link for touch in over)
+        counts["arm_touches_right_link"] += bool(over) and links.most_common(1)[0][0] == int(link)
+    busy = [*zip(labels["touch_t_start"], labels["touch_t_end"], strict=True)]
+    busy += [*zip(labels["motion_t_start"], labels["motion_t_end"], strict=True)]
+    counts["digits_on_arm_or_motion"] = sum(any(_overlaps(t, a, b, 0.0) for a, b in busy) for t in spurious)
     cases: dict[str, list] = {k: [] for k in CASE_FIELDS}
     for j, match in enumerate(matches):
         if match is None:
@@ -274,10 +309,11 @@ def _segment_session(log: dict, labels: dict, index: int) -> tuple[dict[str, lis
         cases["session"].append(index)
         cases["t_start"].append(touch.segment.t_start)
         cases["t_end"].append(touch.segment.t_end)
-        # Sessions written before stream kinds were recorded streamed exact joints at one rate.
+        # Sessions written before these were recorded: exact joints at one rate, the one style there was.
         cases["stream"].append(str(labels.get("stream_kind", "exact")))
         cases["rate"].append(float(labels.get("stream_rate_hz", np.nan)))
-    return cases, len(matches), matches.count(None), spurious
+        cases["style"].append(str(labels["label_style"][j]) if "label_style" in labels else "")
+    return cases, counts
 
 
 LABEL_KEYS = ("label_", "touch_", "motion_", "pose_", "stream_", "model_error_")
@@ -292,7 +328,7 @@ def load_session(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.
     return log, labels
 
 
-def _segment_stored_session(path: Path) -> tuple[dict[str, list], int, int, int]:
+def _segment_stored_session(path: Path) -> tuple[dict[str, list], dict[str, int]]:
     """``_segment_session`` of a session file written by ``_run_session``."""
     log, labels = load_session(path)
     return _segment_session(log, labels, int(path.stem.rsplit("_", 1)[1]))
@@ -380,7 +416,7 @@ def _collect(run, jobs: list, total: int, out: Path, summary: dict, *, progress,
     """Runs ``run`` on every job (in ``workers`` processes), gathers the cases in job order and writes
     ``out/dataset.npz`` with ``summary`` completed; returns the summary."""
     cases: dict[str, list] = {k: [] for k in CASE_FIELDS}
-    missed, spurious, done = 0, 0, 0
+    counts = dict.fromkeys(SESSION_COUNTS, 0)
     if workers == 1 or meshcat is not None or len(jobs) < 2:
         results = (run(job, meshcat) if meshcat is not None else run(job) for job in jobs)
         pool = None
@@ -394,26 +430,18 @@ def _collect(run, jobs: list, total: int, out: Path, summary: dict, *, progress,
         )
         results = pool.map(run, jobs)  # in job order
     try:
-        for session_cases, drawn, session_missed, session_spurious in results:
+        for session_cases, session_counts in results:
             for key in CASE_FIELDS:
                 cases[key].extend(session_cases[key])
-            missed += session_missed
-            spurious += session_spurious
-            done += drawn
+            for key in SESSION_COUNTS:
+                counts[key] += session_counts[key]
             if progress is not None:
-                progress(done, total)
+                progress(counts["digits_drawn"], total)
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
 
-    summary = {
-        "cases": len(cases["X"]),
-        "digits_drawn": total,
-        "missed": missed,
-        "spurious": spurious,
-        **summary,
-        "features": FEATURES,
-    }
+    summary = {"cases": len(cases["X"]), **counts, "digits_drawn": total, **summary, "features": FEATURES}
     X = np.stack(cases["X"]) if cases["X"] else np.zeros((0, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32)
     save_npz_atomic(
         out / "dataset.npz",
@@ -430,6 +458,7 @@ def _collect(run, jobs: list, total: int, out: Path, summary: dict, *, progress,
             "t_end": np.array(cases["t_end"], dtype=float),
             "stream": np.array(cases["stream"], dtype=str),
             "rate_hz": np.array(cases["rate"], dtype=float),
+            "style": np.array(cases["style"], dtype=str),
             "channels": np.array(CHANNEL_NAMES, dtype=str),
             "metadata": np.array(json.dumps(summary)),
         },

@@ -369,6 +369,7 @@ def session_labels(plan: SessionPlan) -> dict[str, np.ndarray]:
         "label_reversed": np.array([d.variant.reversed_ for d in digits], dtype=bool),
         "label_angle_deg": np.array([d.variant.angle_deg for d in digits], dtype=float),
         "label_user": np.array([d.writer for d in digits], dtype=str),
+        "label_style": np.array([plan.writer.style_family] * len(digits), dtype=str),
         "touch_kind": np.array([x.kind for x in touches], dtype=str),
         "touch_link": np.array([x.link for x in touches], dtype=np.int64),
         "touch_t_start": np.array([x.start_s for x in touches], dtype=float),

@@ -122,6 +122,11 @@ def run(args: argparse.Namespace) -> int:
         f"({summary['missed']} missed, {summary['spurious']} spurious), {summary['sessions']} sessions, "
         f"{elapsed:.1f} s ({summary['digits_drawn'] / elapsed:.1f} digits/s)"
     )
+    print(
+        f"hands on the arm: {summary['arm_touches_found']} of {summary['arm_touches']} found, "
+        f"{summary['arm_touches_right_link']} on the right link; "
+        f"{summary['digits_on_arm_or_motion']} digits during a hand on the arm or a motion"
+    )
     print(f"wrote {args.output}/dataset.npz and {summary['sessions']} logs in {args.output}/sessions/")
     print(json.dumps({k: v for k, v in summary.items() if k != "spec"}))
     return 0
