@@ -3,16 +3,18 @@
 Three Drake simulations of the arm (rotors included; the torques are what the
 iiwa's link-side sensors read): a known stroke on the pad (1–4 N, friction,
 moving point) while the arm holds the home pose under joint impedance; the
-arm holding still with nothing touching it; and the arm swinging every joint
-with nothing touching it (``simulate_free_motion``). Each goes through the
-sensor model with one of the three kinds of joint stream:
+arm holding still with nothing touching it; and the arm holding still for 1 s,
+then swinging every joint for 2 s (as ``simulate_free_motion``: up to 1 rad/s
+and 4 rad/s², ±8 N·m of inertial torque) with nothing touching it. Each goes
+through the sensor model with one of the three kinds of joint stream:
 
 - exact: q (quantized to 1 µrad) and v as simulated;
 - noisy v: q with 2 µrad white noise, v with 5e-4 rad/s (a controller's estimate);
 - no v: q with 2 µrad white noise and no v (KUKA FRI).
 
-and through each estimator: the split estimator (the default), and the
-classic momentum observer at K = 500 s⁻¹ (the old default) and 50 s⁻¹.
+and through each estimator: ``auto`` (the default: the momentum observer when v
+proves clean, else split), ``split`` alone, and the classic momentum observer
+at K = 500 s⁻¹ (the old default) and 50 s⁻¹.
 Figures:
 
 - stroke (1 kHz, exact torques): force and moment RMS errors against what
@@ -21,8 +23,13 @@ Figures:
 - idle (500 Hz, 0.05 N·m torque noise): the std of τ_ext on joints 1–4 (the
   largest) and of Fz;
 - free motion (500 Hz, 0.05 N·m torque noise and the default transmission
-  ripple): the largest |τ_ext|, the largest per-joint RMS, and the share of
-  samples the estimator reports any contact.
+  ripple): over the swing, the largest |τ_ext| and the largest per-joint RMS
+  (against the mean of the still second before: the sensors' offsets are the
+  baseline's job), the share of samples the estimator reports any contact, and
+  the touches the online chain segments (any is a false contact). The same
+  with the robot's own word that the motion runs (``set_motion_hint``, as the
+  simulated robot's command status gives it), and with model error (link
+  masses +3 %, the pad 10 % heavier: what no estimator can remove).
 
 Prints a table, then one JSON object on the last line.
 
@@ -34,10 +41,12 @@ import json
 import time
 
 import numpy as np
+from pydrake.trajectories import PiecewisePolynomial
 
 from digitact.clients.simulation.arm import hold_trajectory, simulate_arm
+from digitact.clients.simulation.model_error import ModelPerturbation
 from digitact.clients.simulation.pad_force import StrokeForceProfile
-from digitact.clients.simulation.scenarios import contact_window, home_pose, simulate_free_motion, simulate_pad_stroke
+from digitact.clients.simulation.scenarios import contact_window, home_pose, simulate_pad_stroke
 from digitact.clients.simulation.sensors import STREAM_KINDS, SensorConfig, SensorModel, stream_sensor
 from digitact.service.estimation.accuracy import wrench_accuracy
 from digitact.service.estimation.estimator import ContactEstimator, EstimatorConfig, estimate_log
@@ -45,10 +54,12 @@ from digitact.service.estimation.isolation import NO_CONTACT
 from digitact.service.estimation.observer import MomentumObserverConfig
 from digitact.service.logs import validate_robot_log
 from digitact.service.models import RobotModel
+from digitact.service.recognition.online import OnlinePipeline, PipelineConfig
 
 SMOOTH_S = 0.02
 ESTIMATORS = {
-    "split (default)": MomentumObserverConfig(),
+    "auto (default)": MomentumObserverConfig(),
+    "split": MomentumObserverConfig(method="split"),
     "momentum K=500": MomentumObserverConfig(method="momentum", gain=500.0),
     "momentum K=50": MomentumObserverConfig(method="momentum", gain=50.0),
 }
@@ -86,6 +97,42 @@ def stream(clean: dict, kind: str, rate_hz: float, seed: int, *, torque_noise_nm
     return SensorModel(config, seed=seed).apply(clean)
 
 
+def hold_then_swing(q: np.ndarray, **kwargs) -> dict:
+    """1 s holding ``q``, then 2 s swinging every joint as ``simulate_free_motion`` does."""
+    times = np.linspace(0.0, 3.0, 151)
+    rates = 2.0 * np.pi / 3.0 * (1.0 + 0.15 * np.arange(7))
+    swing = 0.25 * (1.0 - np.cos(np.outer(rates, np.clip(times - 1.0, 0.0, None))))
+    desired = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+        times, q[:, None] + swing, np.zeros(7), 0.25 * rates * np.sin(rates * 2.0)
+    )
+    return simulate_arm(3.0, desired=desired, **kwargs)
+
+
+def free_motion_figures(model, log: dict, observer: MomentumObserverConfig, *, hint: bool = False) -> dict:
+    """τ_ext over the swing against the still second before, contact samples, segmented touches."""
+    config = PipelineConfig()
+    config.estimator.observer = observer
+    pipeline = OnlinePipeline(model, config)
+    robot_log = validate_robot_log(log)
+    tau, links, touches = [], [], 0
+    for k, sample in enumerate(robot_log.samples()):
+        if hint and k > 0 and robot_log.t[k - 1] < 1.0 <= robot_log.t[k]:
+            pipeline.estimator.set_motion_hint(True)
+        estimate, touch = pipeline.step(*sample)
+        tau.append(estimate.tau_ext.copy())
+        links.append(estimate.contact_link)
+        touches += touch is not None
+    tau, links, t = np.array(tau), np.array(links), robot_log.t
+    moving = t >= 1.0
+    offset = tau[(t > 0.5) & (t < 1.0)].mean(axis=0)
+    return {
+        "free_tau_max_nm": float(np.abs(tau[moving] - offset).max()),
+        "free_tau_rms_nm": float(np.sqrt(((tau[moving] - offset) ** 2).mean(axis=0)).max()),
+        "free_contact_pct": 100 * float(np.mean(links[moving] != NO_CONTACT)),
+        "free_touches": touches,
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
@@ -97,9 +144,14 @@ def main() -> None:
     clean = {
         "stroke": simulate_pad_stroke(q, profile),
         "idle": simulate_arm(4.0, desired=hold_trajectory(q)),
-        "free": simulate_free_motion(q),
+        "free": hold_then_swing(q),
+        # Model error: every link 3 % heavier, the pad 10 % heavier with its COM 5 mm off (worst corners).
+        "free, model error": hold_then_swing(
+            q, perturbation=ModelPerturbation((1.03,) * 7, 1.10, (0.005, 0.005, 0.005))
+        ),
     }
     results: dict[str, dict] = {}
+    free: dict[str, dict] = {}
     for estimator_name, observer in ESTIMATORS.items():
         for kind in STREAM_KINDS:
             row: dict[str, float] = {}
@@ -133,21 +185,18 @@ def main() -> None:
             }
             # Free motion at 500 Hz: torque noise and the transmission ripple.
             log = stream(clean["free"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
-            estimate = estimate_log(
-                ContactEstimator(model, EstimatorConfig(observer=observer)), validate_robot_log(log)
-            )
-            settled = log["t"] > 0.1
-            tau = estimate["tau_ext"][settled]
-            row |= {
-                "free_tau_max_nm": float(np.abs(tau).max()),
-                "free_tau_rms_nm": float(np.sqrt((tau**2).mean(axis=0)).max()),
-                "free_contact_pct": 100 * float(np.mean(estimate["contact_link"][settled] != NO_CONTACT)),
-            }
+            row |= free_motion_figures(model, log, observer)
             results[f"{estimator_name} | {kind}"] = row
+    for kind in ("noisy_v", "no_v"):
+        log = stream(clean["free"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
+        free[f"auto, motion hint | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig(), hint=True)
+        log = stream(clean["free, model error"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
+        free[f"auto, model error | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig())
 
     header = (
         f"{'estimator | stream':28s} {'force %':>8s} {'moment %':>9s} {'F 20ms %':>9s} {'M 20ms %':>9s} "
-        f"{'delay ms':>9s} {'idle τ':>8s} {'idle Fz':>8s} {'free max':>9s} {'free rms':>9s} {'contact %':>10s}"
+        f"{'delay ms':>9s} {'idle τ':>8s} {'idle Fz':>8s} {'free max':>9s} {'free rms':>9s} {'contact %':>10s} "
+        f"{'touches':>8s}"
     )
     print(header)
     for name, r in results.items():
@@ -155,8 +204,14 @@ def main() -> None:
             f"{name:28s} {r['stroke_force_pct']:8.2f} {r['stroke_moment_pct']:9.2f} {r['stroke_force_20ms_pct']:9.2f} "
             f"{r['stroke_moment_20ms_pct']:9.2f} {r['stroke_fz_delay_ms']:9.1f} {r['idle_tau_std_nm']:8.4f} "
             f"{r['idle_fz_std_n']:8.4f} {r['free_tau_max_nm']:9.3f} {r['free_tau_rms_nm']:9.3f} "
-            f"{r['free_contact_pct']:10.1f}"
+            f"{r['free_contact_pct']:10.1f} {r['free_touches']:8d}"
         )
+    for name, r in free.items():
+        print(
+            f"{name:28s} {'':8s} {'':9s} {'':9s} {'':9s} {'':9s} {'':8s} {'':8s} {r['free_tau_max_nm']:9.3f} "
+            f"{r['free_tau_rms_nm']:9.3f} {r['free_contact_pct']:10.1f} {r['free_touches']:8d}"
+        )
+    results |= free
     print(f"({time.perf_counter() - started:.0f} s)")
     print(json.dumps({name: {k: round(v, 4) for k, v in r.items()} for name, r in results.items()}))
 

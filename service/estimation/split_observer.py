@@ -198,6 +198,7 @@ class SplitObserver:
     def reset(self) -> None:
         """Forgets the history; the next sample starts the filters at rest there."""
         self._t_prev: float | None = None
+        self._v_prev: np.ndarray | None = None  # the momentum observer's stream: for telling motion
         self._fast: np.ndarray | None = None
         self._beta = 0.0
         self._last_motion_t = -math.inf
@@ -305,6 +306,7 @@ class SplitObserver:
         if self._use_momentum:
             if v is not None and t - t_prev <= config.max_gap_s:
                 self._t_prev = t
+                self._motion_from_velocity(t, t - t_prev, v)
                 return self._momentum.step(t, q, v, tau_measured)
             t_prev = None  # v stopped coming, or a gap: learn the stream again
             self.reset()
@@ -349,11 +351,16 @@ class SplitObserver:
         plant.SetVelocities(filtered, kinematics[1])
         return plant.CalcInverseDynamics(filtered, kinematics[2], self._no_forces)
 
-    def _update_motion_weight(self, t: float, dt: float) -> None:
-        """β: 1 at once when the filtered kinematics show motion; fades to 0 after a still spell."""
-        plain = self._readout[1:3] @ self._chain.state[:, :NUM_JOINTS]  # v̂, â with the lead: motion seen soonest
-        speed, acceleration = float(np.abs(plain[0]).max()), float(np.abs(plain[1]).max())
-        moving = speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0
+    def _motion_from_velocity(self, t: float, dt: float, v: np.ndarray) -> None:
+        """β for the momentum observer's stream: its v is clean, so speed and Δv/dt tell motion."""
+        v_prev = self._v_prev if self._v_prev is not None else v
+        speed = float(np.abs(v).max())
+        acceleration = float(np.abs(v - v_prev).max()) / dt
+        self._v_prev = v
+        self._set_motion(t, dt, speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0)
+
+    def _set_motion(self, t: float, dt: float, moving: bool) -> None:
+        """β: 1 at once on motion (or the robot's word of it); fades to 0 after a still spell."""
         if moving or self._motion_hint:
             self._last_motion_t = t
             self._beta = 1.0
@@ -361,6 +368,12 @@ class SplitObserver:
             self._beta *= math.exp(-dt / self.config.motion_fade_s)
             if self._beta < 1e-3:
                 self._beta = 0.0
+
+    def _update_motion_weight(self, t: float, dt: float) -> None:
+        """β: 1 at once when the filtered kinematics show motion; fades to 0 after a still spell."""
+        plain = self._readout[1:3] @ self._chain.state[:, :NUM_JOINTS]  # v̂, â with the lead: motion seen soonest
+        speed, acceleration = float(np.abs(plain[0]).max()), float(np.abs(plain[1]).max())
+        self._set_motion(t, dt, speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0)
 
     def state_size(self) -> int:
         """Length of ``state_vector`` (for a Drake system's discrete state)."""

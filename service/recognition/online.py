@@ -51,9 +51,18 @@ class PipelineConfig:
     kinematics reveal the motion): it is dropped [s]. A touch is confirmed (``touch_confirmed``) once it
     has lasted this long, or at once if the arm was already moving when it began."""
 
+    moving_threshold_factor: float = 2.0
+    """While the estimator takes the arm to be moving, a touch must be this many times above the
+    thresholds learnt while it held still, and nothing learnt then counts as idle noise: a moving arm's
+    estimate carries the gear's ripple, model error and its filters' remainders, which the idle noise
+    does not (measured: 4 false touches in a 2 s swing at 1×, none at 2×, benchmarks/estimator_noise.py);
+    a hand that stops a moving arm pushes well above it."""
+
     def __post_init__(self) -> None:
         if not self.motion_onset_s >= 0:
             raise ValueError(f"motion_onset_s must be ≥ 0, got {self.motion_onset_s!r}")
+        if not self.moving_threshold_factor >= 1:
+            raise ValueError(f"moving_threshold_factor must be ≥ 1, got {self.moving_threshold_factor!r}")
 
 
 @dataclass(frozen=True)
@@ -160,15 +169,18 @@ class OnlinePipeline:
             if self._learn_noise_floor(t, tau, corrected):
                 return None
             learnt_now = True
-        if not self.segmenter.in_contact:
+        moving = motion > 0.0
+        if not self.segmenter.in_contact and not moving:
             self._learn_joint_noise(t, tau)
         else:
             # The memory runs on idle time, as the segmenter's: weighted by the touch's length, the
             # first sample after it would replace the learnt noise with its own τ² (levels at floors).
             self._noise_t = t
+        # While the arm moves, the detection signals count for 1/factor: thresholds factor times higher.
+        scale = 1.0 / self.config.moving_threshold_factor if moving else 1.0
         # max_j |τ_j| / level_j, from squares (level² is kept up to date by the noise estimate).
-        arm_level = math.sqrt(float((tau * tau / self._level2).max()))
-        ended = self.segmenter.step(t, corrected[FZ], corrected[TAU2], arm_level)
+        arm_level = math.sqrt(float((tau * tau / self._level2).max())) * scale
+        ended = self.segmenter.step(t, corrected[FZ] * scale, corrected[TAU2] * scale, arm_level, learn=not moving)
         if learnt_now:
             self._report_noise_floor(t)
         if self.segmenter.in_contact and not was_touching:
@@ -247,7 +259,7 @@ class OnlinePipeline:
             extra={"stream_t": t},
         )
 
-    def advance_idle(self, t: np.ndarray, raw: np.ndarray) -> int | None:
+    def advance_idle(self, t: np.ndarray, raw: np.ndarray, motion: np.ndarray | None = None) -> int | None:
         """``advance`` for the samples of a block while nothing touches, on whole arrays: stops before
         the first sample that would start a touch (run that one through ``advance``).
 
@@ -258,6 +270,8 @@ class OnlinePipeline:
         segmenter = self.segmenter
         if segmenter.in_contact or segmenter.learning_noise or self._joint_variance is None or self._noise_t is None:
             return None  # the learning period runs through ``advance``
+        if motion is not None and motion.any():
+            return None  # the arm moves in this block: thresholds and learning differ, sample by sample
         baseline = self.baseline.preview_unfrozen(t, raw)
         if baseline is None:
             return None

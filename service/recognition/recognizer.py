@@ -163,7 +163,7 @@ class DigitRecognizer:
         if len(t) < BLOCK_MIN_SAMPLES:
             return self._step_each(t, q, v, tau_measured, tau_ext)
         block = pipeline.estimate_block(t, q, v, tau_measured, tau_ext)
-        raw, motion = block.raw, block.motion.tolist()
+        raw, motion = block.raw, block.motion.tolist()  # motion as floats for the per-sample path
         times = t.tolist()
         events: list[Event] = []
         n, k = len(times), 0
@@ -172,7 +172,11 @@ class DigitRecognizer:
             if idle_runs and not segmenter.in_contact and n - k >= IDLE_RUN_MIN_SAMPLES:
                 # Nothing touches: run on arrays up to the next touch or the next event due.
                 stop = self._next_due(t, k)
-                taken = pipeline.advance_idle(t[k:stop], raw[k:stop]) if stop - k >= IDLE_RUN_MIN_SAMPLES else 0
+                taken = (
+                    pipeline.advance_idle(t[k:stop], raw[k:stop], block.motion[k:stop])
+                    if stop - k >= IDLE_RUN_MIN_SAMPLES
+                    else 0
+                )
                 if taken is None:
                     idle_runs = False  # not this block (stream start, a gap): sample by sample
                 else:

@@ -246,14 +246,16 @@ class Segmenter:
         )
         self._on = (fz, tau2)
 
-    def step(self, t: float, fz: float, tau2: float, arm_level: float = 0.0) -> Segment | None:
+    def step(self, t: float, fz: float, tau2: float, arm_level: float = 0.0, *, learn: bool = True) -> Segment | None:
         """Feeds one sample of corrected Fz [N] and τ₂ [N·m]; returns the touch that just ended, if any.
 
         ``arm_level``: the largest corrected |τ_j| over the joints in units of each joint's
         contact threshold (≥ 1: some joint feels a contact), so that touches the paper's rule
         cannot see (a tap on link 1 moves no τ₂ and no Fz) are still segmented. The signals are
         averaged over ``smoothing_window_s`` before the thresholds and the noise estimate. In the
-        learning period the sample is only learnt (``learning_noise_at``)."""
+        learning period the sample is only learnt (``learning_noise_at``). ``learn=False``: an idle
+        sample does not update the noise estimate (the caller knows it is not the idle noise: the
+        arm is moving)."""
         config = self.config
         self._k += 1
         k = self._k
@@ -275,7 +277,8 @@ class Segmenter:
                 self._start = (k, t)
                 self._last_above = (k, t)
                 return None
-            self._learn_noise(dt, fz, tau2)
+            if learn:
+                self._learn_noise(dt, fz, tau2)
             return None
         if above_release:
             self._last_above = (k, t)
