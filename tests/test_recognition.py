@@ -43,8 +43,9 @@ def test_segments_match_known_boundaries(rate):
     found = [s for k in range(t.size) if (s := segmenter.step(t[k], fz[k], 0.0)) is not None]
     assert len(found) == 3
     for segment, (start, end) in zip(found, truth, strict=True):
-        # Within the detection window plus one sample.
-        tolerance = SegmenterConfig().smoothing_window_s + 1.0 / rate + 1e-9
+        # Within the detection window (10 ms, and at least 4 samples) plus one sample.
+        config = SegmenterConfig()
+        tolerance = max(config.smoothing_window_s, config.smoothing_min_samples / rate) + 1.0 / rate + 1e-9
         assert abs(segment.t_start - start) <= tolerance and abs(segment.t_end - end) <= tolerance
     assert found[2].duration < SegmenterConfig().min_duration_s  # the 50 ms blip is no digit
 

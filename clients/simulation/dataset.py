@@ -62,8 +62,9 @@ __all__ = [
     "pose_set",
 ]
 
-FEATURES = {"resampling": RESAMPLING}
-"""How the segments in a dataset were made from the logs; datasets older than this record said nothing."""
+FEATURES = {"resampling": RESAMPLING, "chain": "split observer, learnt noise floor, motion-aware, 4-sample window"}
+"""How the segments in a dataset were made from the logs (the resampling, and the online chain's version:
+change it when the chain finds or cuts touches differently); datasets older than this record said nothing."""
 OLDEST_FEATURES = {"resampling": "linear-interpolation"}
 
 POSE_RANGE_M = (0.150, 0.200, 0.100)  # the paper's random test poses: ± these around home

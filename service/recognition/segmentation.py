@@ -73,8 +73,13 @@ class SegmenterConfig:
     white noise as √(samples) and, unlike a first-order filter of the same noise cut (~25 Hz
     bandwidth, which takes ~30 ms to fall from a 3 N press to the release level), has fully let go
     of a press one window after lift-off."""
+    smoothing_min_samples: int = 4
+    """...and over at least this many samples: at 100 Hz the 10 ms window holds one sample, whose noise
+    set the thresholds (a 1 N press barely cleared 6σ there); four samples halve it, at 40 ms of window."""
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.smoothing_min_samples, int) and self.smoothing_min_samples >= 1):
+            raise ValueError(f"smoothing_min_samples must be an integer ≥ 1, got {self.smoothing_min_samples!r}")
         for name in ("merge_gap_s", "smoothing_window_s", "noise_time_constant_s", "noise_learning_s"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be ≥ 0, got {getattr(self, name)!r}")
@@ -297,7 +302,8 @@ class Segmenter:
         sums[1] += tau2
         sums[2] += arm_level
         start = t - self.config.smoothing_window_s
-        while len(window) > 1 and window[0][0] <= start:
+        least = self.config.smoothing_min_samples
+        while len(window) > least and window[0][0] <= start:
             _, old_fz, old_tau2, old_arm = window.popleft()
             sums[0] -= old_fz
             sums[1] -= old_tau2
@@ -329,7 +335,8 @@ class Segmenter:
         history[len(window) :, 2], history[len(window) :, 3] = tau2, arm_level
         sums = np.vstack([np.zeros(3), np.cumsum(history[:, 1:], axis=0)])
         highs = np.arange(len(window) + 1, len(window) + n + 1)
-        lows = np.minimum(np.searchsorted(history[:, 0], t - config.smoothing_window_s, side="right"), highs - 1)
+        lows = np.searchsorted(history[:, 0], t - config.smoothing_window_s, side="right")
+        lows = np.maximum(np.minimum(lows, highs - config.smoothing_min_samples), 0)
         means = (sums[highs] - sums[lows]) / (highs - lows)[:, None]
         # The idle-noise estimate each sample's thresholds come from (the one before it).
         dt = np.diff(np.concatenate([[self._t_prev], t]))
