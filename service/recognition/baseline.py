@@ -4,7 +4,12 @@ The paper saw the torques' and the wrench's offsets change between touches
 and poses, and subtracted a baseline taken just before each touch. Here the
 baseline is the mean of a window that ends ``guard_s`` in the past, so the
 first, still undetected samples of a touch do not leak into it; while the
-segmenter reports contact it stays frozen.
+segmenter reports contact it stays frozen. After a touch it keeps its value
+until the window has filled again (``REFILL_FRACTION`` of it): the first
+samples after a lift-off carry the arm's rebound, and a baseline of a
+handful of them shifts the corrected signal enough to start a touch that
+never ends (measured on a compliant simulated arm: a 6 s cut that swallowed
+the next digit).
 """
 
 from collections import deque
@@ -13,7 +18,10 @@ from itertools import takewhile
 
 import numpy as np
 
-__all__ = ["BaselineConfig", "BaselinePreview", "SlidingBaseline"]
+__all__ = ["REFILL_FRACTION", "BaselineConfig", "BaselinePreview", "SlidingBaseline"]
+
+REFILL_FRACTION = 0.9
+"""The baseline takes a new value only from a window spanning at least this share of ``window_s``."""
 
 
 @dataclass
@@ -78,11 +86,11 @@ class SlidingBaseline:
         window_edge = guard_edge - self.config.window_s
         while self._window and self._window[0][0] < window_edge:
             self._sum -= self._window.popleft()[1]
-        if self._window:
+        # A new value only from a (nearly) full window: a few samples make a poor baseline, at the
+        # stream's start and after a touch (the rebound of a lift-off).
+        if self._window and self._window[-1][0] - self._window[0][0] >= REFILL_FRACTION * self.config.window_s:
             self._baseline = self._sum / len(self._window)
-            # Ready once the window is (nearly) full: a few early samples would make a poor baseline.
-            span = self._window[-1][0] - self._window[0][0]
-            self._has_baseline = self._has_baseline or span >= 0.9 * self.config.window_s
+            self._has_baseline = True
         return x - self._baseline
 
     def preview_unfrozen(self, t: np.ndarray, x: np.ndarray) -> BaselinePreview | None:
@@ -120,6 +128,13 @@ class SlidingBaseline:
             leave_at = steps[:0]
         if not (counts > 0).all():
             return None  # the window runs empty (a gap in the stream): ``step`` knows what to keep
+        # The window's span after each step: from its oldest sample left to its newest entered.
+        times = np.array([sample[0] for sample in self._window] + [sample[0] for sample in entering])
+        left_count = np.searchsorted(leave_at, steps, side="right") if leaving else np.zeros(n, int)
+        entered_count = np.searchsorted(enter_at, steps, side="right") if entering else np.zeros(n, int)
+        spans = times[len(self._window) + entered_count - 1] - times[left_count]
+        if not (spans >= REFILL_FRACTION * config.window_s).all():
+            return None  # the window is refilling (after a touch): ``step`` keeps the old value
         baseline = sums / counts[:, None]
         return BaselinePreview(t, x, baseline, sums, enter_at, leave_at)
 
