@@ -34,6 +34,11 @@ def test_evaluate_writes_the_papers_tables_and_figures(tmp_path, capsys):
         assert re.search(r"\| [\d.]+ s \| [\d.]+ ms \|$", row), row
     assert re.search(r"of the 20 held-out digits right|both networks read \d+ of the 20", architectures)
     assert re.search(r"difference is (not )?clear \(exact McNemar test, p = [01]\.\d\d\)", architectures)
+    matrix = report.split("## Across kinds of joint stream", 1)[1].split("## Figures")[0]
+    assert "**writers not in training**" in matrix and "**unseen style (continental)**" in matrix
+    for label in ("exact q, v", "noisy q, noisy v", "noisy q, no v", "all kinds"):
+        assert matrix.count(f"| {label} |") == 2, label
+    assert len(re.findall(r"\| all kinds \|( [\d.]+ % \(\d+\) \|){6}", matrix)) == 2
     for figure in ("confusion.png", "tsne.png", "digit4.png", "touch_paths.png"):
         assert (out / figure).stat().st_size > 5000, figure
     assert "wrote" in capsys.readouterr().out

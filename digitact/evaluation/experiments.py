@@ -16,6 +16,8 @@ import numpy as np
 from scipy.stats import binomtest
 
 from digitact.clients.simulation.dataset import DatasetSpec, cached_dataset
+from digitact.clients.simulation.digits import HELD_OUT_FAMILY
+from digitact.clients.simulation.sensors import STREAM_KINDS
 from digitact.clients.simulation.writers import Variant, parse_variant
 from digitact.service.recognition.classifiers import ClassifierConfig
 from digitact.service.recognition.model import DigitModel, TrainingConfig
@@ -24,6 +26,8 @@ __all__ = ["SCALES", "ExperimentScale", "run_experiments"]
 
 WRITER_SEED = 77  # the writers of both training sets; test sets draw them again with fresh trials
 ROTATION_TESTS = ("rot+90", "rot-90", "rot:45", "rot:135", "rot:180")
+MATRIX_VARIANTS = ("standard", "reversed", "rot+90", "rot-90", "rot:45", "rot:135")
+"""The variants of the stream-kind matrix (issue 15's targets)."""
 
 
 @dataclass(frozen=True)
@@ -182,7 +186,57 @@ def run_experiments(out: Path, scale: ExperimentScale, *, seed: int = 0, workers
             for variant in variants:
                 row[variant.name] = _accuracy(model, variant_test, variant.name)[0]
             results["table2"][name] = row
+    results["matrix"] = _stream_matrix(out, scale, train_multi, seed=seed, workers=workers, progress=progress)
     results["test_sets"] = tests
     results["variant_test"] = variant_test
     results["train_multi"] = train_multi
     return results
+
+
+def _stream_matrix(out: Path, scale: ExperimentScale, train: dict, *, seed: int, workers: int, progress) -> dict:
+    """Kinds of joint stream × variants, for a network trained with our physical augmentation (reversal
+    and random rotation, as the default model) on the multi-user set: on writers not in training and
+    on writers of the style family none of the training writers draws in (``HELD_OUT_FAMILY``). Fast
+    physics (quasi-static) keeps it quick; the default model's report has the full-contact rows."""
+    variants = [parse_variant(v) for v in MATRIX_VARIANTS]
+    sets = {}
+    progress("simulating the stream-kind test sets")
+    for name, styles, writer_seed in (
+        ("writers not in training", None, WRITER_SEED + 2),
+        (f"unseen style ({HELD_OUT_FAMILY})", [HELD_OUT_FAMILY], WRITER_SEED + 3),
+    ):
+        spec = DatasetSpec(
+            users=1,
+            per_digit=scale.per_digit_test,
+            seed=seed + 40 + len(sets),
+            writer_seed=writer_seed,
+            first_user=5 + len(sets),
+            variants=variants,
+            poses=f"random:{scale.random_poses}",
+            physics="fast",
+            styles=styles,
+        )
+        sets[name] = _dataset(out, f"test_streams_{len(sets)}", spec, workers)
+    progress("training Multi-user, physical reversal and random rotation")
+    training = TrainingConfig(
+        epochs=scale.epochs, seed=seed, augment="physical", reversed_copies=True, random_rotation=True
+    )
+    model = _fit(train, ClassifierConfig(), training)
+    table = {}
+    for name, data in sets.items():
+        right = model.predict(data["X"], tuple(data["channels"]))[0] == data["digit"]
+        table[name] = {
+            kind: {
+                variant.name: _cell(right[(data["stream"] == kind) & (data["variant"] == variant.name)])
+                for variant in variants
+            }
+            for kind in (*STREAM_KINDS, "all")
+        }
+        for variant in variants:
+            table[name]["all"][variant.name] = _cell(right[data["variant"] == variant.name])
+    return {"variants": [v.name for v in variants], "table": table}
+
+
+def _cell(right: np.ndarray) -> tuple[float, int]:
+    """(accuracy, digits) of a boolean array of right readings; NaN for none."""
+    return (float(right.mean()) if right.size else float("nan")), int(right.size)

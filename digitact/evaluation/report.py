@@ -97,6 +97,29 @@ def _architecture_section(comparison: dict, size: int, scale: dict) -> list[str]
     return lines
 
 
+STREAM_LABELS = {"exact": "exact q, v", "noisy_v": "noisy q, noisy v", "no_v": "noisy q, no v", "all": "all kinds"}
+
+
+def _matrix_section(matrix: dict) -> list[str]:
+    """The kinds-of-stream × variants tables (``experiments._stream_matrix``)."""
+    variants = matrix["variants"]
+    lines = [
+        "",
+        "## Across kinds of joint stream",
+        "",
+        "The multi-user network trained with our physical reversal and random rotation (as the default model), "
+        "read on digits streamed as a real robot streams them: exact q and v, encoder noise with a controller's "
+        "noisy v, or encoder noise and no v (KUKA FRI), each session at a rate of 100–1000 Hz, the robot a "
+        "little off the model; fast physics. Rows: the kind of stream; columns: the variant drawn.",
+    ]
+    for name, table in matrix["table"].items():
+        lines += ["", f"**{name}**", "", "| stream | " + " | ".join(variants) + " |", "|---|" + "---|" * len(variants)]
+        for kind, cells in table.items():
+            text = [f"{_pct(a)} ({n})" if n else "–" for a, n in (cells[v] for v in variants)]
+            lines.append(f"| {STREAM_LABELS[kind]} | " + " | ".join(text) + " |")
+    return lines
+
+
 def write_report(results: dict, out: Path) -> Path:
     """Writes out/report.md and its PNGs; returns the report's path."""
     out = Path(out)
@@ -165,6 +188,7 @@ def write_report(results: dict, out: Path) -> Path:
     W = select_channels(train["X"], "wrench", tuple(train["channels"]))
     figures = training_set_figures(W, train["digit"], train["user"], out, "the multi-user training set")
     touch_paths_png(_touch_examples(train), out / "touch_paths.png")
+    lines += _matrix_section(results["matrix"])
     lines += [
         "",
         "## Figures",
