@@ -53,7 +53,8 @@ def test_estimate_without_v_and_in_passthrough_mode(stroke_log, tmp_path, capsys
     no_v = {k: v for k, v in stroke_log.items() if k != "v"}
     path = save_npz_atomic(tmp_path / "no_v.npz", no_v)
     assert main(["estimate", str(path), "-o", str(tmp_path / "a.npz")]) == 0
-    assert "v estimated from q" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "no v in the log" in printed and "estimator split, q filtered at" in printed
     # Passthrough: a log carrying the robot's own τ_ext (here: our estimate, as a stand-in).
     first = check_output(tmp_path / "a.npz", len(stroke_log["t"]))
     robot = dict(stroke_log, tau_ext=first["tau_ext"])

@@ -13,7 +13,7 @@ from digitact.service.estimation.estimator import (
     estimate_log,
 )
 from digitact.service.estimation.isolation import PAD_CONTACT
-from digitact.service.estimation.observer import MomentumObserverConfig
+from digitact.service.estimation.observer import OBSERVER_METHODS, MomentumObserverConfig
 from digitact.service.logs import RobotLogError, load_robot_log, save_npz_atomic
 
 __all__ = ["register", "run"]
@@ -30,7 +30,15 @@ def register(subparsers) -> None:
         default="observer",
         help="observer: our momentum observer on tau_measured; passthrough: the log's own tau_ext",
     )
-    parser.add_argument("--gain", type=float, default=MomentumObserverConfig.gain, help="observer gain [1/s]")
+    parser.add_argument(
+        "--observer",
+        choices=OBSERVER_METHODS,
+        default=MomentumObserverConfig.method,
+        help="auto: the momentum observer if the log's v is clean, else split (q only); or either alone",
+    )
+    parser.add_argument(
+        "--gain", type=float, default=MomentumObserverConfig.gain, help="the torque path's gain K [1/s]"
+    )
     parser.add_argument("--robot-config", metavar="FILE", help="robot model config (YAML); default: iiwa14 + pad")
     parser.set_defaults(run=run)
 
@@ -47,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"{args.log}: key 'tau_ext': missing, and --mode passthrough needs it")
     model = load_robot_model(args.robot_config)
     estimator = ContactEstimator(
-        model, EstimatorConfig(mode=args.mode, observer=MomentumObserverConfig(gain=args.gain))
+        model, EstimatorConfig(mode=args.mode, observer=MomentumObserverConfig(method=args.observer, gain=args.gain))
     )
     started = time.perf_counter()
     result = estimate_log(estimator, log)
@@ -55,10 +63,13 @@ def run(args: argparse.Namespace) -> int:
     save_npz_atomic(args.output, result)
     on_pad = result["contact_link"] == PAD_CONTACT
     rate = (log.num_samples - 1) / (log.t[-1] - log.t[0])
+    observer = estimator.observer
+    used = getattr(observer, "method_in_use", args.observer) if args.mode == "observer" else "passthrough"
+    bandwidth = f", q filtered at {observer.kinematic_bandwidth_hz:.0f} Hz" if used == "split" else ""
     print(
         f"estimated {log.num_samples} samples ({rate:.0f} Hz, {log.t[-1] - log.t[0]:.2f} s) in {elapsed:.2f} s "
-        f"({elapsed / log.num_samples * 1e6:.1f} us/sample), mode {args.mode}"
-        f"{'' if log.v is not None else ', v estimated from q'}"
+        f"({elapsed / log.num_samples * 1e6:.1f} us/sample), mode {args.mode}, estimator {used}{bandwidth}"
+        f"{'' if log.v is not None else ', no v in the log'}"
     )
     if on_pad.any():
         force = np.linalg.norm(result["wrench"][on_pad, :3], axis=1)
