@@ -196,6 +196,10 @@ class Segmenter:
         # Plain floats, not arrays: this runs once per sample per robot.
         self._variance: tuple[float, float] | None = None  # idle variance of (Fz, τ₂), None until learnt
         self._active = False
+        self.above_release = False
+        """Whether the last idle sample was above the release level (but not the start threshold): a
+        press still too light to start a touch, or a shift. It is not learnt as noise, and the
+        pipeline keeps it out of the baseline."""
         self._start: tuple[int, float] | None = None
         self._last_above: tuple[int, float] | None = None
         # The detection window: (t, fz, τ₂, arm level) per sample, and the running sums of the three.
@@ -277,12 +281,15 @@ class Segmenter:
         above_start = abs(fz) > fz_on or abs(tau2) > tau2_on or arm_level > 1.0
         above_release = abs(fz) > release * fz_on or abs(tau2) > release * tau2_on or arm_level > release
         if not self._active:
+            self.above_release = above_release and not above_start
             if above_start:
                 self._active = True
                 self._start = (k, t)
                 self._last_above = (k, t)
                 return None
-            if learn:
+            # A light press below the start threshold is not noise: learnt, it would raise the
+            # thresholds under a slow touch-down until the digit could never start (seen at 100 Hz).
+            if learn and not above_release:
                 self._learn_noise(dt, fz, tau2)
             return None
         if above_release:
@@ -320,9 +327,10 @@ class Segmenter:
         self, t: np.ndarray, fz: np.ndarray, tau2: np.ndarray, arm_level: np.ndarray
     ) -> IdlePreview | None:
         """What ``step`` would do for n samples (arrays), without changing anything, if no touch is on
-        and none starts before ``starts``. None when a touch is on or the noise is not learnt yet (the
-        learning period runs through ``step``)."""
-        if self._active or self._learning or self._variance is None or self._t_prev is None:
+        and none starts (or rises above the release level) before ``starts``. None when a touch is on,
+        the last sample was above the release level, or the noise is not learnt yet (the learning
+        period runs through ``step``)."""
+        if self._active or self.above_release or self._learning or self._variance is None or self._t_prev is None:
             return None
         config = self.config
         n = len(t)
@@ -354,7 +362,14 @@ class Segmenter:
             if config.tau2_threshold_nm is not None
             else np.maximum(k * np.sqrt(before[:, 1]), config.tau2_floor_nm)
         )
-        above = (np.abs(means[:, 0]) > fz_on) | (np.abs(means[:, 1]) > tau2_on) | (means[:, 2] > 1.0)
+        # Stop at the first sample that starts a touch or is above the release level (``step`` keeps
+        # that one out of the noise, and the pipeline out of the baseline).
+        release = config.release_fraction
+        above = (
+            (np.abs(means[:, 0]) > release * fz_on)
+            | (np.abs(means[:, 1]) > release * tau2_on)
+            | (means[:, 2] > release)
+        )
         hits = np.flatnonzero(above)
         return IdlePreview(t, history, lows, variance, int(hits[0]) if hits.size else n)
 
