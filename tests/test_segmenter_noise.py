@@ -242,18 +242,17 @@ def test_sessions_with_noisy_joint_readings_have_no_cut_touches(model, q_home, n
 
 
 @pytest.mark.parametrize("block", [0, 20], ids=["per sample", "blocks"])
-def test_a_slow_touch_down_is_neither_learnt_as_noise_nor_taken_into_the_baseline(model, q_home, block):
+def test_a_slow_touch_down_is_not_learnt_as_noise(model, q_home, block):
     """A press that lingers below the start threshold before it rises (a light, slow writer at
-    100 Hz): learnt as noise or averaged into the baseline, it raised the thresholds and ate its own
-    signal until the digit was never found."""
+    100 Hz): learnt as noise, it raised the thresholds under itself until the digit was never found."""
     rate = 100.0
     rng = np.random.default_rng(7)
     t = np.arange(0.0, 12.0, 1.0 / rate)
     raw = np.zeros((t.size, 13))
     raw[:, :NUM_JOINTS] = rng.normal(0.0, 0.02, (t.size, NUM_JOINTS))
     raw[:, NUM_JOINTS:] = rng.normal(0.0, 0.05, (t.size, 6))
-    # 0.25 N from 5 s (above the release level, below the start), creeping up to 1.0 N by 6.5 s, off at 8 s.
-    press = np.interp(t, [5.0, 5.05, 5.6, 6.5, 8.0, 8.05], [0.0, 0.25, 0.25, 1.0, 1.0, 0.0], left=0.0, right=0.0)
+    # 0.25 N from 5 s (above the release level, below the start) for 0.25 s, up to 1.0 N by 5.6 s, off at 8 s.
+    press = np.interp(t, [5.0, 5.05, 5.3, 5.6, 8.0, 8.05], [0.0, 0.25, 0.25, 1.0, 1.0, 0.0], left=0.0, right=0.0)
     raw[:, FZ] -= press
     pipeline = OnlinePipeline(model)
     before = None
@@ -268,6 +267,6 @@ def test_a_slow_touch_down_is_neither_learnt_as_noise_nor_taken_into_the_baselin
         touch = pipeline.advance(float(t[k]), q_home, raw[k])
         touches += [touch] if touch is not None else []
         k += 1
-    assert len(touches) == 1
-    assert 5.0 <= touches[0].segment.t_start <= 6.5 and touches[0].segment.t_end == pytest.approx(8.0, abs=0.1)
+    assert len(touches) == 1 and not touches[0].segment.cut
+    assert 5.0 <= touches[0].segment.t_start <= 5.6 and touches[0].segment.t_end == pytest.approx(8.0, abs=0.1)
     assert before < 0.5 and pipeline.segmenter.thresholds()[0] < 1.2 * before  # the press was not learnt

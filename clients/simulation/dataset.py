@@ -62,7 +62,10 @@ __all__ = [
     "pose_set",
 ]
 
-FEATURES = {"resampling": RESAMPLING, "chain": "split observer, learnt noise floor, motion-aware, 4-sample window"}
+FEATURES = {
+    "resampling": RESAMPLING,
+    "chain": "split observer, learnt noise floor, motion-aware, 4-sample window, mean isolation",
+}
 """How the segments in a dataset were made from the logs (the resampling, and the online chain's version:
 change it when the chain finds or cuts touches differently); datasets older than this record said nothing."""
 OLDEST_FEATURES = {"resampling": "linear-interpolation"}

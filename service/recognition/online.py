@@ -111,7 +111,7 @@ class OnlinePipeline:
         self.motion_onsets = 0
         """Touches dropped since the reset because the arm started moving under them."""
         self._touch_start: tuple[float, bool] | None = None  # (t, whether the arm was moving then)
-        self._light_since: float | None = None  # since when idle samples are above the release level
+        self._was_moving = False
         self.confirmed_now = False
         """Whether the last ``advance`` confirmed the touch in progress (``touch_confirmed`` turned True)."""
 
@@ -159,15 +159,13 @@ class OnlinePipeline:
         was_confirmed = self.touch_confirmed
         self._t_last = t
         was_touching = self.segmenter.in_contact
-        # A light press or a shift the segmenter saw at the last sample stays out of the baseline (as a
-        # touch would), unless it has lasted a touch's longest: then it is the new level.
-        if self.segmenter.above_release and not was_touching:
-            if self._light_since is None:
-                self._light_since = t
-        else:
-            self._light_since = None
-        light = self._light_since is not None and t - self._light_since <= self.config.segmenter.max_duration_s
-        corrected = self.baseline.step(t, raw, frozen=was_touching or light)
+        moving = motion > 0.0
+        if self._was_moving and not moving and not was_touching:
+            # The motion is over: the baseline's window holds its samples (the model's error along the
+            # way), and the arm may stand elsewhere now. Start a new one here.
+            self.baseline.reset()
+        self._was_moving = moving
+        corrected = self.baseline.step(t, raw, frozen=was_touching)
         if not self.baseline.ready:
             # Nothing to compare against yet (stream start): no touch can be told from an offset.
             return None
@@ -177,8 +175,11 @@ class OnlinePipeline:
             if self._learn_noise_floor(t, tau, corrected):
                 return None
             learnt_now = True
-        moving = motion > 0.0
-        if not self.segmenter.in_contact and not moving and not light:
+        # A light press the segmenter saw at the last sample (|Fz| above its release level) is no noise.
+        # (The baseline does take it: held out, the joints' offset changes between touches, which map
+        # to Fz shifts of that size, stayed in the corrected signal and started touches that never
+        # ended; taken in, the light start of a slow touch-down is lost, not the digit.)
+        if not self.segmenter.in_contact and not moving and not self.segmenter.above_release:
             self._learn_joint_noise(t, tau)
         else:
             # The memory runs on idle time, as the segmenter's: weighted by the touch's length, the
@@ -281,7 +282,7 @@ class OnlinePipeline:
         if motion is not None and motion.any():
             return None  # the arm moves in this block: thresholds and learning differ, sample by sample
         if segmenter.above_release:
-            return None  # a light press or a shift is on: the baseline and the noise hold, sample by sample
+            return None  # a light press is on: it is not learnt as noise, sample by sample
         baseline = self.baseline.preview_unfrozen(t, raw)
         if baseline is None:
             return None

@@ -197,9 +197,8 @@ class Segmenter:
         self._variance: tuple[float, float] | None = None  # idle variance of (Fz, τ₂), None until learnt
         self._active = False
         self.above_release = False
-        """Whether the last idle sample was above the release level (but not the start threshold): a
-        press still too light to start a touch, or a shift. It is not learnt as noise, and the
-        pipeline keeps it out of the baseline."""
+        """Whether the last idle sample's |Fz| was above its release level (but nothing above a start
+        threshold): a press still too light to start a touch, which is not learnt as noise."""
         self._start: tuple[int, float] | None = None
         self._last_above: tuple[int, float] | None = None
         # The detection window: (t, fz, τ₂, arm level) per sample, and the running sums of the three.
@@ -281,7 +280,8 @@ class Segmenter:
         above_start = abs(fz) > fz_on or abs(tau2) > tau2_on or arm_level > 1.0
         above_release = abs(fz) > release * fz_on or abs(tau2) > release * tau2_on or arm_level > release
         if not self._active:
-            self.above_release = above_release and not above_start
+            light = abs(fz) > release * fz_on
+            self.above_release = light and not above_start
             if above_start:
                 self._active = True
                 self._start = (k, t)
@@ -289,7 +289,7 @@ class Segmenter:
                 return None
             # A light press below the start threshold is not noise: learnt, it would raise the
             # thresholds under a slow touch-down until the digit could never start (seen at 100 Hz).
-            if learn and not above_release:
+            if learn and not light:
                 self._learn_noise(dt, fz, tau2)
             return None
         if above_release:
@@ -362,13 +362,12 @@ class Segmenter:
             if config.tau2_threshold_nm is not None
             else np.maximum(k * np.sqrt(before[:, 1]), config.tau2_floor_nm)
         )
-        # Stop at the first sample that starts a touch or is above the release level (``step`` keeps
-        # that one out of the noise, and the pipeline out of the baseline).
-        release = config.release_fraction
+        # Stop at the first sample that starts a touch or whose |Fz| is above its release level (``step``
+        # keeps that one out of the noise).
         above = (
-            (np.abs(means[:, 0]) > release * fz_on)
-            | (np.abs(means[:, 1]) > release * tau2_on)
-            | (means[:, 2] > release)
+            (np.abs(means[:, 0]) > config.release_fraction * fz_on)
+            | (np.abs(means[:, 1]) > tau2_on)
+            | (means[:, 2] > 1.0)
         )
         hits = np.flatnonzero(above)
         return IdlePreview(t, history, lows, variance, int(hits[0]) if hits.size else n)
