@@ -28,8 +28,9 @@ Figures:
   baseline's job), the share of samples the estimator reports any contact, and
   the touches the online chain segments (any is a false contact). The same
   with the robot's own word that the motion runs (``set_motion_hint``, as the
-  simulated robot's command status gives it), and with model error (link
-  masses +3 %, the pad 10 % heavier: what no estimator can remove).
+  simulated robot's command status gives it), with model error (link
+  masses +3 %, the pad 10 % heavier: what no estimator can remove), and without
+  the transmission ripple (whose amplitude is our assumption).
 
 Prints a table, then one JSON object on the last line.
 
@@ -192,6 +193,8 @@ def main() -> None:
         free[f"auto, motion hint | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig(), hint=True)
         log = stream(clean["free, model error"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
         free[f"auto, model error | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig())
+        log = stream(clean["free"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=False)
+        free[f"auto, no ripple | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig())
 
     header = (
         f"{'estimator | stream':28s} {'force %':>8s} {'moment %':>9s} {'F 20ms %':>9s} {'M 20ms %':>9s} "
