@@ -9,28 +9,34 @@ s is as clean as the torque sensors: the encoders' noise reaches it only
 through ∂τ_g/∂q (~60 N·m/rad × 2 µrad ≈ 1e-4 N·m). d is where a momentum
 observer turns joint noise into torque noise: its M Δv/dt passes velocity
 noise times K·M (1–1.5 N·m at K = 500 s⁻¹ with a controller's 5e-4 rad/s
-velocity noise). So the two parts are estimated apart:
+velocity noise). So the two parts are estimated apart (``method: split``):
 
-- d from the positions alone, through a 4th-order critically damped chain
-  (``ChainFilter``, 30 Hz by default): q_f, v_f, a_f = H[q], H[q̇], H[q̈], and
-  d̂ = M(q_f) a_f + C(q_f, v_f) v_f by inverse dynamics. The streamed v is not
+- d from the positions alone, through a 4th-order critically damped chain H
+  (``ChainFilter``): q_f, v_f, a_f = H[q], H[q̇], H[q̈], advanced by the lead
+  L = n/ω − 1/K from the chain's next derivative (so d̂ lags by the static
+  path's 1/K, not H's n/ω), and d̂ = M(q_f) a_f + C(q_f, v_f) v_f by inverse
+  dynamics. H's bandwidth is learnt from the stream's first
+  ``noise_learning_s``: the widest whose noise, times M, stays within
+  ``dynamic_noise_nm`` (``choose_kinematic_bandwidth``). The streamed v is not
   used: the derivative of q through H is less noisy than a controller's
   velocity estimate, and streams without v (KUKA FRI) get the same estimate.
 - s through a fast first-order lag (gain K, 2 ms) while the arm holds still,
-  so a finger's force reaches the pad wrench with the same small lag as
-  before; and through the same H as d while the arm moves, so that the large
+  so a finger's force reaches the pad wrench with a small lag; and through
+  the same plain H as d (no lead) while the arm moves, so that the large
   static and dynamic torques of a swinging arm (±8 N·m) cancel in step
   instead of leaving their lag difference behind. The switch is a weight β:
-  1 as soon as |v_f| or |a_f| exceed motion thresholds, back to 0 with a
-  short fade once the arm has held still for ``motion_hold_s``.
+  1 as soon as the kinematics show motion (or the robot says a command runs,
+  ``set_motion_hint``), back to 0 with a short fade once the arm has held
+  still for ``motion_hold_s``.
 
-While the arm holds still, τ̂ = F_K[s] + d̂: the finger's torque with a 2 ms
-lag, plus the arm's small dynamic response to the press (a compliant arm
-deflects a little; d̂ follows it with H's ~21 ms delay). While it moves,
-τ̂ ≈ H[τ_ext]: everything delayed ~21 ms, free motion cancels to the
-nonlinear remainder. What it cannot do: a motion whose acceleration jumps
-(a trajectory without jerk limits, tracked exactly) shows M·Δa until the
-kinematics reveal the motion, a few milliseconds.
+``method: auto`` (the default) runs the classic momentum observer beside the
+split estimator while the noise is learnt, and hands over to it for good if
+the stream's v proves clean enough (its noise through the momentum observer
+within ``dynamic_noise_nm``): exact for clean kinematics, as our simulator's.
+
+What the split estimator cannot do: a motion from rest shows its inertial
+torque until the filtered kinematics reveal it (~10 ms; 0.6 N·m on a
+vigorous swing), a trajectory whose acceleration jumps more so.
 """
 
 import math
@@ -136,8 +142,9 @@ def choose_kinematic_bandwidth(
 class SplitObserver:
     """τ̂_ext from q and the measured torques, sample by sample (one instance per robot stream).
 
-    The same interface as ``MomentumObserver``: ``step``, ``step_block``, ``reset`` and ``context``.
-    ``config`` is a ``MomentumObserverConfig`` with ``method == "split"``.
+    The same interface as ``MomentumObserver``: ``step``, ``step_block``, ``reset`` and ``context``;
+    ``config`` is a ``MomentumObserverConfig`` with ``method`` ``split`` or ``auto`` (see the module
+    docstring).
     """
 
     def __init__(self, model: RobotModel, config: MomentumObserverConfig) -> None:
