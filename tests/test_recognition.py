@@ -374,3 +374,17 @@ def test_learning_rate_schedule_is_what_the_config_says(monkeypatch, schedule):
 def test_unknown_learning_rate_schedule_is_refused():
     with pytest.raises(ValueError, match="lr_schedule must be one of"):
         TrainingConfig(lr_schedule="step")
+
+
+def test_random_crop_trims_ends_and_stretches_back():
+    from digitact.service.recognition.model import TrainingConfig, random_crop
+
+    ramp = np.tile(np.linspace(0.0, 1.0, 100)[None, :, None], (400, 1, 3)).astype(np.float32)
+    cropped = random_crop(ramp, 0.2, np.random.default_rng(3))
+    assert cropped.shape == ramp.shape and cropped.dtype == ramp.dtype
+    starts, ends = cropped[:, 0, 0], cropped[:, -1, 0]
+    assert (starts >= 0).all() and (starts <= 0.2 + 1e-6).all() and (ends >= 0.8 - 1e-6).all()
+    assert 0.3 < np.mean(starts > 0) < 0.7 and 0.3 < np.mean(ends < 1) < 0.7  # half of them, apart
+    np.testing.assert_allclose(np.diff(cropped, axis=1).std(axis=1), 0.0, atol=1e-5)  # still a straight ramp
+    with pytest.raises(ValueError, match="crop_fraction"):
+        TrainingConfig(crop_fraction=0.6)

@@ -94,6 +94,15 @@ DATASETS = {
     ),
     "validation, fast physics": every_variant(8, 2, "random:3", "fast", seed=4000, first_user=301),
     "validation, full physics": every_variant(8, 1, "random:3", "full", seed=4100, first_user=321),
+    # Style validation: writers of a training family (loopy) for candidates trained without it
+    # (``--exclude-styles loopy``), so that settings for unseen styles are chosen without reading the
+    # unseen-style sets below.
+    "style validation (loopy), fast physics": every_variant(
+        8, 2, "random:3", "fast", seed=4300, first_user=341, styles=["loopy"]
+    ),
+    "style validation (loopy), full physics": every_variant(
+        4, 1, "random:3", "full", seed=4400, first_user=361, styles=["loopy"]
+    ),
     "held-out writers, fast physics": every_variant(16, 3, "random:4", "fast", seed=2000, first_user=101),
     "held-out writers, full physics": every_variant(12, 1, "random:3", "full", seed=3000, first_user=201),
     "unseen style, fast physics": every_variant(
@@ -105,6 +114,7 @@ DATASETS = {
 }
 TRAINING_SETS = [name for name in DATASETS if name.startswith("train")]
 VALIDATION_SETS = [name for name in DATASETS if name.startswith("validation")]
+STYLE_VALIDATION_SETS = [name for name in DATASETS if name.startswith("style validation")]
 SCORED_SETS = [name for name in DATASETS if name.startswith(("held-out", "unseen"))]
 
 
@@ -142,21 +152,32 @@ def variant_accuracies(truth, predicted, variants) -> dict[str, float]:
     return out
 
 
-def compare_on_validation(folders: list[Path], rotations: int) -> None:
+def compare_on_validation(folders: list[Path], rotations: int, exclude_styles: list[str]) -> None:
     """Prints each model's accuracy on the validation sets, by variant, and the mean of those cells:
-    the rule that chooses the shipped model's settings. No scored set is read."""
-    sets = {name: dataset(name)[0] for name in VALIDATION_SETS}
+    the rule that chooses the shipped model's settings (the writers of ``exclude_styles`` left out of
+    the validation sets, as of the training); then the mean on the style-validation sets. No scored set
+    is read."""
     for folder in folders:
         model = DigitModel.load(folder)
         model.inference_rotations = rotations
-        cells = []
-        for name, data in sets.items():
-            accuracies = variant_accuracies(
-                data["digit"], model.predict(data["X"], tuple(data["channels"]))[0], data["variant"]
-            )
-            cells += accuracies.values()
-            print(f"{folder}: {name}: " + " | ".join(f"{v} {a * 100:.1f} %" for v, a in accuracies.items()))
-        print(f"{folder}: mean of the {len(cells)} cells {np.mean(cells) * 100:.2f} %")
+        for group in (VALIDATION_SETS, STYLE_VALIDATION_SETS):
+            cells = []
+            for name in group:
+                data = dataset(name)[0]
+                if group is VALIDATION_SETS and exclude_styles:
+                    data = only(data, ~np.isin(data["style"], exclude_styles))
+                predicted = model.predict(data["X"], tuple(data["channels"]))[0]
+                accuracies = variant_accuracies(data["digit"], predicted, data["variant"])
+                cells += accuracies.values()
+                print(f"{folder}: {name}: " + " | ".join(f"{v} {a * 100:.1f} %" for v, a in accuracies.items()))
+            label = "validation" if group is VALIDATION_SETS else "style validation"
+            print(f"{folder}: {label}: mean of the {len(cells)} cells {np.mean(cells) * 100:.2f} %")
+
+
+def only(data: dict, keep: np.ndarray) -> dict:
+    """The cases of a dataset where ``keep`` (n,) holds (the per-case arrays only)."""
+    n = len(data["digit"])
+    return {key: value[keep] if np.ndim(value) and len(value) == n else value for key, value in data.items()}
 
 
 def report_progress(epoch: int, loss: float) -> None:
@@ -174,6 +195,7 @@ def train_model(train: dict, args: argparse.Namespace) -> DigitModel:
         reversed_copies=True,
         random_rotation=True,
         rotation_range_deg=180.0,
+        crop_fraction=args.crop_fraction,
         seed=0,
     )
     classifier = ClassifierConfig(architecture=args.architecture, channels=args.channels, hidden=args.hidden)
@@ -295,21 +317,29 @@ def main() -> None:
     parser.add_argument("--hidden", type=int, default=64, help="Bi-LSTM hidden units per direction (CNN: width ÷ 2)")
     parser.add_argument("--channels", choices=("wrench", "wrench+touch"), default="wrench+touch")
     parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="cosine", help="Adam's rate over the epochs")
+    parser.add_argument(
+        "--crop-fraction", type=float, default=0.0, help="random crop of each case's start/end per epoch"
+    )
+    parser.add_argument(
+        "--exclude-styles", default="", help="comma-separated style families whose training writers are left out"
+    )
     parser.add_argument("--test-fraction", type=float, default=TrainingConfig.test_fraction)
     parser.add_argument("--model", type=Path, help="with --evaluate-only: the network to score (default: shipped)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads for training")
     parser.add_argument("--out", type=Path, default=None, help="model folder (default: the shipped one)")
     parser.add_argument("--evaluate-only", action="store_true", help="keep the network, rewrite the report")
     parser.add_argument("--simulate-only", action="store_true", help="simulate (cache) every dataset, then stop")
+    parser.add_argument("--only-sets", default="", help="with --simulate-only: ';'-separated dataset names")
     parser.add_argument("--compare", type=Path, nargs="+", metavar="MODEL_DIR", help="score on validation only")
     args = parser.parse_args()
     if args.simulate_only:
-        for name in DATASETS:
+        for name in DATASETS if not args.only_sets else [n for n in DATASETS if n in args.only_sets.split(";")]:
             meta = dataset(name)[1]
             print(f"{name}: {meta['cases']} of {meta['digits_drawn']} digits", flush=True)
         return
+    exclude = [name for name in args.exclude_styles.split(",") if name]
     if args.compare:
-        compare_on_validation(args.compare, args.inference_rotations)
+        compare_on_validation(args.compare, args.inference_rotations, exclude)
         return
     torch.set_num_threads(args.threads)
     out = args.out or default_model_dir()
@@ -317,7 +347,10 @@ def main() -> None:
     if args.evaluate_only:
         model = DigitModel.load(args.model or default_model_dir())
     else:
-        train = stacked([dataset(name)[0] for name in TRAINING_SETS], ("X", "digit"))
+        parts = [dataset(name)[0] for name in TRAINING_SETS]
+        if exclude:
+            parts = [only(part, ~np.isin(part["style"], exclude)) for part in parts]
+        train = stacked(parts, ("X", "digit"))
         model = train_model(train, args)
         model.summary["training_sets"] = {
             name: {
@@ -329,6 +362,7 @@ def main() -> None:
             for name in TRAINING_SETS
         }
         model.summary["resampling"] = FEATURES["resampling"]
+        model.summary["excluded_styles"] = exclude
         model.save(out, extra={"dataset": "tools/make_default_model.py"})  # kept even if the report fails
     model.inference_rotations = args.inference_rotations
     model.summary["training"]["inference_rotations"] = args.inference_rotations
@@ -338,7 +372,7 @@ def main() -> None:
     segmentation = ["| set | digits segmented | spurious digits | hands on the arm found | on the right link |"
                     " digits during a hand on the arm or a motion |", "|---|---|---|---|---|---|"]  # fmt: skip
     validation_lines = []
-    for name in [*VALIDATION_SETS, *SCORED_SETS]:
+    for name in [*VALIDATION_SETS, *STYLE_VALIDATION_SETS, *SCORED_SETS]:
         data, meta = dataset(name)
         predicted = model.predict(data["X"], tuple(data["channels"]))[0]
         readings[name] = (data, predicted)
@@ -346,7 +380,7 @@ def main() -> None:
         errors.append(error_summary(name, data, predicted))
         accuracies = variant_accuracies(data["digit"], predicted, data["variant"])
         scores.update({f"{name}/{variant}": accuracy for variant, accuracy in accuracies.items()})
-        if name in VALIDATION_SETS:
+        if name in VALIDATION_SETS or name in STYLE_VALIDATION_SETS:
             validation_lines += matrix_lines(name, data, predicted)
     validation_mean = np.mean([v for k, v in scores.items() if k.split("/")[0] in VALIDATION_SETS])
 
@@ -378,7 +412,14 @@ def main() -> None:
     ]
     for name in SCORED_SETS:
         lines += matrix_lines(name, *readings[name])
-    lines += ["## Validation sets (they choose settings)", "", *validation_lines]
+    lines += [
+        "## Validation sets (they choose settings)",
+        "",
+        "The style-validation writers (the `loopy` family) stand in for unseen styles when candidates are",
+        "trained without their family (`--exclude-styles loopy`); the shipped model is trained on it.",
+        "",
+        *validation_lines,
+    ]
     lines += ["## Segmentation", "", *segmentation, ""]
     lines += ["## Errors, every variant together (true → read)", "", *errors, ""]
     data, predicted = readings["held-out writers, fast physics"]

@@ -73,6 +73,11 @@ class TrainingConfig:
     reverse half of them if ``reversed_copies``: robustness to any angle."""
     rotation_range_deg: float = 180.0
     """Random rotations are drawn uniformly within ±this [deg]."""
+    crop_fraction: float = 0.0
+    """Each epoch, half the cases lose a random share of up to this from their start and, apart, half
+    from their end, stretched back to the series' length: writers begin and end a stroke differently
+    (a 9 with or without its hook, a 1 with a short or long flick), and the network should not hang a
+    digit on its ends. 0: none."""
     reject_threshold: float = 0.6
     """Below this softmax confidence a digit is reported as rejected ("please draw it again")."""
     inference_rotations: int = 1
@@ -88,6 +93,22 @@ class TrainingConfig:
         check_inference_rotations(self.inference_rotations)
         if self.epochs < 1 or self.batch_size < 1 or not 0 <= self.test_fraction < 1:
             raise ValueError("epochs and batch_size must be ≥ 1 and test_fraction within [0, 1)")
+        if not 0 <= self.crop_fraction < 0.5:
+            raise ValueError(f"crop_fraction must be within [0, 0.5), got {self.crop_fraction!r}")
+
+
+def random_crop(X: np.ndarray, fraction: float, rng: np.random.Generator) -> np.ndarray:
+    """Each case of X (n, T, c) without a random share (up to ``fraction``) of its start for half of
+    them and of its end for half (drawn apart), stretched back to T points by linear interpolation."""
+    n, length = X.shape[:2]
+    start = np.where(rng.random(n) < 0.5, rng.uniform(0.0, fraction, n), 0.0)
+    end = np.where(rng.random(n) < 0.5, rng.uniform(0.0, fraction, n), 0.0)
+    # Fractional sample positions of the kept span, T of them per case.
+    positions = (start[:, None] + (1.0 - start - end)[:, None] * np.linspace(0.0, 1.0, length)) * (length - 1)
+    low = np.clip(np.floor(positions).astype(int), 0, length - 2)
+    weight = (positions - low)[..., None]
+    rows = np.arange(n)[:, None]
+    return ((1.0 - weight) * X[rows, low] + weight * X[rows, low + 1]).astype(X.dtype)
 
 
 MAX_INFERENCE_ROTATIONS = 36
@@ -238,7 +259,7 @@ class DigitModel:
         y = np.asarray(y, np.int64)
         train, test = split_cases(y, training.test_fraction, training.seed)
         source = tuple(source_channels)
-        if training.augment != "none" or training.random_rotation:
+        if training.augment != "none" or training.random_rotation or training.crop_fraction:
             # Augment on the wrench, then select the model's channels.
             W = X[..., _wrench_view(source)]
             Xa, ya = augment_dataset(W[train], y[train], WRENCH_NAMES, training)
@@ -262,14 +283,17 @@ class DigitModel:
         loss_value = math.nan
         for epoch in range(training.epochs):
             network.train()
-            if training.random_rotation:
-                # A fresh angle per case and epoch, and reversal for half of them.
+            if training.random_rotation or training.crop_fraction:
                 W_epoch = Xa.copy()
-                if training.reversed_copies:
-                    flip = rng.random(len(W_epoch)) < 0.5
-                    W_epoch[flip] = reverse(W_epoch[flip])
-                limit = training.rotation_range_deg
-                W_epoch = rotate(W_epoch, rng.uniform(-limit, limit, size=len(W_epoch)))
+                if training.random_rotation:
+                    # A fresh angle per case and epoch, and reversal for half of them.
+                    if training.reversed_copies:
+                        flip = rng.random(len(W_epoch)) < 0.5
+                        W_epoch[flip] = reverse(W_epoch[flip])
+                    limit = training.rotation_range_deg
+                    W_epoch = rotate(W_epoch, rng.uniform(-limit, limit, size=len(W_epoch)))
+                if training.crop_fraction:
+                    W_epoch = random_crop(W_epoch, training.crop_fraction, rng)
                 epoch_inputs = _model_inputs(W_epoch, classifier, WRENCH_NAMES)
             else:
                 epoch_inputs = inputs
