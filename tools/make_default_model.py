@@ -20,8 +20,13 @@ pressure drops); one style family is never trained on and is scored as the "unse
 4. Train: Bi-LSTM, 64 hidden per direction, on the wrench and the touch path recovered from it
    (``wrench+touch``), Adam from 0.002 decaying to 0 along a cosine over 200 epochs, the paper's 70/30
    split, physical augmentation (a reversed copy of half the cases, a fresh random rotation ±180° of
-   every case each epoch); classify at 3 rotations 120° apart and average: the recipe the previous
-   default model was chosen with (on noise-free streams), kept.
+   every case each epoch) and a random crop of up to 15 % of half the cases' starts and half their ends
+   each epoch (``--crop-fraction``); classify at 3 rotations 120° apart and average: the recipe the
+   previous default model was chosen with (on noise-free streams), plus the crop. The crop was chosen
+   by training both without the ``loopy`` family's writers (``--exclude-styles loopy``) and scoring
+   them on validation writers and on loopy writers (the style-validation sets), so that a setting for
+   unseen styles was chosen without reading the unseen-style sets: 95.43 + 98.39 against 95.80 + 97.29
+   (the declared rule: the mean of the two; the crop wins by 0.36 points).
 
 Datasets are cached in out/default_model_work/ (delete it to simulate again: about an hour on two
 cores). ``--evaluate-only`` keeps the network (the shipped one, or ``--model``) and rewrites the
@@ -318,7 +323,7 @@ def main() -> None:
     parser.add_argument("--channels", choices=("wrench", "wrench+touch"), default="wrench+touch")
     parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="cosine", help="Adam's rate over the epochs")
     parser.add_argument(
-        "--crop-fraction", type=float, default=0.0, help="random crop of each case's start/end per epoch"
+        "--crop-fraction", type=float, default=0.15, help="random crop of each case's start/end per epoch"
     )
     parser.add_argument(
         "--exclude-styles", default="", help="comma-separated style families whose training writers are left out"

@@ -62,6 +62,13 @@ class SlidingBaseline:
         self._baseline = np.zeros(self._channels)
         self._has_baseline = False
 
+    def restart(self) -> None:
+        """Drops the window but keeps the current value (and readiness) until a new window has filled:
+        the samples so far no longer stand for the level (the arm has just stopped moving)."""
+        self._pending.clear()
+        self._window.clear()
+        self._sum = np.zeros(self._channels)
+
     @property
     def ready(self) -> bool:
         """Whether a full window has been averaged since the start (or the last reset)."""

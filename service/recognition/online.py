@@ -162,9 +162,12 @@ class OnlinePipeline:
         moving = motion > 0.0
         if self._was_moving and not moving and not was_touching:
             # The motion is over: the baseline's window holds its samples (the model's error along the
-            # way), and the arm may stand elsewhere now. Start a new one here.
-            self.baseline.reset()
-        self._was_moving = moving
+            # way), and the arm may stand elsewhere now. A new window from here, the last value kept
+            # until it has filled (a reset would leave no baseline while someone may already press).
+            self.baseline.restart()
+        # A press's own dynamics can look like motion to the estimator; only a motion outside a touch
+        # has a window to drop at its end.
+        self._was_moving = moving and not was_touching
         corrected = self.baseline.step(t, raw, frozen=was_touching)
         if not self.baseline.ready:
             # Nothing to compare against yet (stream start): no touch can be told from an offset.
