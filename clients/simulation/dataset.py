@@ -64,7 +64,7 @@ __all__ = [
 
 FEATURES = {
     "resampling": RESAMPLING,
-    "chain": "split observer, learnt noise floor, motion-aware, 4-sample window, mean isolation",
+    "chain": "split observer, learnt noise floor, motion-aware, 4-sample window, mean isolation, baseline restart",
 }
 """How the segments in a dataset were made from the logs (the resampling, and the online chain's version:
 change it when the chain finds or cuts touches differently); datasets older than this record said nothing."""
