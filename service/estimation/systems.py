@@ -29,6 +29,20 @@ _STARTED = 3 * N + N * N  # 1.0 once a first sample was taken
 _STATE_SIZE = _STARTED + 1
 
 
+def _declare_observer_ports(system: LeafSystem, state_size: int, period_s: float) -> None:
+    """The ports every observer system has (``q``, ``v``, ``tau_measured`` in; ``tau_external`` out, from
+    the discrete state), its state of ``state_size`` and its periodic update (``system._update``)."""
+    system.q_input = system.DeclareVectorInputPort("q", N)
+    system.v_input = system.DeclareVectorInputPort("v", N)
+    system.tau_measured_input = system.DeclareVectorInputPort("tau_measured", N)
+    state = system.DeclareDiscreteState(state_size)
+    system.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, system._update)
+    system.tau_external_output = system.DeclareVectorOutputPort(
+        "tau_external", N, system._calc_tau_external, prerequisites_of_calc={system.discrete_state_ticket(state)}
+    )
+    system._state_index = state
+
+
 class MomentumObserverSystem(LeafSystem):
     """The momentum observer, sampled every ``period_s``.
 
@@ -53,15 +67,7 @@ class MomentumObserverSystem(LeafSystem):
         # Scratch context of the estimator's own model: the observer may run
         # on another model than the simulated plant (model error studies).
         self._plant_context = model.create_context()
-        self.q_input = self.DeclareVectorInputPort("q", N)
-        self.v_input = self.DeclareVectorInputPort("v", N)
-        self.tau_measured_input = self.DeclareVectorInputPort("tau_measured", N)
-        state = self.DeclareDiscreteState(_STATE_SIZE)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
-        self.tau_external_output = self.DeclareVectorOutputPort(
-            "tau_external", N, self._calc_tau_external, prerequisites_of_calc={self.discrete_state_ticket(state)}
-        )
-        self._state_index = state
+        _declare_observer_ports(self, _STATE_SIZE, period_s)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         x = context.get_discrete_state(self._state_index).get_value()
@@ -112,17 +118,9 @@ class SplitObserverSystem(LeafSystem):
         config = dataclasses.replace(config or MomentumObserverConfig(), method="split", adapt_bandwidth=False)
         self._observer = SplitObserver(model, config)
         self._period = period_s
-        self.q_input = self.DeclareVectorInputPort("q", N)
-        self.v_input = self.DeclareVectorInputPort("v", N)
-        self.tau_measured_input = self.DeclareVectorInputPort("tau_measured", N)
         # [state | τ̂]: the output is kept beside the memory, so evaluating it needs no Drake calls.
         self._memory_size = self._observer.state_size()
-        state = self.DeclareDiscreteState(self._memory_size + N)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
-        self.tau_external_output = self.DeclareVectorOutputPort(
-            "tau_external", N, self._calc_tau_external, prerequisites_of_calc={self.discrete_state_ticket(state)}
-        )
-        self._state_index = state
+        _declare_observer_ports(self, self._memory_size + N, period_s)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         x = context.get_discrete_state(self._state_index).get_value()
