@@ -282,8 +282,10 @@ class OnlinePipeline:
         segmenter = self.segmenter
         if segmenter.in_contact or segmenter.learning_noise or self._joint_variance is None or self._noise_t is None:
             return None  # the learning period runs through ``advance``
-        if motion is not None and motion.any():
-            return None  # the arm moves in this block: thresholds and learning differ, sample by sample
+        if self._was_moving or (motion is not None and motion.any()):
+            # The arm moves in this block (thresholds and learning differ), or has just stopped (the
+            # baseline restarts at the first still sample): sample by sample.
+            return None
         if segmenter.above_release:
             return None  # a light press is on: it is not learnt as noise, sample by sample
         baseline = self.baseline.preview_unfrozen(t, raw)
