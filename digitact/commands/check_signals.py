@@ -11,9 +11,8 @@ import argparse
 import json
 from dataclasses import asdict
 
-from digitact.commands.common import CommandError, load_robot_model
+from digitact.commands.common import CommandError, add_recording_arguments, load_recording_argument, load_robot_model
 from digitact.service.estimation.signal_check import SignalReport, check_signals
-from digitact.service.logs import RobotLogError, load_robot_log
 
 __all__ = ["format_report", "register", "run"]
 
@@ -25,7 +24,7 @@ def register(subparsers) -> None:
         help="check a first idle robot log: noise, offsets, what the estimator makes of it",
         description=__doc__,
     )
-    parser.add_argument("log", metavar="LOG.npz", help="idle robot log (t, q, [v], tau_measured, [tau_ext])")
+    add_recording_arguments(parser, help_text="an idle recording (about 10 s, the arm still, nothing touching)")
     parser.add_argument("--robot-config", metavar="FILE", help="robot model config (YAML); default: iiwa14 + pad")
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
     parser.set_defaults(run=run)
@@ -33,11 +32,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Runs the command: 0 good enough, 1 not; raises CommandError for bad input."""
-    try:
-        log = load_robot_log(args.log)
-    except RobotLogError as error:
-        # A file-level problem names the file already; a bad key does not.
-        raise CommandError(str(error) if error.key is None else f"{args.log}: {error}") from error
+    log = load_recording_argument(args)
     model = load_robot_model(args.robot_config)
     try:
         report = check_signals(model, log)

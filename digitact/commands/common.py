@@ -1,13 +1,22 @@
-"""What the subcommands share: the error they raise for bad input, and loading configs."""
+"""What the subcommands share: the error they raise for bad input, loading configs and recordings."""
 
 import argparse
 import os
 from pathlib import Path
 
 from digitact.service.config_files import ConfigFileError
+from digitact.service.logs import RobotLog, RobotLogError
 from digitact.service.models import RobotModel, RobotModelConfig
+from digitact.service.recordings import DEFAULT_CHANNEL, DEFAULT_TOPIC, load_recording
 
-__all__ = ["CommandError", "add_workers_argument", "check_workers", "load_robot_model"]
+__all__ = [
+    "CommandError",
+    "add_recording_arguments",
+    "add_workers_argument",
+    "check_workers",
+    "load_recording_argument",
+    "load_robot_model",
+]
 
 
 class CommandError(Exception):
@@ -46,3 +55,34 @@ def check_workers(workers: int) -> int:
     if workers < 1:
         raise CommandError(f"--workers must be at least 1, got {workers}")
     return workers
+
+
+def add_recording_arguments(parser: argparse.ArgumentParser, *, help_text: str = "robot recording") -> None:
+    """The positional ``RECORDING`` and how to read it: ``--channel``, ``--topic``, ``--no-velocity``."""
+    parser.add_argument(
+        "log",
+        metavar="RECORDING",
+        help=f"{help_text}: .npz (t, q, [v], tau_measured, [tau_ext]), LCM log or ROS bag (see --channel, --topic)",
+    )
+    parser.add_argument(
+        "--channel", default=DEFAULT_CHANNEL, help="LCM log: the lcmt_iiwa_status channel (default %(default)s)"
+    )
+    parser.add_argument(
+        "--topic", default=DEFAULT_TOPIC, help="ROS bag: the LBRState or JointState topic (default %(default)s)"
+    )
+    parser.add_argument("--no-velocity", action="store_true", help="ignore the recording's v (take it from q)")
+
+
+def load_recording_argument(args: argparse.Namespace, *, require_tau_measured: bool = True) -> RobotLog:
+    """The recording ``add_recording_arguments`` asked for; CommandError with one line if it is bad."""
+    try:
+        return load_recording(
+            args.log,
+            channel=args.channel,
+            topic=args.topic,
+            no_velocity=args.no_velocity,
+            require_tau_measured=require_tau_measured,
+        )
+    except RobotLogError as error:
+        # A file-level problem names the file already; a bad key does not.
+        raise CommandError(str(error) if error.key is None else f"{args.log}: {error}") from error

@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 
-from digitact.commands.common import CommandError, load_robot_model
+from digitact.commands.common import CommandError, add_recording_arguments, load_recording_argument, load_robot_model
 from digitact.service.estimation.estimator import (
     ESTIMATOR_MODES,
     ContactEstimator,
@@ -14,7 +14,7 @@ from digitact.service.estimation.estimator import (
 )
 from digitact.service.estimation.isolation import PAD_CONTACT
 from digitact.service.estimation.observer import OBSERVER_METHODS, MomentumObserverConfig
-from digitact.service.logs import RobotLogError, load_robot_log, save_npz_atomic
+from digitact.service.logs import save_npz_atomic
 
 __all__ = ["register", "run"]
 
@@ -22,7 +22,7 @@ __all__ = ["register", "run"]
 def register(subparsers) -> None:
     """Adds the ``estimate`` subcommand."""
     parser = subparsers.add_parser("estimate", help="estimate the pad contact over a robot log", description=__doc__)
-    parser.add_argument("log", metavar="LOG.npz", help="robot log (t, q, [v], tau_measured, [tau_ext])")
+    add_recording_arguments(parser)
     parser.add_argument("-o", "--output", metavar="OUT.npz", required=True, help="where to write the estimate")
     parser.add_argument(
         "--mode",
@@ -47,10 +47,7 @@ def run(args: argparse.Namespace) -> int:
     """Runs the command; raises CommandError for bad input."""
     if not args.gain > 0:
         raise CommandError(f"--gain must be positive, got {args.gain}")
-    try:
-        log = load_robot_log(args.log, require_tau_measured=args.mode == "observer")
-    except RobotLogError as error:
-        raise CommandError(f"{args.log}: {error}") from error
+    log = load_recording_argument(args, require_tau_measured=args.mode == "observer")
     if args.mode == "passthrough" and log.tau_ext is None:
         raise CommandError(f"{args.log}: key 'tau_ext': missing, and --mode passthrough needs it")
     model = load_robot_model(args.robot_config)

@@ -1,16 +1,16 @@
 """``digitact recognize``: digits, numbers and touch events in a robot log, as JSON.
 
 Runs the same online chain as the service (estimate → baseline → segment →
-classify at lift-off) over LOG.npz and writes
-``{"digits": [...], "numbers": [...], "touches": [...]}`` with times in seconds on the log's clock.
+classify at lift-off) over a robot recording (.npz, LCM log or ROS bag) and writes
+``{"digits": [...], "numbers": [...], "touches": [...]}`` with times in seconds on the log's clock
+(an LCM log's or bag's: from its first sample).
 """
 
 import argparse
 import json
 
-from digitact.commands.common import CommandError, load_robot_model
+from digitact.commands.common import CommandError, add_recording_arguments, load_recording_argument, load_robot_model
 from digitact.service.atomic_files import write_atomically
-from digitact.service.logs import RobotLogError, load_robot_log
 from digitact.service.recognition.default_model import load_default_model
 from digitact.service.recognition.model import DigitModel, ModelFileError
 from digitact.service.recognition.recognizer import DigitRecognizer, RecognizerConfig, recognize_log
@@ -21,7 +21,7 @@ __all__ = ["register", "run"]
 def register(subparsers) -> None:
     """Adds the ``recognize`` subcommand."""
     parser = subparsers.add_parser("recognize", help="digits and touches in a robot log", description=__doc__)
-    parser.add_argument("log", metavar="LOG.npz")
+    add_recording_arguments(parser)
     parser.add_argument("--model", metavar="DIR", help="digit model folder (default: the shipped model)")
     parser.add_argument("--robot-config", metavar="FILE", help="robot model config (YAML)")
     parser.add_argument("--fixed-window", type=float, metavar="S", help="the paper's fixed-window mode [s]")
@@ -31,10 +31,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Runs the command; raises CommandError for bad input."""
-    try:
-        log = load_robot_log(args.log)
-    except RobotLogError as error:
-        raise CommandError(f"{args.log}: {error}") from error
+    log = load_recording_argument(args)
     try:
         digit_model = DigitModel.load(args.model) if args.model else load_default_model()
     except ModelFileError as error:

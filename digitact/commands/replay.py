@@ -1,4 +1,4 @@
-"""``digitact replay``: streams a recorded robot log (LOG.npz) to a server, at its own pace or faster.
+"""``digitact replay``: streams a robot recording (.npz, LCM log or ROS bag) to a server, at its own pace or faster.
 
 Subscribe with ``digitact events`` (or any client) to see the digits and touches it produces.
 """
@@ -8,9 +8,8 @@ import argparse
 import grpc
 
 from digitact.clients.replay import replay_log
-from digitact.commands.common import CommandError
+from digitact.commands.common import CommandError, add_recording_arguments, load_recording_argument
 from digitact.commands.connection import add_connection_options, connect
-from digitact.service.logs import RobotLogError, load_robot_log
 
 __all__ = ["register", "run"]
 
@@ -18,7 +17,7 @@ __all__ = ["register", "run"]
 def register(subparsers) -> None:
     """Adds the ``replay`` subcommand."""
     parser = subparsers.add_parser("replay", help="stream a robot log to a server", description=__doc__)
-    parser.add_argument("log", metavar="LOG.npz")
+    add_recording_arguments(parser)
     add_connection_options(parser)
     parser.add_argument("--robot-id", default="replay", help="default: %(default)s")
     parser.add_argument("--speed", type=float, default=1.0, help="× real time; 0: as fast as possible (default 1)")
@@ -27,10 +26,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        log = load_robot_log(args.log, require_tau_measured=False)
-    except RobotLogError as error:
-        raise CommandError(f"{args.log}: {error}") from error
+    log = load_recording_argument(args, require_tau_measured=False)
     if args.batch < 1:
         raise CommandError("--batch: must be at least 1")
     with connect(args) as client:
