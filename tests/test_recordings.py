@@ -1,8 +1,8 @@
 """Real robots' recordings: Drake's LCM logs and lbr-stack's ROS bags read back as the robot log they hold.
 
-One simulated session (digits 3, 1, 4) is written in each format the way the robot's stack writes it;
-each must come back with the same t, q, v and torques, tell its format by content, and give the
-same digits; every bad file gives one error line and exit code 2.
+One simulated session (digits 3, 1, 4, an arm tap and a double tap) is written in each format the way
+the robot's stack writes it; each must come back with the same t, q, v and torques, tell its format by
+content, and give the same digits and touches; every bad file gives one error line and exit code 2.
 """
 
 import gzip
@@ -36,7 +36,9 @@ RECEIVE_DELAY_NS = 150_000  # the logger receives each message a little after it
 @pytest.fixture(scope="module")
 def source() -> tuple[RobotLog, dict]:
     """The session as the simulator logs it, plus a stand-in for the robot's own tau_ext."""
-    log, labels = fast_session_log(home_pose(RobotModel()), [3, 1, 4], seed=2)
+    log, labels = fast_session_log(
+        home_pose(RobotModel()), [3, 1, 4], seed=2, arm_touches=(("tap", 4), ("double_tap", 3))
+    )
     # Distinct values in every sample and joint check the mapping; the fast path's arm stands still
     # (v = 0), and 1e-9 rad/s changes nothing the estimator does.
     v = log.v + np.random.default_rng(0).normal(0.0, 1e-9, log.v.shape)
@@ -223,19 +225,22 @@ def test_unstamped_messages_take_the_receive_time_and_repeats_are_dropped(tmp_pa
     np.testing.assert_array_equal(read.q, np.delete(short.q, 5, axis=0))
 
 
-def test_recognize_finds_the_same_digits_in_an_lcm_log(files, source, tmp_path, capsys):
+@pytest.mark.parametrize("kind", ["lcm", "lbr_db3_folder"])
+def test_recognize_finds_the_same_digits_in_a_recording_as_in_its_npz(kind, files, source, tmp_path, capsys):
     _, labels = source
     events = {}
-    for kind in ("npz", "lcm"):
-        out = tmp_path / f"{kind}.json"
-        assert main(["recognize", str(files[kind]), "-o", str(out)]) == 0
-        events[kind] = json.loads(out.read_text())
-    assert [d["digit"] for d in events["lcm"]["digits"]] == labels["label_digit"].tolist() == [3, 1, 4]
-    assert len(events["lcm"]["touches"]) == len(events["npz"]["touches"])
-    for a, b in zip(events["lcm"]["digits"], events["npz"]["digits"], strict=True):
+    for name in ("npz", kind):
+        out = tmp_path / f"{name}.json"
+        assert main(["recognize", str(files[name]), "-o", str(out)]) == 0
+        events[name] = json.loads(out.read_text())
+    assert [d["digit"] for d in events[kind]["digits"]] == labels["label_digit"].tolist() == [3, 1, 4]
+    touches = [(e["kind"], e["link"]) for e in events[kind]["touches"]]
+    assert touches == [(e["kind"], e["link"]) for e in events["npz"]["touches"]]
+    assert ("arm_tap", 4) in touches and ("arm_double_tap", 3) in touches
+    for a, b in zip(events[kind]["digits"], events["npz"]["digits"], strict=True):
         assert a["digit"] == b["digit"]
-        assert a["t_start"] == pytest.approx(b["t_start"], abs=1e-3)
-        assert a["t_end"] == pytest.approx(b["t_end"], abs=1e-3)
+        assert a["t_start"] == pytest.approx(b["t_start"], abs=1.5e-3)  # within one sample
+        assert a["t_end"] == pytest.approx(b["t_end"], abs=1.5e-3)
     assert "3 digit(s) [314]" in capsys.readouterr().out
 
 

@@ -170,6 +170,11 @@ def plan_session(
 def _add_arm_touch(plan: SessionPlan, t: float, rng: np.random.Generator, config: SessionConfig) -> float:
     link = int(rng.choice(sorted(TOUCH_SITES)))
     kind = str(rng.choice(["tap", "double_tap", "push"]))
+    return _append_arm_touch(plan, kind, link, t, config)
+
+
+def _append_arm_touch(plan: SessionPlan, kind: str, link: int, t: float, config: SessionConfig) -> float:
+    """Adds an arm touch of ``kind`` on ``link`` at ``t``; returns when it is over."""
     if kind == "tap":
         touches = tap(link, t)
     elif kind == "double_tap":
@@ -381,16 +386,29 @@ def session_labels(plan: SessionPlan) -> dict[str, np.ndarray]:
     }
 
 
-def fast_session_log(q_pose: np.ndarray, digits: list[int], seed: int, *, noise_nm: float = 0.02):
+def fast_session_log(
+    q_pose: np.ndarray,
+    digits: list[int],
+    seed: int,
+    *,
+    noise_nm: float = 0.02,
+    arm_touches: tuple[tuple[str, int], ...] = (),
+):
     """A quick robot log to stream: one random writer drawing ``digits`` (standard) at ``q_pose`` on the fast
-    path, no taps or motions, with white torque noise of ``noise_nm`` [N·m]. Returns (RobotLog, labels)."""
+    path, then the ``arm_touches`` given as (kind, link) (kind tap, double_tap or push), no motions, with
+    white torque noise of ``noise_nm`` [N·m]. Returns (RobotLog, labels)."""
     from digitact.clients.simulation.writers import Variant, Writer
     from digitact.service.logs import validate_robot_log
 
     rng = np.random.default_rng(seed)
     writer = Writer.random(f"writer{seed}", rng)
     order = [(int(d), Variant()) for d in digits]
-    plan = plan_session(writer, order, q_pose, rng, config=SessionConfig(taps=0, motions=0))
+    config = SessionConfig(taps=0, motions=0)
+    plan = plan_session(writer, order, q_pose, rng, config=config)
+    t = plan.duration_s
+    for kind, link in arm_touches:
+        t = _append_arm_touch(plan, kind, int(link), t, config) + rng.uniform(*config.idle_gap_s)
+    plan.duration_s = t
     log = simulate_session(plan, fast=True)
     tau = log["tau_measured"] + rng.normal(0.0, noise_nm, log["tau_measured"].shape)
     robot_log = validate_robot_log({"t": log["t"], "q": log["q"], "v": log["v"], "tau_measured": tau})
