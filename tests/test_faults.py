@@ -75,6 +75,13 @@ BAD_STREAMS = [
      "block.q: required"),
     ("unknown command state", [pb.RobotState(robot_id="fault", command_status=[pb.CommandStatus(state=99)])],
      INVALID, "command_status[0].state: unknown value 99"),
+    ("q 1e154", [state(n=3), state(t=1.0, q=[0.1, 1e154, 0.1, 0.1, 0.1, 0.1, 0.1])], INVALID,
+     "samples[0].q[1]: 1e+154 rad is outside [-2.29, 2.29] rad (joint limit ± 0.2)"),
+    ("tau 1e300", [state(tau=[0, 0, 0, 0, 0, 1e300, 0])], INVALID,
+     "samples[0].tau_measured[5]: 1e+300 N·m is outside [-120, 120] N·m (3 × the effort limit)"),
+    ("block: q 1e154", [pb.RobotState(robot_id="fault", block=pb.SampleBlock(t=[0.0, 0.001], q=Q + [1e154] * 7,
+     tau_measured=TAU * 2))], INVALID, "block.q[7]: 1e+154 rad is outside [-3.17, 3.17] rad"),
+    ("t 1e300", [state(t=1e300)], INVALID, "samples[0].t: 1e+300 s is outside (-1e+10, 1e+10) s"),
 ]  # fmt: skip
 
 
@@ -125,6 +132,18 @@ def test_bad_robot_streams(name, messages, code, text, client, canary):
     assert "fault" not in client.info().connected_robots  # the session is gone with its stream
 
 
+def test_after_an_absurd_sample_the_robot_streams_again_and_gets_its_digits(client, canary, q_home):
+    """The stream that sent q = 1e154 ends with INVALID_ARGUMENT (the canary beside it goes on); the same
+    robot's next stream is a fresh session that finds its digits."""
+    with pytest.raises(grpc.RpcError) as error:
+        list(client.raw_stream([state("comeback", n=3), state("comeback", t=1.0, q=[1e154] * 7)]))
+    assert error.value.code() == INVALID and "samples[0].q[0]: 1e+154 rad" in error.value.details()
+    log = fast_log(q_home, [7], seed=5)
+    collector = EventCollector(client, ["comeback"], ["digit"])
+    replay_log(client, "comeback", log, speed=0.0)
+    assert [e.payload.digit for e in collector.finish(1.0)] == [7]
+
+
 def test_unknown_fields_are_ignored_as_protobuf_intends(client, canary):
     """A newer client may send fields this server does not know: they are skipped, not refused."""
     message = state("newer-client", n=2)
@@ -145,6 +164,8 @@ BAD_CALLS = [
      INVALID, "values: not all finite"),
     ("classify: ragged", lambda c: c._stub.Classify(pb.Segment(channels=["Fx", "Fy", "Fz", "Mx", "My", "Mz"],
      values=[0.0] * 13)), INVALID, "values: 13 values do not make whole rows of 6"),
+    ("classify: 3.4e38", lambda c: c.classify(np.full((50, 6), 3.4e38), ["Fx", "Fy", "Fz", "Mx", "My", "Mz"]),
+     INVALID, "values[0]: 3.4e+38 N (sample 0, Fx) is outside [-1e+04, 1e+04] N"),
     ("command: no listener", lambda c: c._stub.SendCommand(pb.RobotCommand(robot_id="ghost", kind=2)), NOT_FOUND,
      "'ghost' has no command subscription"),
     ("command: unknown kind", lambda c: c._stub.SendCommand(pb.RobotCommand(robot_id="ghost", kind=77)), INVALID,

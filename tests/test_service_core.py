@@ -195,3 +195,133 @@ def test_a_columnar_block_gives_the_same_batch_as_per_sample_messages():
         validate_block(block, None, **(options | {"max_samples": 3}))
     with pytest.raises(InvalidArgumentError, match=r"block.t\[0\]: time went backwards"):
         validate_block(block, 0.5, **options)
+
+
+# --- physical ranges: what no real arm reports is refused, naming the field, the value and the range ------
+
+
+@pytest.fixture(scope="module")
+def ranges(model):
+    from digitact.service.core.samples import PhysicalRanges
+
+    return PhysicalRanges.from_model(model)
+
+
+def _joint(j, value, base=0.0):
+    vector = [base] * 7
+    vector[j] = value
+    return vector
+
+
+OUT_OF_RANGE = [
+    ("q 1e154", [sample(q=_joint(1, 1e154))], "samples[0].q[1]: 1e+154 rad is outside [-2.29, 2.29] rad (joint limit"),
+    ("q past limit + margin", [sample(), sample(t=0.001, q=_joint(6, -3.3))], "samples[1].q[6]: -3.3 rad is outside"),
+    ("tau 1e300", [sample(tau_measured=_joint(2, 1e300))], "samples[0].tau_measured[2]: 1e+300 N·m is outside [-528,"),
+    ("v 10x limit", [sample(v=_joint(0, 15.0))], "samples[0].v[0]: 15 rad/s is outside [-4.45, 4.45] rad/s (3 × the"),
+    ("t far future", [sample(t=3e10)], "samples[0].t: 3e+10 s is outside (-1e+10, 1e+10) s"),
+    ("t denormal step", [sample(t=0.0), sample(t=5e-324)], "samples[1].t: a step of 4.94e-324 s after 0.0 is below"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "samples", "message"), OUT_OF_RANGE, ids=[b[0] for b in OUT_OF_RANGE])
+def test_values_no_arm_reports_are_refused_with_their_range(name, samples, message, ranges):
+    with pytest.raises(InvalidArgumentError) as error:
+        check(samples, ranges=ranges)
+    assert str(error.value).startswith(message), str(error.value)
+
+
+def test_values_at_the_edge_of_the_ranges_pass(ranges):
+    # Just inside: joint limit + 0.19 rad, 2.9 × the velocity and effort limits, a 1 MHz step at Unix time.
+    q = ranges.q_upper - 0.01
+    v = ranges.v_limit * 0.96
+    tau = -ranges.tau_limit * 0.96
+    t0 = 1.7e9
+    batch = check(
+        [sample(t=t0, q=q, v=v, tau_measured=tau), sample(t=t0 + 1e-6, q=q, v=v, tau_measured=tau)], ranges=ranges
+    )
+    assert len(batch) == 2
+
+
+def test_a_block_out_of_range_names_its_flat_index(ranges):
+    from digitact.service.api.generated import digitact_pb2 as pb
+    from digitact.service.core.samples import validate_block
+
+    q = np.zeros((2, 7))
+    q[1, 3] = 1e154
+    block = pb.SampleBlock(t=[0.0, 0.001], q=q.ravel().tolist(), tau_measured=[0.0] * 14)
+    options = {"need_tau_measured": True, "need_tau_ext": False, "max_samples": 10, "ranges": ranges}
+    with pytest.raises(InvalidArgumentError, match=r"^block.q\[10\]: 1e\+154 rad is outside \[-2.29, 2.29\] rad"):
+        validate_block(block, None, **options)
+
+
+def test_classify_refuses_values_beyond_a_channel_s_physical_range(core):
+    channels = ["Fx", "Fy", "Fz", "Mx", "My", "Mz"]
+    values = np.zeros((50, 6))
+    values[3, 2] = 3.4e38  # float32's largest: the network would answer NaN
+    with pytest.raises(InvalidArgumentError, match=r"^values\[20\]: 3.4e\+38 N \(sample 3, Fz\) is outside \[-1e\+04"):
+        core.classify(channels, values.ravel())
+    values[3, 2], values[7, 5] = 0.0, -2e3
+    with pytest.raises(InvalidArgumentError, match=r"^values\[47\]: -2000 N·m \(sample 7, Mz\)"):
+        core.classify(channels, values.ravel())
+    values[7, 5] = 0.0
+    result = core.classify([*channels, "extra"], np.column_stack([values, np.full(50, 1e30)]).ravel())
+    assert np.isfinite(result.confidence)  # a channel the model does not read is not checked
+
+
+def test_a_session_refuses_an_absurd_sample_and_goes_on_with_good_ones(core, q_home):
+    session = core.open_session("absurd")
+    try:
+        with pytest.raises(InvalidArgumentError, match=r"samples\[0\].q\[0\]: 1e\+154 rad"):
+            session.feed([sample(t=0.0, q=_joint(0, 1e154, 0.0))])
+        tau = -core.robot_model.plant.CalcGravityGeneralizedForces(core.robot_model.create_context())
+        estimates = session.feed([sample(t=k * 1e-3, q=q_home, tau_measured=tau) for k in range(30)])
+        assert len(estimates) == 30 and all(e.is_finite() for e in estimates)
+    finally:
+        core.close_session(session)
+
+
+# --- a non-finite estimate is never sent: the estimator restarts ------------------------------------------
+
+
+def _poison_once(observer, method: str, from_row: int = 0):
+    """Makes the observer's next ``method`` call give NaN from ``from_row`` on (as a state gone bad would)."""
+    real = getattr(observer, method)
+    armed = [True]
+
+    def poisoned(*args):
+        out = np.array(real(*args), dtype=float)
+        if armed.pop() if armed else False:
+            out[from_row:] = np.nan
+        return out
+
+    setattr(observer, method, poisoned)
+
+
+def test_a_non_finite_estimate_is_never_sent_and_the_estimator_restarts(core, q_home, caplog):
+    tau = -core.robot_model.plant.CalcGravityGeneralizedForces(core.robot_model.create_context())
+    session = core.open_session("poisoned")
+    observer = session.recognizer.pipeline.estimator.observer
+    resets = []
+    real_reset = observer.reset
+    observer.reset = lambda: (resets.append(1), real_reset())[1]
+    t = iter(k * 1e-3 for k in range(1000))
+    try:
+        session.feed([sample(t=next(t), q=q_home, tau_measured=tau) for _ in range(50)])
+        _poison_once(observer, "step_block", from_row=3)
+        with caplog.at_level("WARNING"):
+            estimates = session.feed([sample(t=next(t), q=q_home, tau_measured=tau) for _ in range(10)])
+        assert len(estimates) == 3 and all(e.is_finite() for e in estimates)  # the 7 NaN ones are left out
+        assert session.estimator_resets == 1 and resets
+        assert any("not finite" in r.getMessage() for r in caplog.records)
+        _poison_once(observer, "step")  # the per-sample path (messages of fewer than 4 samples)
+        assert session.feed([sample(t=next(t), q=q_home, tau_measured=tau)]) == []
+        assert session.estimator_resets == 2
+        session.reply_mode = "last_sample"
+        _poison_once(observer, "step_block", from_row=9)
+        assert session.feed([sample(t=next(t), q=q_home, tau_measured=tau) for _ in range(10)]) == []
+        session.reply_mode = "each_sample"
+        estimates = session.feed([sample(t=next(t), q=q_home, tau_measured=tau) for _ in range(100)])
+        assert len(estimates) == 100 and all(e.is_finite() for e in estimates)  # it goes on
+        assert session.estimator_resets == 3
+    finally:
+        core.close_session(session)

@@ -15,6 +15,7 @@ from digitact.service.core.commands import Command, CommandInbox, CommandRouter
 from digitact.service.core.config import ServiceConfig
 from digitact.service.core.errors import AlreadyExistsError, InvalidArgumentError, ResourceExhaustedError
 from digitact.service.core.fanout import EventHub, Subscription
+from digitact.service.core.samples import PhysicalRanges, check_channels
 from digitact.service.core.session import REPLY_MODES, RobotSession
 from digitact.service.models import JOINT_NAMES, PAD_SURFACE_FRAME, RobotModel
 from digitact.service.recognition.default_model import default_model_dir
@@ -61,6 +62,7 @@ class DigiTactCore:
         self.model_source = self.config.model_dir or str(default_model_dir())
         self.digit_model = digit_model or DigitModel.load(self.model_source)
         self.robot_model = robot_model or RobotModel(self.config.robot_model)
+        self.ranges = PhysicalRanges.from_model(self.robot_model)
         # The first inference is several times slower than the rest (allocations, kernel choice): pay it here,
         # not on a robot's first digit.
         self.digit_model.predict(np.zeros((1, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32))
@@ -180,8 +182,12 @@ class DigiTactCore:
         if not (np.isfinite(times).all() and np.all(np.diff(times) > 0)):
             raise InvalidArgumentError("t", "times must be finite and strictly increasing")
         columns = [channels.index(name) for name in needed]
+        check_channels(values.reshape(n, c), channels, columns, self.ranges)
         series = resample_segment(times, values.reshape(n, c)[:, columns], SEGMENT_LENGTH)[None]
         digits, confidence, rejected, probabilities = self.digit_model.predict(series, needed)
+        if not np.isfinite(probabilities).all():
+            # In-range input should never get here; a NaN confidence is never answered (INTERNAL, logged).
+            raise RuntimeError("the digit model gave non-finite probabilities for an in-range series")
         return Classification(
             int(digits[0]), float(confidence[0]), tuple(map(float, probabilities[0])), bool(rejected[0])
         )

@@ -4,14 +4,79 @@ A message's samples are checked and converted together, as (n, 7) arrays: one
 conversion per message, not per sample, on the path every robot sample takes.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from digitact.service.core.errors import InvalidArgumentError
-from digitact.service.models import NUM_JOINTS
+from digitact.service.models import NUM_JOINTS, RobotModel
 
-__all__ = ["SampleBatch", "validate_block", "validate_samples"]
+__all__ = ["PhysicalRanges", "SampleBatch", "channel_range", "check_channels", "validate_block", "validate_samples"]
+
+JOINT_MARGIN_RAD = 0.2
+"""How far past a joint's limit a reading may lie (calibration, a sensor's overshoot) [rad]."""
+VELOCITY_FACTOR = 3.0
+"""Joint speeds up to this many times the model's velocity limit are accepted."""
+EFFORT_FACTOR = 3.0
+"""Joint torques up to this many times the model's effort limit are accepted (a collision's peak)."""
+MAX_ABS_TIME_S = 1e10
+"""Sample times beyond ±this are refused [s] (Unix time is 1.7e9 s; beyond, steps lose precision)."""
+MIN_STEP_S = 1e-7
+"""The shortest step between samples [s]: the chain divides by it (10 MHz is no robot's rate)."""
+
+# (name, i, j) -> the path of field ``name`` at sample i, joint j (``samples[i].q[j]`` or ``block.q[i*7+j]``).
+FieldAt = Callable[[str, int, int], str]
+
+
+@dataclass(frozen=True)
+class PhysicalRanges:
+    """What a real arm can report, per joint [rad, rad/s, N·m]; inf where the model gives no limit."""
+
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    v_limit: np.ndarray
+    tau_limit: np.ndarray
+
+    @staticmethod
+    def from_model(model: RobotModel) -> "PhysicalRanges":
+        """Ranges from ``model``'s joint limits: position ± JOINT_MARGIN_RAD, velocity and effort × their factors."""
+        return PhysicalRanges(
+            q_lower=np.asarray(model.position_lower, float) - JOINT_MARGIN_RAD,
+            q_upper=np.asarray(model.position_upper, float) + JOINT_MARGIN_RAD,
+            v_limit=_positive_or_inf(model.plant.GetVelocityUpperLimits()) * VELOCITY_FACTOR,
+            tau_limit=_positive_or_inf(model.effort_limits) * EFFORT_FACTOR,
+        )
+
+    def check(self, batch: "SampleBatch", field_at: FieldAt) -> None:
+        """InvalidArgumentError naming the first value of ``batch`` outside its range: field, value and range."""
+        tau = (-self.tau_limit, self.tau_limit, "N·m", f"{EFFORT_FACTOR:g} × the effort limit")
+        checks = {
+            "q": (self.q_lower, self.q_upper, "rad", f"joint limit ± {JOINT_MARGIN_RAD:g}"),
+            "v": (-self.v_limit, self.v_limit, "rad/s", f"{VELOCITY_FACTOR:g} × the velocity limit"),
+            "tau_measured": tau,
+            "tau_ext": tau,
+        }
+        for name, (lower, upper, unit, why) in checks.items():
+            values = getattr(batch, name)
+            if values is not None:
+                _within(values, lower, upper, lambda i, j, name=name: field_at(name, i, j), unit, why)
+
+
+def _positive_or_inf(limits) -> np.ndarray:
+    """Limits as an array, a missing one (0, negative or not finite) as unbounded."""
+    limits = np.asarray(limits, float)
+    return np.where(np.isfinite(limits) & (limits > 0), limits, np.inf)
+
+
+def _within(values: np.ndarray, lower: np.ndarray, upper: np.ndarray, field_at, unit: str, why: str) -> None:
+    """Raises for the first value of ``values`` (n, 7) outside [lower, upper] (per joint, (7,) each);
+    ``field_at(i, j)`` names sample i, joint j; ``why`` says where the range comes from."""
+    outside = (values < lower) | (values > upper)
+    if outside.any():
+        i, j = (int(x) for x in np.argwhere(outside)[0])
+        value, bounds = f"{values[i, j]:.4g} {unit}", f"[{lower[j]:.3g}, {upper[j]:.3g}] {unit}"
+        raise InvalidArgumentError(field_at(i, j), f"{value} is outside {bounds} ({why})")
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,23 +138,42 @@ def _times(values, last_t: float | None, field) -> np.ndarray:
     if not np.isfinite(t).all():
         i = int(np.flatnonzero(~np.isfinite(t))[0])
         raise InvalidArgumentError(field(i), f"not a finite number ({t[i]})")
+    far = np.abs(t) >= MAX_ABS_TIME_S
+    if far.any():
+        i = int(np.flatnonzero(far)[0])
+        raise InvalidArgumentError(field(i), f"{t[i]:.4g} s is outside (-{MAX_ABS_TIME_S:g}, {MAX_ABS_TIME_S:g}) s")
     previous = np.concatenate([[-np.inf if last_t is None else last_t], t[:-1]])
-    backwards = t <= previous
+    step = t - previous
+    backwards = step <= 0
     if backwards.any():
         i = int(np.flatnonzero(backwards)[0])
-        raise InvalidArgumentError(field(i), f"time went backwards or stood still ({t[i]!r} after {previous[i]!r})")
+        raise InvalidArgumentError(
+            field(i), f"time went backwards or stood still ({float(t[i])!r} after {float(previous[i])!r})"
+        )
+    short = step < MIN_STEP_S
+    if short.any():
+        i = int(np.flatnonzero(short)[0])
+        raise InvalidArgumentError(
+            field(i), f"a step of {step[i]:.3g} s after {float(previous[i])!r} is below {MIN_STEP_S:g} s (the shortest)"
+        )
     return t
 
 
 def validate_samples(
-    raw_samples, last_t: float | None, *, need_tau_measured: bool, need_tau_ext: bool, max_samples: int
+    raw_samples,
+    last_t: float | None,
+    *,
+    need_tau_measured: bool,
+    need_tau_ext: bool,
+    max_samples: int,
+    ranges: PhysicalRanges | None = None,
 ) -> SampleBatch:
     """Checks a message's samples (objects with ``t, q, v, tau_measured, tau_ext`` sequences).
 
     ``last_t`` is the previous sample's time on this stream (None at its start): time must
     increase strictly. A message gives an optional vector for all its samples or for none.
     Raises InvalidArgumentError naming e.g. ``samples[3].q``; nothing of a message is used
-    unless all of it is valid.
+    unless all of it is valid. With ``ranges``, values a real arm cannot report are refused too.
     """
     n = len(raw_samples)
     if n == 0:
@@ -97,13 +181,16 @@ def validate_samples(
     if n > max_samples:
         raise InvalidArgumentError("samples", f"{n} samples in one message, the limit is {max_samples}")
     t = _times([sample.t for sample in raw_samples], last_t, lambda i: f"samples[{i}].t")
-    return SampleBatch(
+    batch = SampleBatch(
         t=t,
         q=_vectors(raw_samples, "q", required=True),
         v=_vectors(raw_samples, "v", required=False),
         tau_measured=_vectors(raw_samples, "tau_measured", required=need_tau_measured),
         tau_ext=_vectors(raw_samples, "tau_ext", required=need_tau_ext),
     )
+    if ranges is not None:
+        ranges.check(batch, lambda name, i, j: f"samples[{i}].{name}[{j}]")
+    return batch
 
 
 def _block_vectors(block, name: str, n: int, *, required: bool) -> np.ndarray | None:
@@ -123,7 +210,13 @@ def _block_vectors(block, name: str, n: int, *, required: bool) -> np.ndarray | 
 
 
 def validate_block(
-    block, last_t: float | None, *, need_tau_measured: bool, need_tau_ext: bool, max_samples: int
+    block,
+    last_t: float | None,
+    *,
+    need_tau_measured: bool,
+    need_tau_ext: bool,
+    max_samples: int,
+    ranges: PhysicalRanges | None = None,
 ) -> SampleBatch:
     """Checks a columnar block of samples (``t`` (n,), joint vectors flattened n × 7), as validate_samples."""
     n = len(block.t)
@@ -132,10 +225,48 @@ def validate_block(
     if n > max_samples:
         raise InvalidArgumentError("block.t", f"{n} samples in one message, the limit is {max_samples}")
     t = _times(list(block.t), last_t, lambda i: f"block.t[{i}]")
-    return SampleBatch(
+    batch = SampleBatch(
         t=t,
         q=_block_vectors(block, "q", n, required=True),
         v=_block_vectors(block, "v", n, required=False),
         tau_measured=_block_vectors(block, "tau_measured", n, required=need_tau_measured),
         tau_ext=_block_vectors(block, "tau_ext", n, required=need_tau_ext),
     )
+    if ranges is not None:
+        ranges.check(batch, lambda name, i, j: f"block.{name}[{i * NUM_JOINTS + j}]")
+    return batch
+
+
+FORCE_LIMIT_N = 1e4
+"""A Classify series' force channels (Fx, Fy, Fz) beyond ±this are refused [N]: no hand, no arm."""
+MOMENT_LIMIT_NM = 1e3
+"""A Classify series' moment channels (Mx, My, Mz) beyond ±this are refused [N·m]."""
+
+
+def channel_range(name: str, ranges: PhysicalRanges) -> tuple[float, str, str] | None:
+    """(bound, unit, why) for a Classify channel by name (``tau1``..``tau7``, ``Fx``..``Mz``); None if unknown."""
+    if name in ("Fx", "Fy", "Fz"):
+        return FORCE_LIMIT_N, "N", "a force on the pad"
+    if name in ("Mx", "My", "Mz"):
+        return MOMENT_LIMIT_NM, "N·m", "a moment on the pad"
+    if name.startswith("tau") and name[3:].isdigit() and 1 <= int(name[3:]) <= NUM_JOINTS:
+        return float(ranges.tau_limit[int(name[3:]) - 1]), "N·m", f"{EFFORT_FACTOR:g} × the effort limit"
+    return None
+
+
+def check_channels(values: np.ndarray, channels: list[str], columns: list[int], ranges: PhysicalRanges) -> None:
+    """InvalidArgumentError for the first value of ``values`` (n, c) outside its channel's range, looking
+    at the ``columns`` the model reads; the field is its index in the request's row-major ``values``."""
+    for column in columns:
+        found = channel_range(channels[column], ranges)
+        if found is None:
+            continue
+        bound, unit, why = found
+        outside = np.flatnonzero(np.abs(values[:, column]) > bound)
+        if outside.size:
+            i = int(outside[0])
+            raise InvalidArgumentError(
+                f"values[{i * len(channels) + column}]",
+                f"{values[i, column]:.4g} {unit} (sample {i}, {channels[column]}) is outside "
+                f"[{-bound:.3g}, {bound:.3g}] {unit} ({why})",
+            )

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from digitact.service.core.commands import CommandStatus
 from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.core.fanout import EventHub
-from digitact.service.core.samples import validate_block, validate_samples
+from digitact.service.core.samples import PhysicalRanges, validate_block, validate_samples
 from digitact.service.estimation.estimator import ContactEstimate
 from digitact.service.recognition.recognizer import DigitEvent, DigitRecognizer, NumberEvent, TouchEvent
 
@@ -49,6 +49,7 @@ class RobotSession:
         hub: EventHub,
         *,
         max_samples_per_message: int,
+        ranges: PhysicalRanges | None = None,
     ) -> None:
         self.robot_id = robot_id
         self.session_id = uuid.uuid4().hex[:16]
@@ -63,13 +64,16 @@ class RobotSession:
         passthrough = recognizer.config.pipeline.estimator.mode == "passthrough"
         self._need_tau_measured = not passthrough
         self._need_tau_ext = passthrough
+        # What a real arm can report, from the model the estimator runs on: beyond, a value is refused.
+        self._ranges = ranges or PhysicalRanges.from_model(recognizer.pipeline.estimator.model)
         self.publish(RobotConnection(True))
 
     def feed(self, raw_samples=(), *, block=None) -> list[ContactEstimate]:
         """Checks a message's samples — per-sample objects, or one columnar ``block`` — (all or nothing),
         runs them, publishes the events that came due.
 
-        Returns the estimates the reply mode asks for. InvalidArgumentError names the bad field.
+        Returns the estimates the reply mode asks for. InvalidArgumentError names the bad field, a
+        value a real arm cannot report included (``PhysicalRanges``).
         """
         if block is not None and len(raw_samples):
             raise InvalidArgumentError("block", "a message carries samples or a block, not both")
@@ -80,17 +84,30 @@ class RobotSession:
             need_tau_measured=self._need_tau_measured,
             need_tau_ext=self._need_tau_ext,
             max_samples=self._max_samples,
+            ranges=self._ranges,
         )
         block, events = self.recognizer.step_block(batch.t, batch.q, batch.v, batch.tau_measured, batch.tau_ext)
         for event in events:
             self.publish(event)
         self._last_t = float(batch.t[-1])
         self.samples_in += len(batch)
+        return self._replies(block)
+
+    def _replies(self, block) -> list[ContactEstimate]:
+        """The estimates the reply mode asks for, without any that is not finite (the estimator was
+        reset at it, see ``estimator_resets``): a non-finite estimate is never sent."""
         if self.reply_mode == "each_sample":
-            return [block.estimate(k) for k in range(len(block))]
+            finite = block.finite()
+            return [block.estimate(k) for k in range(len(block)) if finite[k]]
         if self.reply_mode == "last_sample":
-            return [self.recognizer.last_estimate]
+            last = self.recognizer.last_estimate
+            return [last] if last.is_finite() else []
         return []
+
+    @property
+    def estimator_resets(self) -> int:
+        """How often this stream's estimator went non-finite and was restarted."""
+        return self.recognizer.pipeline.estimator_resets
 
     def report_command_status(self, statuses: list[CommandStatus]) -> None:
         """Publishes what the robot said of its commands, and tells the recognizer while a motion

@@ -74,6 +74,10 @@ class ContactEstimate:
             raise ValueError("give contact_point and contact_link, or the estimator that made the estimate")
         self._point, self._link, self._source = contact_point, contact_link, source
 
+    def is_finite(self) -> bool:
+        """Whether τ_ext, the wrench and the residual are all finite numbers."""
+        return bool(np.isfinite(self.tau_ext).all() and np.isfinite(self.wrench).all() and np.isfinite(self.residual))
+
     @property
     def contact_point(self) -> tuple[float, float]:
         """(x, y) touch point on the pad [m], in ``touchpad_surface``; NaN when |Fz| is below threshold."""
@@ -128,6 +132,10 @@ class EstimateBlock:
     def wrench(self) -> np.ndarray:
         """(n, 6) pad wrenches [N, N·m], in ``touchpad_surface``."""
         return self.raw[:, 7:]
+
+    def finite(self) -> np.ndarray:
+        """(n,) bool: which samples' estimates are all finite numbers (τ_ext, wrench and residual)."""
+        return np.isfinite(self.raw).all(axis=1) & np.isfinite(self.residual)
 
     def estimate(self, k: int) -> ContactEstimate:
         """Sample ``k``'s estimate."""

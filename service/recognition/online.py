@@ -110,6 +110,8 @@ class OnlinePipeline:
         self.cut_touches = 0
         self.motion_onsets = 0
         """Touches dropped since the reset because the arm started moving under them."""
+        self.estimator_resets = 0
+        """Times since the reset the estimator's state stopped being finite and it was reset."""
         self._touch_start: tuple[float, bool] | None = None  # (t, whether the arm was moving then)
         self._was_moving = False
         self.confirmed_now = False
@@ -125,7 +127,23 @@ class OnlinePipeline:
     ) -> tuple[ContactEstimate, Touch | None]:
         """The sample's estimate, and the touch that ended with it (or None)."""
         estimate = self.estimator.step(t, q, v, tau_measured, tau_ext)
+        if not estimate.is_finite():
+            self.reset_estimator(t)
+            return estimate, None  # never averaged into the baseline nor segmented
         return estimate, self.advance(t, q, np.concatenate([estimate.tau_ext, estimate.wrench]), estimate.motion)
+
+    def reset_estimator(self, t: float) -> None:
+        """The estimator's state went non-finite at ``t`` [s] (inputs in range can still meet a singular
+        fit or an overflow): restarts it, as after a gap, and logs and counts it (``estimator_resets``).
+        The baseline and the segmenter go on; the samples with non-finite estimates skip them."""
+        self.estimator.reset()
+        self.estimator_resets += 1
+        logger.warning(
+            "the estimate at t = %.6g s is not finite: the estimator restarts from the next sample (%d resets)",
+            t,
+            self.estimator_resets,
+            extra={"stream_t": t},
+        )
 
     def estimate_block(
         self,

@@ -164,11 +164,18 @@ class DigitRecognizer:
             return self._step_each(t, q, v, tau_measured, tau_ext)
         block = pipeline.estimate_block(t, q, v, tau_measured, tau_ext)
         raw, motion = block.raw, block.motion.tolist()  # motion as floats for the per-sample path
+        finite = block.finite()
+        all_finite = bool(finite.all())
+        if not all_finite:
+            pipeline.reset_estimator(float(t[np.argmin(finite)]))
         times = t.tolist()
         events: list[Event] = []
         n, k = len(times), 0
-        idle_runs = True
+        idle_runs = all_finite  # a block with non-finite estimates goes sample by sample, skipping them
         while k < n:
+            if not all_finite and not finite[k]:
+                k += 1
+                continue
             if idle_runs and not segmenter.in_contact and n - k >= IDLE_RUN_MIN_SAMPLES:
                 # Nothing touches: run on arrays up to the next touch or the next event due.
                 stop = self._next_due(t, k)
