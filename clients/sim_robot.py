@@ -53,7 +53,7 @@ class SimRobot:
     def __init__(
         self,
         scenario: Scenario,
-        client: DigiTactClient,
+        client: DigiTactClient | None,
         *,
         robot_id: str | None = None,
         realtime: bool = True,
@@ -104,7 +104,7 @@ class SimRobot:
     def _messages(self):
         model = RobotModel()
         q_start = home_pose(model) if self.scenario.pose == "home" else np.asarray(self.scenario.pose, float)
-        arm = LiveArm(q_start, meshcat=self.meshcat, realtime_rate=1.0 if self.realtime else 0.0)
+        arm = self._make_arm(q_start)
         self._arm, self._q_start = arm, q_start
         steps = list(self.scenario.steps)
         busy_until, step_started, step = 0.0, 0.0, None
@@ -146,6 +146,9 @@ class SimRobot:
                 self.result.samples += samples.t.size
                 yield RobotSampleBatch(samples.t, samples.q, samples.v, tau)
         self.result.sim_time_s = arm.time
+
+    def _make_arm(self, q_start: np.ndarray) -> LiveArm:
+        return LiveArm(q_start, meshcat=self.meshcat, realtime_rate=1.0 if self.realtime else 0.0)
 
     # --- the scripted user ---------------------------------------------------------------------
 

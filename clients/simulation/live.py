@@ -97,10 +97,13 @@ class LiveArm:
         finger_config: FingerConfig | None = None,
         meshcat=None,
         realtime_rate: float = 0.0,
+        planner=None,
     ) -> None:
+        """``planner``: what the arm's controller tracks, anything with ``desired(t) -> (q_d, v_d)``
+        (default: a MotionPlanner holding ``q_start``)."""
         self.config = config or ArmSimulationConfig()
         desired = hold_trajectory(q_start)
-        self.planner = MotionPlanner(q_start)
+        self.planner = planner if planner is not None else MotionPlanner(q_start)
         self.script = FingerScript()
         builder = DiagramBuilder()
         self.systems = AddArm(
