@@ -5,6 +5,11 @@ iiwa, the touchpad and a fingertip, streaming at 1 kHz) playing the
 fruit_delivery scenario's scripted user, and the fruit-delivery task client. The user draws 1, confirms with a
 tap, touches the arm while it moves (it stops) and double taps (it goes on);
 the transitions and the recognised digit are printed as they happen.
+
+With --lcm the simulated robot talks Drake's iiwa driver wire (IIWA_STATUS
+every 5 ms, IIWA_COMMAND back) and reaches the server through the LCM bridge,
+as a real iiwa behind drake-iiwa-driver would (default URL memq://: in this
+process only).
 """
 
 import argparse
@@ -12,6 +17,7 @@ import threading
 import time
 
 from digitact.clients.client import DigiTactClient
+from digitact.clients.lcm_robot import run_lcm_robot
 from digitact.clients.scenarios import resolve_scenario
 from digitact.clients.sim_robot import SimRobot
 from digitact.clients.simulation.scenario_files import load_scenario
@@ -33,6 +39,13 @@ def register(subparsers) -> None:
     parser.add_argument("--scenario", default="fruit_delivery", help="the scripted user (default %(default)s)")
     parser.add_argument("--fast", action="store_true", help="simulate as fast as possible, not in real time")
     parser.add_argument("--meshcat", action="store_true", help="show the robot in Meshcat (real time)")
+    parser.add_argument(
+        "--lcm",
+        nargs="?",
+        const="memq://",
+        metavar="URL",
+        help="the robot on LCM through the bridge (URL default %(const)s)",
+    )
     add_task_options(parser)
     parser.set_defaults(run=run)
 
@@ -55,13 +68,22 @@ def run(args: argparse.Namespace) -> int:
             demo = FruitDemo(
                 task_client, task_config(args, scenario.robot_id), speaker=Speaker(voice=not args.no_voice)
             )
-            robot = SimRobot(scenario, robot_client, realtime=not args.fast or args.meshcat, meshcat=meshcat)
+            realtime = not args.fast or args.meshcat
             outcome = {}
             task_thread = threading.Thread(target=lambda: outcome.update(result=demo.run()), daemon=True)
             task_thread.start()
             time.sleep(0.5)  # the task's subscription is open before the robot's first sample
-            print(f"sim-robot: {scenario.robot_id} streaming the {args.scenario!r} scenario")
-            sim = robot.run()
+            if args.lcm:
+                print(f"sim-robot: {scenario.robot_id} on LCM {args.lcm}, bridged, playing {args.scenario!r}")
+                on_lcm = run_lcm_robot(scenario, robot_client, url=args.lcm, realtime=realtime, meshcat=meshcat)
+                sim = on_lcm.sim
+                print(
+                    f"lcm: {on_lcm.statuses_published} IIWA_STATUS, {on_lcm.bridge.commands_published} IIWA_COMMAND, "
+                    f"motion commands {' '.join(on_lcm.bridge.commands) or 'none'}"
+                )
+            else:
+                print(f"sim-robot: {scenario.robot_id} streaming the {args.scenario!r} scenario")
+                sim = SimRobot(scenario, robot_client, realtime=realtime, meshcat=meshcat).run()
             task_thread.join(timeout=10.0)
             demo.stop.set()
             task_thread.join(timeout=2.0)

@@ -4,6 +4,11 @@ The scenario (YAML; the shipped ones are in clients/scenarios/) says what the sc
 draw digits, tap or push the arm, wait for the arm to move. The robot also
 executes motion commands task clients send through the server. Real time by
 default; --fast runs the simulation as fast as it goes.
+
+With --lcm URL it talks Drake's iiwa driver wire instead of the server's: it
+publishes IIWA_STATUS (lcmt_iiwa_status) every 5 ms and follows the joint
+positions of IIWA_COMMAND, as a real iiwa behind drake-iiwa-driver; run
+``digitact lcm-bridge`` on the same URL to connect it to a server.
 """
 
 import argparse
@@ -31,6 +36,7 @@ def register(subparsers) -> None:
     parser.add_argument("--batch", type=int, default=10, help="samples per message (default %(default)s)")
     parser.add_argument("--noise", type=float, default=0.02, metavar="NM", help="torque noise σ [N·m]")
     parser.add_argument("--meshcat", action="store_true", help="show the robot in Meshcat")
+    parser.add_argument("--lcm", metavar="URL", help="on LCM (IIWA_STATUS/IIWA_COMMAND) instead of the server")
     parser.set_defaults(run=run)
 
 
@@ -47,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
 
         meshcat = StartMeshcat()
         print(f"meshcat: {meshcat.web_url()}")
+    if args.lcm:
+        return _run_on_lcm(args, scenario, meshcat)
     with connect(args) as client:
         robot = SimRobot(
             scenario,
@@ -65,6 +73,33 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"sim-robot {robot.robot_id}: {result.steps_done} step(s), digits drawn [{drawn}], "
         f"{result.samples} samples, {result.sim_time_s:.1f} s simulated in {result.wall_s:.1f} s"
+    )
+    if result.failure:
+        raise CommandError(f"scenario stopped: {result.failure}")
+    return 0
+
+
+def _run_on_lcm(args: argparse.Namespace, scenario, meshcat) -> int:
+    import lcm
+
+    from digitact.clients.lcm_wire import LcmPump
+    from digitact.clients.sim_robot_lcm import LcmSimRobot
+
+    try:
+        lc = lcm.LCM(args.lcm)
+    except (OSError, RuntimeError, ValueError) as error:
+        raise CommandError(f"--lcm: {args.lcm}: cannot open it ({error})") from error
+    robot = LcmSimRobot(scenario, lc, realtime=not args.fast, noise_nm=args.noise, meshcat=meshcat)
+    print(f"sim-robot: IIWA_STATUS every 5 ms on {args.lcm}, following IIWA_COMMAND")
+    pump = LcmPump(lc).start()
+    try:
+        result = robot.run()
+    finally:
+        pump.stop()
+    drawn = "".join(map(str, result.digits_drawn)) or "none"
+    print(
+        f"sim-robot: {result.steps_done} step(s), digits drawn [{drawn}], {robot.statuses_published} statuses, "
+        f"{robot.follower.commands} commands followed, {result.sim_time_s:.1f} s simulated in {result.wall_s:.1f} s"
     )
     if result.failure:
         raise CommandError(f"scenario stopped: {result.failure}")
