@@ -44,7 +44,7 @@ def run_lcm_robot(
 ) -> LcmRobotResult:
     """Runs ``scenario``'s simulated arm on LCM ``url`` through a bridge to ``client``'s service until it is over.
 
-    ``bridge_hook(bridge)`` is called once the bridge runs (tests use it to watch the commands).
+    ``bridge_hook(bridge)`` is called before anything runs (tests use it to watch the wire).
     """
     model = RobotModel()
     lc = lcm.LCM(url)
@@ -58,13 +58,13 @@ def run_lcm_robot(
         lcm_url=url,
     )
     robot = LcmSimRobot(scenario, lc, realtime=realtime, meshcat=meshcat)
+    if bridge_hook is not None:
+        bridge_hook(bridge)
     pump = LcmPump(lc).start()
     bridge.start()
     try:
         if not bridge.connected.wait(10.0):
             raise TimeoutError(f"the bridge could not reach the service at {client.target}")
-        if bridge_hook is not None:
-            bridge_hook(bridge)
         sim = robot.run()
     finally:
         pump.stop()

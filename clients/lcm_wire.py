@@ -51,14 +51,14 @@ def status_message(
     q_commanded: np.ndarray | None = None,
     tau_commanded: np.ndarray | None = None,
 ) -> lcmt_iiwa_status:
-    """An lcmt_iiwa_status as Drake's ``IiwaStatusSender`` fills it (ipo = commanded position, τ_ext 0)."""
+    """An lcmt_iiwa_status as Drake's ``IiwaStatusSender`` fills it (no ipo position; τ_ext 0)."""
     msg = lcmt_iiwa_status()
     msg.utime, msg.num_joints = int(utime), NUM_JOINTS
     q_commanded = q if q_commanded is None else q_commanded
     msg.joint_position_measured = [float(x) for x in q]
     msg.joint_velocity_estimated = [float(x) for x in v]
     msg.joint_position_commanded = [float(x) for x in q_commanded]
-    msg.joint_position_ipo = [float(x) for x in q_commanded]
+    msg.joint_position_ipo = [0.0] * NUM_JOINTS  # IiwaStatusSender leaves it zero too
     msg.joint_torque_measured = [float(x) for x in tau_measured]
     msg.joint_torque_commanded = [float(x) for x in (tau_measured if tau_commanded is None else tau_commanded)]
     msg.joint_torque_external = [0.0] * NUM_JOINTS  # our sensors do not estimate it; zeros read as "none"

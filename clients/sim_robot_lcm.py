@@ -48,8 +48,9 @@ log = logging.getLogger("digitact.sim_robot")
 
 # The arm counts as moving this long after its command last changed [s].
 MOVING_FOR_S = 0.05
-# Without a new command for this long the commanded velocity is taken as zero (the command holds) [s].
-STALE_COMMAND_S = 2 * STATUS_PERIOD_S
+# Without a new command for this long the command holds (velocity zero) [s]; a status may be up to a
+# period late on its grid (steps of the world do not always end on it), its command a period after.
+STALE_COMMAND_S = 3 * STATUS_PERIOD_S
 # How close to the start pose the arm must rest before the finger comes back to the pad [rad].
 AT_START_RAD = 1e-3
 # Fast runs wait this long [s, wall clock] for the command answering each status (lock-step with the bridge).
@@ -153,21 +154,25 @@ class LcmSimRobot(SimRobot):
         started = time.perf_counter()
         self._subscription = self.lc.subscribe(self.command_channel, self._on_command)
         late = False
+        period_us, sample_us = round(STATUS_PERIOD_S * 1e6), round(1e6 / ArmSimulationConfig().sample_rate_hz)
         try:
             for item in self._messages():
                 if not isinstance(item, RobotSampleBatch):
                     continue  # no command statuses here: the bridge reports them
-                # Each step of the world is one status period; its newest sample is 1 ms old (the
-                # recorder's lag), about the latency of a real arm's status.
-                utime = round(item.t[-1] * 1e6)
-                msg = status_message(utime, item.q[-1], item.v[-1], item.tau_measured[-1], q_commanded=self._q_d())
-                self.lc.publish(self.status_channel, msg.encode())
-                self.statuses_published += 1
-                if self.lockstep and self.follower.commands and not late:
-                    if not self.follower.wait_for(utime, LOCKSTEP_TIMEOUT_S):
-                        late = True
-                        wait = LOCKSTEP_TIMEOUT_S
-                        log.warning("no %s within %.1f s: no longer waiting", self.command_channel, wait)
+                for k in range(len(item.t)):
+                    # A fixed 5 ms grid, on the last sample of each step of the world: it is 1 ms old
+                    # then (the recorder's lag), about the latency of a real arm's status.
+                    utime = round(item.t[k] * 1e6)
+                    if utime % period_us != period_us - sample_us:
+                        continue
+                    msg = status_message(utime, item.q[k], item.v[k], item.tau_measured[k], q_commanded=self._q_d())
+                    self.lc.publish(self.status_channel, msg.encode())
+                    self.statuses_published += 1
+                    if self.lockstep and self.follower.commands and not late:
+                        if not self.follower.wait_for(utime, LOCKSTEP_TIMEOUT_S):
+                            late = True
+                            wait = LOCKSTEP_TIMEOUT_S
+                            log.warning("no %s within %.1f s: no longer waiting", self.command_channel, wait)
         finally:
             self.stop.set()
             self.lc.unsubscribe(self._subscription)
