@@ -168,6 +168,8 @@ BAD_CALLS = [
      INVALID, "values[0]: 3.4e+38 N (sample 0, Fx) is outside [-1e+04, 1e+04] N"),
     ("command: no listener", lambda c: c._stub.SendCommand(pb.RobotCommand(robot_id="ghost", kind=2)), NOT_FOUND,
      "'ghost' has no command subscription"),
+    ("command: no kind", lambda c: c._stub.SendCommand(pb.RobotCommand(robot_id="ghost")), INVALID,
+     "kind: required, one of move_to (1), stop (2)"),
     ("command: unknown kind", lambda c: c._stub.SendCommand(pb.RobotCommand(robot_id="ghost", kind=77)), INVALID,
      "kind: unknown value 77"),
 ]  # fmt: skip
@@ -230,7 +232,8 @@ def _other_channels(folder):
 
 BAD_FILES = [
     ("log: truncated", lambda p: load_robot_log(_truncated(p)), RobotLogError, "not a readable"),
-    ("log: not a zip", lambda p: load_robot_log(_write(p / "x.npz", b"hello")), RobotLogError, "not a readable"),
+    ("log: not a zip", lambda p: load_robot_log(_write(p / "x.npz", b"hello")), RobotLogError,
+     "x.npz: not an .npz (zip) file: it is text"),
     ("log: q with 6 joints", lambda p: load_robot_log(_log_file(p, q=np.zeros((50, 6)))), RobotLogError,
      "key 'q': has 6 joints, expected 7"),
     ("log: time backwards", lambda p: load_robot_log(_log_file(p, t=np.arange(50)[::-1] * 1e-3)), RobotLogError,

@@ -62,10 +62,15 @@ COMMAND_STATE_VALUES = {value: key for key, value in COMMAND_STATES.items()}
 
 
 def _enum(table: dict, value: int, field: str) -> str:
+    """The name ``table`` gives enum ``value``; InvalidArgumentError naming ``field`` otherwise (0, the
+    unset value protobuf sends for a field left out, as a missing one)."""
     try:
         return table[value]
     except KeyError:
-        raise InvalidArgumentError(field, f"unknown value {value}") from None
+        names = ", ".join(f"{name} ({number})" for number, name in sorted(table.items()))
+        if value == 0:
+            raise InvalidArgumentError(field, f"required, one of {names}") from None
+        raise InvalidArgumentError(field, f"unknown value {value} (one of {names})") from None
 
 
 def reply_mode_from_proto(value: int) -> str:

@@ -138,12 +138,15 @@ class OnlinePipeline:
         The baseline and the segmenter go on; the samples with non-finite estimates skip them."""
         self.estimator.reset()
         self.estimator_resets += 1
-        logger.warning(
-            "the estimate at t = %.6g s is not finite: the estimator restarts from the next sample (%d resets)",
-            t,
-            self.estimator_resets,
-            extra={"stream_t": t},
-        )
+        count = self.estimator_resets
+        if count & (count - 1) == 0:  # the 1st, 2nd, 4th, 8th…: a stream that stays bad does not flood the log
+            logger.warning(
+                "the estimate at t = %.6g s is not finite: the estimator restarts from the next sample "
+                "(%d resets since the stream began)",
+                t,
+                count,
+                extra={"stream_t": t, "estimator_resets": count},
+            )
 
     def estimate_block(
         self,
