@@ -23,10 +23,34 @@ import numpy as np
 from digitact.service.atomic_files import write_atomically
 from digitact.service.models import NUM_JOINTS
 
-__all__ = ["JOINT_KEYS", "RobotLog", "RobotLogError", "load_robot_log", "save_npz_atomic", "validate_robot_log"]
+__all__ = [
+    "JOINT_KEYS",
+    "NpzFileError",
+    "RobotLog",
+    "RobotLogError",
+    "load_robot_log",
+    "read_npz",
+    "save_npz_atomic",
+    "validate_robot_log",
+]
 
 JOINT_KEYS = ("q", "v", "tau_measured", "tau_ext")
 OPTIONAL_KEYS = ("v", "tau_ext")
+
+
+ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")  # a zip with members, an empty zip
+# What a file that is not a zip most often is, by its first bytes: said in the error.
+OTHER_FORMATS = (
+    (b"\x93NUMPY", "a single-array .npy file (np.save); an .npz holds named arrays (np.savez)"),
+    (b"\x89PNG", "a PNG image"),
+    (b"%PDF", "a PDF document"),
+    (b"\x89HDF", "an HDF5 file"),
+    (b"MATLAB", "a MATLAB .mat file"),
+)
+
+
+class NpzFileError(ValueError):
+    """A file that is not a readable .npz of plain arrays; the message starts with the file's name."""
 
 
 class RobotLogError(ValueError):
@@ -109,7 +133,9 @@ def validate_robot_log(arrays: Mapping[str, np.ndarray], *, require_tau_measured
     steps = np.diff(t)
     if (steps <= 0).any():
         k = int(np.argmax(steps <= 0)) + 1
-        raise RobotLogError("t", f"must be strictly increasing; sample {k} ({t[k]!r} s) follows {t[k - 1]!r} s")
+        raise RobotLogError(
+            "t", f"must be strictly increasing; sample {k} ({float(t[k])!r} s) follows {float(t[k - 1])!r} s"
+        )
     n = t.shape[0]
     required = ["q", "tau_measured"] if require_tau_measured else ["q"]
     joint_arrays: dict[str, np.ndarray | None] = {}
@@ -139,17 +165,56 @@ def validate_robot_log(arrays: Mapping[str, np.ndarray], *, require_tau_measured
     )
 
 
+def _not_a_zip(head: bytes) -> str:
+    """Why a file starting with ``head`` is no .npz, in words (its format when it is a known one)."""
+    if not head:
+        return "the file is empty"
+    for magic, what in OTHER_FORMATS:
+        if head.startswith(magic):
+            return f"it is {what}"
+    if all(32 <= byte < 127 or byte in b"\t\r\n" for byte in head):
+        return "it is text"
+    return f"it starts with 0x{head[:8].hex()}"
+
+
+def _unreadable(error: Exception) -> str:
+    """A numpy/zipfile error as the reason a zip's arrays cannot be read, without numpy's advice."""
+    text = str(error)
+    if "allow_pickle" in text or "pickled" in text:
+        # numpy suggests loading it unsafely; a log or dataset is data and is never unpickled.
+        return "it holds Python objects (pickled), which are never loaded: save plain numeric or string arrays"
+    return " ".join(f"{type(error).__name__}: {text}".split()) if text else type(error).__name__
+
+
+def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Every array of an .npz file; NpzFileError (naming the file once, saying what it is instead) for a
+    missing file, a folder, a file that is not a zip, a damaged one or one holding pickled objects."""
+    path = Path(path)
+    if path.is_dir():
+        raise NpzFileError(f"{path}: is a folder, not an .npz file")
+    try:
+        with path.open("rb") as handle:
+            head = handle.read(16)
+    except FileNotFoundError:
+        raise NpzFileError(f"{path}: no such file") from None
+    except OSError as error:
+        raise NpzFileError(f"{path}: cannot be read ({error.strerror})") from error
+    if not head.startswith(ZIP_MAGIC):
+        raise NpzFileError(f"{path}: not an .npz (zip) file: {_not_a_zip(head)}")
+    try:
+        # allow_pickle=False: a log or a dataset is data; it must never run code.
+        with np.load(path, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as error:
+        raise NpzFileError(f"{path}: not a readable .npz file ({_unreadable(error)})") from error
+
+
 def load_robot_log(path: str | os.PathLike, *, require_tau_measured: bool = True) -> RobotLog:
     """Reads and validates a robot log; RobotLogError on a missing, unreadable or malformed file."""
-    path = Path(path)
-    if not path.is_file():
-        raise RobotLogError(None, f"{path}: no such file")
     try:
-        # allow_pickle=False: a log is data; it must never run code.
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {key: data[key] for key in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
-        raise RobotLogError(None, f"{path}: not a readable .npz file ({error})") from error
+        arrays = read_npz(path)
+    except NpzFileError as error:
+        raise RobotLogError(None, str(error)) from error
     return validate_robot_log(arrays, require_tau_measured=require_tau_measured)
 
 

@@ -174,7 +174,7 @@ def test_a_bad_file_is_one_error_line(streams, tmp_path, capsys, problem):
     elif problem == "not an npz":
         path = str(tmp_path / "idle.npz")
         (tmp_path / "idle.npz").write_text("not a zip")
-        words = "not a readable .npz file"
+        words = "not an .npz (zip) file: it is text"
     else:
         path = write(tmp_path, {key: value[:200] for key, value in log.items()})  # 0.4 s
         words = "too short to check"

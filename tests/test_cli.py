@@ -80,7 +80,7 @@ BAD_INPUTS = [
     ("time backwards", lambda p: [bad(p, t=np.r_[0.0, 2.0, 1.0, np.arange(3, 10.0)])], "key 't': must be strictly"),
     ("wrong shape", lambda p: [bad(p, q=np.zeros((9, 7)))], "key 'q': expected shape (10, 7)"),
     ("not a file", lambda p: [str(p / "missing.npz")], "no such file"),
-    ("corrupt file", lambda p: [str((p / "c.npz").write_bytes(b"xx") and p / "c.npz")], "not a readable .npz"),
+    ("corrupt file", lambda p: [str((p / "c.npz").write_bytes(b"xx") and p / "c.npz")], "not an .npz (zip) file"),
     ("passthrough without tau_ext", lambda p: [bad(p), "--mode", "passthrough"], "key 'tau_ext': missing"),
     ("bad gain", lambda p: [bad(p), "--gain", "-1"], "--gain must be positive"),
     ("missing robot config", lambda p: [bad(p), "--robot-config", str(p / "none.yaml")], "--robot-config"),

@@ -87,7 +87,7 @@ def test_v_and_tau_ext_are_optional_and_passthrough_needs_no_tau_measured():
 def test_unreadable_files_are_reported_not_raised(tmp_path, content):
     path = tmp_path / "bad.npz"
     path.write_bytes(content)
-    with pytest.raises(RobotLogError, match=r"not a readable \.npz"):
+    with pytest.raises(RobotLogError, match=r"not (a readable \.npz|an \.npz \(zip\) file)"):
         load_robot_log(path)
 
 

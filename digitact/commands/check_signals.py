@@ -11,7 +11,13 @@ import argparse
 import json
 from dataclasses import asdict
 
-from digitact.commands.common import CommandError, add_recording_arguments, load_recording_argument, load_robot_model
+from digitact.commands.common import (
+    CommandError,
+    add_recording_arguments,
+    check_physical_ranges,
+    load_recording_argument,
+    load_robot_model,
+)
 from digitact.service.estimation.signal_check import SignalReport, check_signals
 
 __all__ = ["format_report", "register", "run"]
@@ -34,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
     """Runs the command: 0 good enough, 1 not; raises CommandError for bad input."""
     log = load_recording_argument(args)
     model = load_robot_model(args.robot_config)
+    check_physical_ranges(args, log, model)
     try:
         report = check_signals(model, log)
     except ValueError as error:  # too short to check

@@ -5,6 +5,8 @@ import os
 from pathlib import Path
 
 from digitact.service.config_files import ConfigFileError
+from digitact.service.core.errors import InvalidArgumentError
+from digitact.service.core.samples import PhysicalRanges, SampleBatch
 from digitact.service.logs import RobotLog, RobotLogError
 from digitact.service.models import RobotModel, RobotModelConfig
 from digitact.service.recordings import DEFAULT_CHANNEL, DEFAULT_TOPIC, load_recording
@@ -13,6 +15,8 @@ __all__ = [
     "CommandError",
     "add_recording_arguments",
     "add_workers_argument",
+    "check_output_file",
+    "check_physical_ranges",
     "check_workers",
     "load_recording_argument",
     "load_robot_model",
@@ -38,6 +42,20 @@ def load_robot_model(config_path: str | None) -> RobotModel:
         return RobotModel(config)
     except (RuntimeError, ValueError) as error:  # Drake's parser raises RuntimeError
         raise CommandError(f"--robot-config: {path}: {error}") from error
+
+
+def check_output_file(option: str, path: str) -> Path:
+    """``path`` as a file to write, checked before any work is done: CommandError naming ``option`` when
+    it is a folder or its folder is a file (a missing folder is fine: it is made)."""
+    out = Path(path)
+    if out.is_dir():
+        raise CommandError(f"{option}: {out} is a folder; name a file (in it, or elsewhere) to write")
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise CommandError(f"{option}: {out}: {parent} is a file, not a folder")
+            break
+    return out
 
 
 def add_workers_argument(parser: argparse.ArgumentParser) -> None:
@@ -86,3 +104,13 @@ def load_recording_argument(args: argparse.Namespace, *, require_tau_measured: b
     except RobotLogError as error:
         # A file-level problem names the file already; a bad key does not.
         raise CommandError(str(error) if error.key is None else f"{args.log}: {error}") from error
+
+
+def check_physical_ranges(args: argparse.Namespace, log: RobotLog, model: RobotModel) -> None:
+    """CommandError naming the key, sample and joint of the first value in ``log`` that no real arm
+    reports (the service's ranges, from ``model``): such values overflow the chain's arithmetic."""
+    batch = SampleBatch(log.t, log.q, log.v, log.tau_measured, log.tau_ext)
+    try:
+        PhysicalRanges.from_model(model).check(batch, lambda key, i, j: f"key '{key}', sample {i}, joint {j + 1}")
+    except InvalidArgumentError as error:
+        raise CommandError(f"{args.log}: {error}") from error

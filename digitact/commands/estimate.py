@@ -5,7 +5,14 @@ import time
 
 import numpy as np
 
-from digitact.commands.common import CommandError, add_recording_arguments, load_recording_argument, load_robot_model
+from digitact.commands.common import (
+    CommandError,
+    add_recording_arguments,
+    check_output_file,
+    check_physical_ranges,
+    load_recording_argument,
+    load_robot_model,
+)
 from digitact.service.estimation.estimator import (
     ESTIMATOR_MODES,
     ContactEstimator,
@@ -47,10 +54,12 @@ def run(args: argparse.Namespace) -> int:
     """Runs the command; raises CommandError for bad input."""
     if not args.gain > 0:
         raise CommandError(f"--gain must be positive, got {args.gain}")
+    check_output_file("-o", args.output)
     log = load_recording_argument(args, require_tau_measured=args.mode == "observer")
     if args.mode == "passthrough" and log.tau_ext is None:
         raise CommandError(f"{args.log}: key 'tau_ext': missing, and --mode passthrough needs it")
     model = load_robot_model(args.robot_config)
+    check_physical_ranges(args, log, model)
     estimator = ContactEstimator(
         model, EstimatorConfig(mode=args.mode, observer=MomentumObserverConfig(method=args.observer, gain=args.gain))
     )

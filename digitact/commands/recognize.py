@@ -9,7 +9,14 @@ classify at lift-off) over a robot recording (.npz, LCM log or ROS bag) and writ
 import argparse
 import json
 
-from digitact.commands.common import CommandError, add_recording_arguments, load_recording_argument, load_robot_model
+from digitact.commands.common import (
+    CommandError,
+    add_recording_arguments,
+    check_output_file,
+    check_physical_ranges,
+    load_recording_argument,
+    load_robot_model,
+)
 from digitact.service.atomic_files import write_atomically
 from digitact.service.recognition.default_model import load_default_model
 from digitact.service.recognition.model import DigitModel, ModelFileError
@@ -31,14 +38,15 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Runs the command; raises CommandError for bad input."""
+    check_output_file("-o", args.output)
     log = load_recording_argument(args)
     try:
         digit_model = DigitModel.load(args.model) if args.model else load_default_model()
     except ModelFileError as error:
         raise CommandError(f"--model: {error}") from error
-    recognizer = DigitRecognizer(
-        load_robot_model(args.robot_config), digit_model, RecognizerConfig(fixed_window_s=args.fixed_window)
-    )
+    model = load_robot_model(args.robot_config)
+    check_physical_ranges(args, log, model)
+    recognizer = DigitRecognizer(model, digit_model, RecognizerConfig(fixed_window_s=args.fixed_window))
     events = recognize_log(recognizer, log)
     text = json.dumps(events, indent=2)
     out = write_atomically(args.output, lambda handle: handle.write(text.encode()))

@@ -39,7 +39,8 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serves until a signal; raises CommandError for a bad config."""
-    configure_logging(json_lines=args.log_format == "json")
+    # ``digitact --log-format json serve`` or ``digitact serve --log-format json``: either one.
+    configure_logging(json_lines="json" in (args.log_format, getattr(args, "cli_log_format", None)))
     try:
         config = load_service_config(args.config)
     except ConfigFileError as error:

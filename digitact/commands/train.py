@@ -14,6 +14,7 @@ import torch
 from tqdm import tqdm
 
 from digitact.commands.common import CommandError
+from digitact.service.logs import NpzFileError, read_npz
 from digitact.service.recognition.classifiers import ARCHITECTURES, CHANNEL_SETS, ClassifierConfig
 from digitact.service.recognition.model import AUGMENTATIONS, LR_SCHEDULES, DigitModel, TrainingConfig
 from digitact.service.recognition.resampling import RESAMPLING
@@ -62,12 +63,11 @@ def load_dataset(path: str) -> tuple[np.ndarray, np.ndarray, tuple[str, ...], di
     if file.is_dir():
         file = file / "dataset.npz"
     if not file.is_file():
-        raise CommandError(f"{path}: no dataset.npz here")
+        raise CommandError(f"{path}: no such file, nor a folder holding a dataset.npz")
     try:
-        with np.load(file, allow_pickle=False) as data:
-            arrays = {key: data[key] for key in data.files}
-    except (OSError, ValueError) as error:
-        raise CommandError(f"{file}: not a readable dataset ({error})") from error
+        arrays = read_npz(file)
+    except NpzFileError as error:
+        raise CommandError(f"{error} (expected a digitact dataset)") from error
     for key in ("X", "digit", "channels"):
         if key not in arrays:
             raise CommandError(f"{file}: key '{key}' missing (not a digitact dataset)")

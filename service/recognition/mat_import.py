@@ -56,8 +56,16 @@ def read_mat_variables(path: str | Path) -> dict[str, object]:
     Cell arrays become object arrays; character arrays become strings.
     """
     path = Path(path)
+    if path.is_dir():
+        raise MatImportError(f"{path}: is a folder, not a .mat file")
     if not path.is_file():
         raise MatImportError(f"{path}: no such file")
+    try:
+        path.open("rb").close()  # scipy and h5py hide why a file cannot be opened
+    except OSError as error:
+        raise MatImportError(f"{path}: cannot be read ({error.strerror})") from error
+    if path.stat().st_size == 0:
+        raise MatImportError(f"{path}: the file is empty")
     import h5py
     import scipy.io
 

@@ -2,7 +2,10 @@
 the ``lcm`` and ``rosbags`` packages)."""
 
 import contextlib
+import logging
+import os
 import struct
+import sys
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -12,6 +15,8 @@ from digitact.service.logs import RobotLogError
 from digitact.service.recordings.formats import FIELDS, JOINT_KEYS, JOINT_STATE, LBR_STATE, LBR_STATE_MSG, STAMP_NS
 
 __all__ = ["Messages", "read_bag", "read_lcm"]
+
+logger = logging.getLogger(__name__)
 
 # rosbags picks its reader by the name's suffix; a folder has none.
 _SUFFIX = {"rosbag2": "", "db3": ".db3", "mcap": ".mcap", "ros1": ".bag"}
@@ -35,8 +40,41 @@ class Messages:
         self.rows.append([getattr(msg, fields[key]) if key in fields else None for key in JOINT_KEYS])
 
 
+@contextlib.contextmanager
+def _native_stderr_captured() -> Iterator[list[str]]:
+    """Captures what C code writes to the process's stderr meanwhile (the lcm library prints a damaged
+    log's problem there and stops reading); the list yielded holds that text once the block is over."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    captured: list[str] = []
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield captured
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            captured.append(" ".join(sink.read().decode(errors="replace").split()))
+
+
 def read_lcm(path: Path, channel: str) -> Messages:
     """The lcmt_iiwa_status messages on ``channel`` of an LCM log; RobotLogError when there are none."""
+    with _native_stderr_captured() as complaint:
+        messages, others = _read_lcm_events(path, channel)
+    if complaint[0] and not messages.rows:
+        raise RobotLogError(None, f"{path}: a damaged LCM log ({complaint[0]})")
+    if complaint[0]:
+        # The library stops at the damage: what came before it is used, and the loss said.
+        logger.warning("%s: read up to message %d only: %s", path, len(messages.rows), complaint[0])
+    if not messages.rows:
+        found = ", ".join(sorted(others)) or "none"
+        raise RobotLogError(None, f"{path}: an LCM log with no {channel} messages (channels found: {found})")
+    return messages
+
+
+def _read_lcm_events(path: Path, channel: str) -> tuple[Messages, set[str]]:
+    """The messages on ``channel`` and the names of the other channels, in the order logged."""
     # Imported here: only LCM logs need the lcm package.
     import lcm
     from drake import lcmt_iiwa_status
@@ -62,10 +100,7 @@ def read_lcm(path: Path, channel: str) -> Messages:
             messages.add(msg, event.timestamp * 1000)  # lcm-logger's receive time is in µs
     finally:
         log.close()
-    if not messages.rows:
-        found = ", ".join(sorted(others)) or "none"
-        raise RobotLogError(None, f"{path}: an LCM log with no {channel} messages (channels found: {found})")
-    return messages
+    return messages, others
 
 
 @contextlib.contextmanager
