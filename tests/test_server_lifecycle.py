@@ -10,6 +10,7 @@ import threading
 import time
 
 import grpc
+import numpy as np
 import pytest
 from service_helpers import free_port
 
@@ -59,7 +60,19 @@ def test_sigterm_stops_serve_gracefully(tmp_path):
     config.write_text(f"port = {port}\ngrace_s = 2.0\n[service.limits]\nmax_robots = 4\n")
     env = os.environ | {"PYTHONUNBUFFERED": "1"}
     process = subprocess.Popen(
-        [sys.executable, "-m", "digitact.cli", "serve", "--config", str(config), "--log-format", "json"],
+        # -W always: any warning at all would show (and must come as a JSON record).
+        [
+            sys.executable,
+            "-W",
+            "always",
+            "-m",
+            "digitact.cli",
+            "serve",
+            "--config",
+            str(config),
+            "--log-format",
+            "json",
+        ],
         stderr=subprocess.PIPE,
         text=True,
         env=env,
@@ -68,6 +81,7 @@ def test_sigterm_stops_serve_gracefully(tmp_path):
         with DigiTactClient(f"127.0.0.1:{port}", timeout_s=2) as client:
             client.wait_until_serving(timeout_s=90)
             assert '"max_robots": 4' in client.info().config_json
+            _send_absurd_input(client)
         started = time.monotonic()
         process.send_signal(signal.SIGTERM)
         assert process.wait(timeout=30) == 0
@@ -75,10 +89,25 @@ def test_sigterm_stops_serve_gracefully(tmp_path):
     finally:
         if process.poll() is None:
             process.kill()
-    records = [json.loads(line) for line in process.stderr.read().splitlines() if line.startswith("{")]
+    records = [json.loads(line) for line in process.stderr.read().splitlines()]  # every line is JSON
     messages = [r["message"] for r in records]
     assert "listening" in messages and "serving" in messages and "stopped" in messages
     assert next(r for r in records if r["message"] == "listening")["port"] == port
+
+
+def _send_absurd_input(client: DigiTactClient) -> None:
+    """What used to make numpy warn in the server (as plain text on stderr): each is refused now."""
+    from digitact.service.api.generated import digitact_pb2 as pb
+
+    tau = [0.0] * 7
+    for q, tau_measured in (([1e154] * 7, tau), ([0.1] * 7, [1e300] * 7)):
+        message = pb.RobotState(robot_id="absurd", samples=[pb.RobotSample(t=0.0, q=q, tau_measured=tau_measured)])
+        with pytest.raises(grpc.RpcError) as error:
+            list(client.raw_stream([message]))
+        assert error.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+    with pytest.raises(grpc.RpcError) as error:
+        client.classify(np.full((50, 6), 3.4e38), ["Fx", "Fy", "Fz", "Mx", "My", "Mz"])
+    assert error.value.code() == grpc.StatusCode.INVALID_ARGUMENT
 
 
 def test_serve_refuses_an_unsafe_binding_with_a_clear_message(capsys):
