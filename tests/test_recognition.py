@@ -301,7 +301,7 @@ def test_tiny_train_then_recognize_beats_chance(tmp_path, capsys):
 
 def test_train_and_recognize_refuse_bad_input(tmp_path, capsys):
     assert main(["train", str(tmp_path / "none"), "-o", str(tmp_path / "m")]) == 2
-    assert "no dataset.npz" in capsys.readouterr().err
+    assert "nor a folder holding a dataset.npz" in capsys.readouterr().err
     np.savez(tmp_path / "bad.npz", X=np.zeros((3, 100, 13)), digit=np.zeros(2, int), channels=np.array(["a"] * 13))
     assert main(["train", str(tmp_path / "bad.npz"), "-o", str(tmp_path / "m")]) == 2
     assert "key 'X' has shape" in capsys.readouterr().err
