@@ -245,6 +245,9 @@ def _assemble(series: list[np.ndarray], labels: np.ndarray, series_name: str, la
     if short:
         count = series[short[0]].shape[0]
         raise MatImportError(f"series '{series_name}': item {short[0]} has {count} sample(s), at least 2 are needed")
+    bad = next((i for i, s in enumerate(series) if not np.isfinite(s).all()), None)
+    if bad is not None:  # refused before resampling, which would only spread them (and warn)
+        raise MatImportError(f"series '{series_name}': item {bad} holds NaN or Inf values")
     # Series of the paper's 100 samples are taken as they are; others are reduced as live touches are.
     X = np.stack(
         [
