@@ -1,4 +1,5 @@
-"""Digit classification cost: inference per digit (batch 1 and 32, one thread) for the shipped model and the
+"""Digit classification cost: inference per digit (batch 1 and 32, one thread; at batch 1 also the thread's
+CPU time, which this VM's stalls do not stretch) for the shipped model and the
 CNN baseline of the same input, and the shipped model's training time: the recipe of
 ``tools/make_default_model.py`` timed for 10 epochs on data of the same size (an epoch's cost does not
 depend on the values) and scaled to its epochs, beside the time recorded in model.json when it was
@@ -23,7 +24,7 @@ from digitact.service.recognition.model import DigitModel, TrainingConfig
 
 
 def per_digit_ms(model: DigitModel, batch: int, repeats: int = 200) -> float:
-    """Median time per digit [ms] of ``predict`` on batches of ``batch`` series."""
+    """Median wall time per digit [ms] of ``predict`` on batches of ``batch`` series."""
     X = np.random.default_rng(0).normal(size=(batch, 100, 13)).astype(np.float32)
     model.predict(X)  # warm-up
     times = []
@@ -32,6 +33,17 @@ def per_digit_ms(model: DigitModel, batch: int, repeats: int = 200) -> float:
         model.predict(X)
         times.append((time.perf_counter() - started) / batch * 1e3)
     return float(np.median(times))
+
+
+def cpu_ms_per_digit(model: DigitModel, repeats: int = 500) -> float:
+    """Mean CPU time of the calling thread per digit [ms], one at a time (one torch thread runs on it):
+    what this VM's stalls do not stretch. Over all repeats, since the thread clock is coarse per call."""
+    X = np.random.default_rng(0).normal(size=(1, 100, 13)).astype(np.float32)
+    model.predict(X)  # warm-up
+    started = time.thread_time()
+    for _ in range(repeats):
+        model.predict(X)
+    return (time.thread_time() - started) / repeats * 1e3
 
 
 def main() -> None:
@@ -66,6 +78,7 @@ def main() -> None:
         "default_training_s_measured": ten_epochs_s / 10 * shipped.summary["training"]["epochs"],
         "default_batch1_ms": per_digit_ms(shipped, 1),
         "default_batch32_ms": per_digit_ms(shipped, 32),
+        "default_batch1_cpu_ms": cpu_ms_per_digit(shipped),
         "inference_rotations": shipped.inference_rotations,
         "default_as_drawn_batch1_ms": per_digit_ms(as_drawn, 1),
         "batch1_ms_by_inference_rotations": by_rotations,
@@ -76,7 +89,8 @@ def main() -> None:
     }
     print(
         f"default model ({config.architecture}, hidden {config.hidden}, {config.channels}): "
-        f"{figures['default_batch1_ms']:.3f} ms/digit alone, {figures['default_batch32_ms']:.3f} ms/digit in 32s, "
+        f"{figures['default_batch1_ms']:.3f} ms/digit alone (CPU {figures['default_batch1_cpu_ms']:.3f} ms), "
+        f"{figures['default_batch32_ms']:.3f} ms/digit in 32s, "
         f"averaging {shipped.inference_rotations} rotations; {figures['default_as_drawn_batch1_ms']:.3f} ms/digit "
         "alone without"
     )
