@@ -30,9 +30,11 @@ models: $(STAMP)
 	$(BIN)/python tools/make_model_files.py
 
 # torch==2.13.0 (pinned in pyproject.toml) is the CPU build; an unpinned torch pulls CUDA.
-$(STAMP): pyproject.toml
+# The light client (client/, digitact-client) is on no index: pip takes it from its folder, in the same
+# install, to satisfy the main package's dependency on it.
+$(STAMP): pyproject.toml client/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ./client -e '.[dev]'
 	touch $(STAMP)
 
 clean:

@@ -34,8 +34,8 @@ import numpy as np
 from digitact.clients.client import DigiTactClient, RobotSampleBatch, block_to_proto, samples_to_proto
 from digitact.clients.simulation.scenarios import home_pose
 from digitact.clients.simulation.sessions import fast_session_log
-from digitact.service.api.generated import digitact_pb2 as pb
 from digitact.service.models import RobotModel
+from digitact_client.generated import digitact_pb2 as pb
 
 RATE_HZ = 1000.0
 LATENCY_TARGET_MS = 5.0

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from digitact.clients.rate_limiter import JointLimits, RateLimiter
-from digitact.service.core.commands import Command, CommandStatus
 from digitact.service.models import NUM_JOINTS
+from digitact_client.commands import Command, CommandStatus
 
 __all__ = ["MIN_RESUME_S", "PLAN_MARGIN", "CommandedMotion"]
 

@@ -28,8 +28,8 @@ from digitact.clients.client import DigiTactClient, RobotSampleBatch
 from digitact.clients.commanded_motion import CommandedMotion
 from digitact.clients.lcm_wire import COMMAND_CHANNEL, STATUS_CHANNEL, LcmWireError, command_message, decode_status
 from digitact.clients.rate_limiter import JointLimits
-from digitact.service.core.commands import Command, CommandStatus
 from digitact.service.recordings.readers import Messages
+from digitact_client.commands import Command, CommandStatus
 
 __all__ = ["BridgeStats", "LcmBridge"]
 

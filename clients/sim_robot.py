@@ -19,8 +19,8 @@ from digitact.clients.simulation.live import PARK_LEAD_S, LiveArm
 from digitact.clients.simulation.scenario_files import Scenario, Step
 from digitact.clients.simulation.scenarios import home_pose
 from digitact.clients.simulation.writers import Writer
-from digitact.service.core.commands import Command, CommandStatus
 from digitact.service.models import RobotModel
+from digitact_client.commands import Command, CommandStatus
 
 __all__ = ["SimRobot", "SimRobotResult"]
 

@@ -1,58 +1,66 @@
 """The ``digitact`` command line: one subcommand per tool, each in digitact.commands."""
 
 import argparse
+import importlib
 import logging
 import sys
 from collections.abc import Sequence
+from types import ModuleType
 
 from digitact import __version__
-from digitact.commands import (
-    check_signals,
-    demo,
-    estimate,
-    evaluate,
-    events,
-    fruit_demo,
-    health,
-    import_mat,
-    lcm_bridge,
-    recognize,
-    replay,
-    serve,
-    sim_robot,
-    simulate,
-    stroke_demo,
-    train,
-)
-from digitact.commands.common import CommandError
+from digitact.commands.errors import CommandError
 from digitact.service.api.log_format import logging_configured
 
 __all__ = ["main"]
 
 log = logging.getLogger("digitact.cli")
 
+# Each subcommand's module (in digitact.commands), in the order --help lists them. A command's
+# module is imported only when it runs (all of them for the overall --help): the client commands
+# (events, health) then start without importing Drake or PyTorch.
 COMMANDS = (
-    demo,
-    serve,
-    health,
-    events,
-    sim_robot,
-    lcm_bridge,
-    fruit_demo,
-    replay,
-    stroke_demo,
-    estimate,
-    check_signals,
-    simulate,
-    import_mat,
-    train,
-    recognize,
-    evaluate,
+    "demo",
+    "serve",
+    "health",
+    "events",
+    "sim-robot",
+    "lcm-bridge",
+    "fruit-demo",
+    "replay",
+    "stroke-demo",
+    "estimate",
+    "check-signals",
+    "simulate",
+    "import-mat",
+    "train",
+    "recognize",
+    "evaluate",
 )
+# Options of the top-level parser that take a value (to find the command's name after them).
+_VALUE_OPTIONS = ("--log-format",)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand registered."""
+def _command_module(name: str) -> ModuleType:
+    return importlib.import_module(f"digitact.commands.{name.replace('-', '_')}")
+
+
+def _requested_command(argv: Sequence[str]) -> str | None:
+    """The subcommand ``argv`` names, or None (no command, an unknown one, or a top-level option such
+    as --help or --version that needs every command registered)."""
+    args = iter(argv)
+    for arg in args:
+        if arg in _VALUE_OPTIONS:
+            next(args, None)
+        elif arg.startswith("-"):
+            if arg.split("=", 1)[0] not in _VALUE_OPTIONS:
+                return None
+        else:
+            return arg if arg in COMMANDS else None
+    return None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser with every subcommand registered (or just ``only``, which imports only it)."""
     parser = argparse.ArgumentParser(
         prog="digitact",
         description="Digits drawn on a cobot's touchpad, read through its own joint torque sensing.",
@@ -66,8 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="warnings and errors on stderr as text or as one JSON object per line (default: %(default)s)",
     )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for command in COMMANDS:
-        command.register(subparsers)
+    for name in (only,) if only else COMMANDS:
+        _command_module(name).register(subparsers)
     return parser
 
 
@@ -89,7 +97,8 @@ def _report(args: argparse.Namespace, json_lines: bool, text: str) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Runs one subcommand; returns the process exit code (2 for bad input, with one error line)."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_requested_command(argv))
     args = parser.parse_args(argv)
     json_lines = "json" in (args.cli_log_format, getattr(args, "log_format", None))
     if not json_lines:

@@ -1,16 +1,18 @@
 """Core values ↔ protobuf messages: each pair round-trips; estimates carry what the core computed."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from digitact.service.api import converters
-from digitact.service.api.generated import digitact_pb2 as pb
-from digitact.service.core.commands import Command, CommandStatus
-from digitact.service.core.errors import InvalidArgumentError
-from digitact.service.core.fanout import PublishedEvent
-from digitact.service.core.session import RobotConnection
 from digitact.service.estimation.estimator import ContactEstimate
-from digitact.service.recognition.recognizer import DigitEvent, NumberEvent, TouchEvent
+from digitact.service.recognition import recognizer
+from digitact_client import events
+from digitact_client.commands import Command, CommandStatus
+from digitact_client.errors import InvalidArgumentError
+from digitact_client.events import DigitEvent, NumberEvent, PublishedEvent, RobotConnection, TouchEvent
+from digitact_client.generated import digitact_pb2 as pb
 
 PAYLOADS = [
     ("digit", DigitEvent(1.0, 2.5, 7, 0.9, tuple(np.linspace(0, 0.9, 10)), False)),
@@ -31,6 +33,45 @@ def test_events_round_trip(kind, payload):
     assert back == event
 
 
+RECOGNIZER_PAYLOADS = [
+    ("digit", recognizer.DigitEvent(1.0, 2.5, 3, 0.7, (0.1,) * 10, True), DigitEvent),
+    ("number", recognizer.NumberEvent(1.0, 5.0, (1, 9), 0.6), NumberEvent),
+    ("touch", recognizer.TouchEvent(3.0, 3.2, "arm_push", 5), TouchEvent),
+]
+
+
+@pytest.mark.parametrize(
+    ("kind", "payload", "client_type"), RECOGNIZER_PAYLOADS, ids=[k for k, _, _ in RECOGNIZER_PAYLOADS]
+)
+def test_the_recognizers_events_reach_a_client_with_every_field(kind, payload, client_type):
+    """The server publishes the recognizer's own event values; a client decodes them into its types."""
+    message = converters.event_to_proto(PublishedEvent("arm-1", "abc", 1, kind, payload, 0.0))
+    back = converters.event_from_proto(pb.Event.FromString(message.SerializeToString())).payload
+    assert type(back) is client_type
+    assert back.as_dict() == payload.as_dict()
+
+
+@pytest.mark.parametrize("name", ["DigitEvent", "NumberEvent", "TouchEvent"])
+def test_the_recognizers_event_types_match_the_clients(name):
+    """Until the recognizer takes its event types from digitact_client, a field added to one side only
+    fails here rather than on the wire."""
+    server, client = getattr(recognizer, name), getattr(events, name)
+    assert [(f.name, f.type) for f in dataclasses.fields(server)] == [
+        (f.name, f.type) for f in dataclasses.fields(client)
+    ]
+
+
+def test_wire_link_numbers_agree_with_the_robot_model():
+    from digitact.service.models import NUM_JOINTS
+
+    assert events.PAD_CONTACT == NUM_JOINTS + 1 and events.NO_CONTACT == -1
+
+
+def test_an_event_of_an_unknown_kind_is_refused():
+    with pytest.raises(TypeError, match="no message for event kind 'gesture'"):
+        converters.event_to_proto(PublishedEvent("arm-1", "abc", 1, "gesture", object(), 0.0))
+
+
 def test_commands_round_trip_and_unknown_enums_are_refused():
     command = Command("arm-1", "c9", "move_to", (0.1,) * 7, 2.5, "fetch the lemon")
     assert converters.command_from_proto(converters.command_to_proto(command)) == command
@@ -38,6 +79,8 @@ def test_commands_round_trip_and_unknown_enums_are_refused():
         converters.command_from_proto(pb.RobotCommand(robot_id="a", kind=42))
     with pytest.raises(InvalidArgumentError, match="reply: unknown value 9"):
         converters.reply_mode_from_proto(9)
+    for mode in ("each_sample", "last_sample", "none"):
+        assert converters.reply_mode_from_proto(converters.reply_mode_to_proto(mode)) == mode
     with pytest.raises(InvalidArgumentError, match=r"kinds\[1\]: unknown value 77"):
         converters.event_kinds_from_proto([pb.EVENT_KIND_DIGIT, 77])
     assert converters.event_kinds_from_proto(converters.event_kinds_to_proto(["touch", "robot"])) == ["touch", "robot"]

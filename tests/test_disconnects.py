@@ -9,11 +9,11 @@ from service_helpers import EventCollector, fast_log
 
 from digitact.clients.client import DigiTactClient, RobotSampleBatch, samples_to_proto
 from digitact.clients.replay import log_batches
-from digitact.service.api.generated import digitact_pb2 as pb
 from digitact.service.api.server import DigiTactServer
 from digitact.service.core.config import ServerConfig
 from digitact.service.core.core import DigiTactCore
-from digitact.service.recognition.recognizer import DigitEvent, TouchEvent
+from digitact_client.events import DigitEvent, TouchEvent
+from digitact_client.generated import digitact_pb2 as pb
 
 QUEUE = 16
 
@@ -121,7 +121,7 @@ def test_a_subscriber_that_never_reads_loses_old_events_and_blocks_nobody(server
 
 
 def pb_stub(channel):
-    from digitact.service.api.generated import digitact_pb2_grpc
+    from digitact_client.generated import digitact_pb2_grpc
 
     return digitact_pb2_grpc.DigiTactStub(channel)
 

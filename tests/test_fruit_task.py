@@ -3,8 +3,8 @@
 import pytest
 
 from digitact.clients.tasks.fruit_delivery import FruitDeliveryConfig, FruitDeliveryTask, Say, SendCommand, State
-from digitact.service.core.commands import CommandStatus
-from digitact.service.recognition.recognizer import DigitEvent, TouchEvent
+from digitact_client.commands import CommandStatus
+from digitact_client.events import DigitEvent, TouchEvent
 
 HOME = (0.0, 0.5, 0.0, -1.9, 0.0, 0.7, 0.9)
 

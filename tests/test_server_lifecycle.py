@@ -97,7 +97,7 @@ def test_sigterm_stops_serve_gracefully(tmp_path):
 
 def _send_absurd_input(client: DigiTactClient) -> None:
     """What used to make numpy warn in the server (as plain text on stderr): each is refused now."""
-    from digitact.service.api.generated import digitact_pb2 as pb
+    from digitact_client.generated import digitact_pb2 as pb
 
     tau = [0.0] * 7
     for q, tau_measured in (([1e154] * 7, tau), ([0.1] * 7, [1e300] * 7)):

@@ -179,8 +179,8 @@ def test_move_commands_are_checked(core):
 
 
 def test_a_columnar_block_gives_the_same_batch_as_per_sample_messages():
-    from digitact.service.api.generated import digitact_pb2 as pb
     from digitact.service.core.samples import validate_block
+    from digitact_client.generated import digitact_pb2 as pb
 
     rng = np.random.default_rng(0)
     t, q, tau = np.arange(4) * 1e-3, rng.normal(size=(4, 7)), rng.normal(size=(4, 7))
@@ -243,8 +243,8 @@ def test_values_at_the_edge_of_the_ranges_pass(ranges):
 
 
 def test_a_block_out_of_range_names_its_flat_index(ranges):
-    from digitact.service.api.generated import digitact_pb2 as pb
     from digitact.service.core.samples import validate_block
+    from digitact_client.generated import digitact_pb2 as pb
 
     q = np.zeros((2, 7))
     q[1, 3] = 1e154

@@ -18,12 +18,12 @@ from digitact.clients.sim_robot import SimRobot
 from digitact.clients.simulation.scenario_files import load_scenario, parse_scenario
 from digitact.clients.tasks.fruit_delivery import FruitDeliveryConfig
 from digitact.clients.tasks.fruit_demo import FruitDemo
-from digitact.service.api.generated import digitact_pb2 as pb
 from digitact.service.api.server import DigiTactServer, ServerSetupError
 from digitact.service.core.config import ServerConfig
 from digitact.service.core.core import DigiTactCore
 from digitact.service.recognition.online import CHANNEL_NAMES, OnlinePipeline
-from digitact.service.recognition.recognizer import DigitEvent
+from digitact_client.events import DigitEvent
+from digitact_client.generated import digitact_pb2 as pb
 
 
 @pytest.fixture(scope="module")

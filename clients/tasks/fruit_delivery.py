@@ -24,9 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from digitact.service.core.commands import Command, CommandStatus
-from digitact.service.estimation.isolation import PAD_CONTACT
-from digitact.service.recognition.recognizer import DigitEvent, TouchEvent
+from digitact_client.commands import Command, CommandStatus
+from digitact_client.events import PAD_CONTACT, DigitEvent, TouchEvent
 
 __all__ = [
     "FRUITS",

@@ -7,11 +7,10 @@ from dataclasses import dataclass
 
 import grpc
 
-from digitact.clients.client import DigiTactClient
 from digitact.clients.speech import Speaker
 from digitact.clients.tasks.fruit_delivery import FruitDeliveryConfig, FruitDeliveryTask, Say, SendCommand, Transition
-from digitact.service.core.session import RobotConnection
-from digitact.service.recognition.recognizer import DigitEvent
+from digitact_client import DigiTactClient
+from digitact_client.events import DigitEvent, RobotConnection
 
 __all__ = ["FruitDemo", "FruitDemoResult"]
 

@@ -4,6 +4,7 @@ import argparse
 import os
 from pathlib import Path
 
+from digitact.commands.errors import CommandError
 from digitact.service.config_files import ConfigFileError
 from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.core.samples import PhysicalRanges, SampleBatch
@@ -21,10 +22,6 @@ __all__ = [
     "load_recording_argument",
     "load_robot_model",
 ]
-
-
-class CommandError(Exception):
-    """Bad input to a command: printed as one line, exit code 2, no traceback."""
 
 
 def load_robot_model(config_path: str | None) -> RobotModel:

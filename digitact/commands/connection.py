@@ -3,9 +3,9 @@
 import argparse
 from pathlib import Path
 
-from digitact.clients.client import DigiTactClient
-from digitact.commands.common import CommandError
-from digitact.service.api.auth import read_bearer_token
+from digitact.commands.errors import CommandError
+from digitact_client import DigiTactClient
+from digitact_client.tokens import read_bearer_token
 
 __all__ = ["add_connection_options", "connect"]
 

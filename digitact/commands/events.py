@@ -8,9 +8,9 @@ from dataclasses import asdict
 
 import grpc
 
-from digitact.commands.common import CommandError
 from digitact.commands.connection import add_connection_options, connect
-from digitact.service.core.fanout import EVENT_KINDS
+from digitact.commands.errors import CommandError
+from digitact_client.events import EVENT_KINDS
 
 __all__ = ["register", "run"]
 

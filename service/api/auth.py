@@ -1,30 +1,13 @@
 """Bearer tokens: reading one (server and clients alike), and the check for every call but health checks."""
 
 import hmac
-import os
-from pathlib import Path
 
 import grpc
 
+# One reader for both sides: the client distribution's (clients read the same file or variable).
+from digitact_client.tokens import TOKEN_ENV, read_bearer_token
+
 __all__ = ["TOKEN_ENV", "TokenInterceptor", "read_bearer_token"]
-
-TOKEN_ENV = "DIGITACT_TOKEN"
-
-
-def read_bearer_token(token_file: str | None) -> str:
-    """The token in ``token_file`` (stripped), else $DIGITACT_TOKEN, else "" (no token).
-
-    ValueError naming the file if it cannot be read or holds nothing: a token file that was meant to
-    hold a token and does not is a mistake, on either side of the connection."""
-    if token_file:
-        try:
-            token = Path(token_file).read_text().strip()
-        except OSError as error:
-            raise ValueError(str(error)) from error
-        if not token:
-            raise ValueError(f"{token_file} is empty")
-        return token
-    return os.environ.get(TOKEN_ENV, "").strip()
 
 
 # Health checks carry no data and must work for orchestrators that hold no token.

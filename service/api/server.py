@@ -14,12 +14,12 @@ from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
 from digitact.service.api.auth import TokenInterceptor, read_bearer_token
-from digitact.service.api.generated import digitact_pb2, digitact_pb2_grpc
 from digitact.service.api.metrics import ServiceMetrics
 from digitact.service.api.servicer import DigiTactServicer
 from digitact.service.api.workers import SessionWorkers
 from digitact.service.core.config import ServerConfig
 from digitact.service.core.core import DigiTactCore
+from digitact_client.generated import digitact_pb2, digitact_pb2_grpc
 
 __all__ = ["SERVICE_NAME", "DigiTactServer", "ServerSetupError", "is_loopback", "read_token"]
 

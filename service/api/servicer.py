@@ -10,11 +10,11 @@ import grpc
 
 from digitact.service.api import converters
 from digitact.service.api.errors import status_for
-from digitact.service.api.generated import digitact_pb2 as pb
-from digitact.service.api.generated import digitact_pb2_grpc
 from digitact.service.api.metrics import ServiceMetrics
 from digitact.service.api.workers import RemoteSession, SessionWorkers
 from digitact.service.core.errors import InvalidArgumentError, UnavailableError
+from digitact_client.generated import digitact_pb2 as pb
+from digitact_client.generated import digitact_pb2_grpc
 
 __all__ = ["DigiTactServicer"]
 

@@ -13,10 +13,10 @@ import multiprocessing
 import threading
 
 from digitact.service.api.converters import block_of, estimate_to_proto, sample_count
-from digitact.service.api.generated import digitact_pb2 as pb
 from digitact.service.core.config import ServiceConfig
 from digitact.service.core.errors import DomainError, UnavailableError
 from digitact.service.core.fanout import EventHub
+from digitact_client.generated import digitact_pb2 as pb
 
 __all__ = ["RemoteSession", "SessionWorkers"]
 

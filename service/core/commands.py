@@ -2,35 +2,11 @@
 
 import threading
 from collections import deque
-from dataclasses import dataclass
 
 from digitact.service.core.errors import AlreadyExistsError, NotFoundError, ResourceExhaustedError
+from digitact_client.commands import COMMAND_KINDS, COMMAND_STATES, Command, CommandStatus
 
 __all__ = ["COMMAND_KINDS", "COMMAND_STATES", "Command", "CommandInbox", "CommandRouter", "CommandStatus"]
-
-COMMAND_KINDS = ("move_to", "stop", "resume", "cancel")
-COMMAND_STATES = ("accepted", "running", "paused", "done", "failed", "cancelled")
-
-
-@dataclass(frozen=True)
-class Command:
-    """A motion command for one robot."""
-
-    robot_id: str
-    command_id: str
-    kind: str
-    q: tuple[float, ...] = ()
-    duration_s: float = 0.0
-    label: str = ""
-
-
-@dataclass(frozen=True)
-class CommandStatus:
-    """What a robot reported about a command."""
-
-    command_id: str
-    state: str
-    detail: str = ""
 
 
 class CommandInbox:

@@ -1,5 +1,8 @@
 """The core's errors: a small hierarchy the API layer maps to status codes by one table."""
 
+# The base and the field error are the client distribution's: converters on both sides raise them.
+from digitact_client.errors import DomainError, InvalidArgumentError
+
 __all__ = [
     "AlreadyExistsError",
     "DomainError",
@@ -9,23 +12,6 @@ __all__ = [
     "ResourceExhaustedError",
     "UnavailableError",
 ]
-
-
-class DomainError(Exception):
-    """Something the caller asked for that the service will not do; the message says why."""
-
-
-class InvalidArgumentError(DomainError):
-    """A request field is wrong; the message starts with the field's path (``samples[3].q: ...``)."""
-
-    def __init__(self, field: str, problem: str) -> None:
-        super().__init__(f"{field}: {problem}")
-        self.field = field
-        self.problem = problem
-
-    def __reduce__(self):
-        # Rebuilt from (field, problem), not from the message: errors cross process boundaries (session workers).
-        return (type(self), (self.field, self.problem))
 
 
 class AlreadyExistsError(DomainError):

@@ -9,30 +9,11 @@ import threading
 import time
 from collections import deque
 from collections.abc import Iterable
-from dataclasses import dataclass
 
 from digitact.service.core.errors import ResourceExhaustedError
+from digitact_client.events import EVENT_KINDS, PublishedEvent
 
 __all__ = ["EVENT_KINDS", "EventHub", "PublishedEvent", "Subscription"]
-
-EVENT_KINDS = ("digit", "number", "touch", "command_status", "robot")
-
-
-@dataclass(frozen=True, slots=True)
-class PublishedEvent:
-    """An event as subscribers get it."""
-
-    robot_id: str
-    session_id: str
-    """The robot's stream this came from (a new one on each connect)."""
-    sequence: int
-    """Per stream, from 1."""
-    kind: str
-    """One of EVENT_KINDS."""
-    payload: object
-    """DigitEvent, NumberEvent, TouchEvent (recognizer), CommandStatus or RobotConnection."""
-    published_at: float
-    """Server wall-clock time [s since the epoch]."""
 
 
 class Subscription:

@@ -1,7 +1,6 @@
 """One robot's stream in the service: checked samples through its own recognizer, events out to the hub."""
 
 import uuid
-from dataclasses import dataclass
 
 from digitact.service.core.commands import CommandStatus
 from digitact.service.core.errors import InvalidArgumentError
@@ -9,18 +8,11 @@ from digitact.service.core.fanout import EventHub
 from digitact.service.core.samples import PhysicalRanges, validate_block, validate_samples
 from digitact.service.estimation.estimator import ContactEstimate
 from digitact.service.recognition.recognizer import DigitEvent, DigitRecognizer, NumberEvent, TouchEvent
+from digitact_client.events import RobotConnection
 
 __all__ = ["REPLY_MODES", "RobotConnection", "RobotSession"]
 
 REPLY_MODES = ("each_sample", "last_sample", "none")
-
-
-@dataclass(frozen=True)
-class RobotConnection:
-    """A robot stream began (connected) or ended (with the reason, empty when it ended cleanly)."""
-
-    connected: bool
-    reason: str = ""
 
 
 def _kind(event) -> str:

@@ -15,14 +15,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from digitact.service.estimation.wrench import touch_point_from_wrench
-from digitact.service.models import NUM_JOINTS
+
+# The link numbers are on the wire (TouchEvent.link), so the client distribution defines them.
+from digitact_client.events import NO_CONTACT, PAD_CONTACT
 
 __all__ = ["NO_CONTACT", "PAD_CONTACT", "ContactIsolationConfig", "isolate_contact"]
-
-NO_CONTACT = -1
-"""contact_link value when nothing touches the robot."""
-PAD_CONTACT = NUM_JOINTS + 1
-"""contact_link value of a touch on the pad (8); arm links are 1..7 (iiwa_link_j)."""
 
 
 @dataclass

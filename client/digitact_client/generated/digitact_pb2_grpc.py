@@ -4,7 +4,7 @@
 import grpc
 import warnings
 
-from digitact.service.api.generated import digitact_pb2 as digitact_dot_v1_dot_digitact__pb2
+from digitact_client.generated import digitact_pb2 as digitact_dot_v1_dot_digitact__pb2
 
 GRPC_GENERATED_VERSION = '1.85.4'
 GRPC_VERSION = grpc.__version__

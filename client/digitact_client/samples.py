@@ -1,0 +1,45 @@
+"""Robot samples as a client sends them: one batch of rows, encoded columnar or per sample."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from digitact_client.generated import digitact_pb2 as pb
+
+__all__ = ["RobotSampleBatch", "block_to_proto", "samples_to_proto"]
+
+
+@dataclass(frozen=True)
+class RobotSampleBatch:
+    """Samples to send in one message: t (n,), q (n, 7), and optional v, tau_measured, tau_ext (n, 7)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray | None = None
+    tau_measured: np.ndarray | None = None
+    tau_ext: np.ndarray | None = None
+
+
+def block_to_proto(batch: RobotSampleBatch) -> pb.SampleBlock:
+    """The batch as one columnar SampleBlock (cheaper to build and to read than per-sample messages)."""
+    block = pb.SampleBlock(t=np.asarray(batch.t, float).tolist(), q=np.asarray(batch.q, float).ravel().tolist())
+    for name in ("v", "tau_measured", "tau_ext"):
+        value = getattr(batch, name)
+        if value is not None:
+            getattr(block, name).extend(np.asarray(value, float).ravel().tolist())
+    return block
+
+
+def samples_to_proto(batch: RobotSampleBatch) -> list[pb.RobotSample]:
+    """The batch's rows as RobotSample messages."""
+    out = []
+    for k in range(len(batch.t)):
+        sample = pb.RobotSample(t=float(batch.t[k]), q=batch.q[k].tolist())
+        if batch.v is not None:
+            sample.v.extend(batch.v[k].tolist())
+        if batch.tau_measured is not None:
+            sample.tau_measured.extend(batch.tau_measured[k].tolist())
+        if batch.tau_ext is not None:
+            sample.tau_ext.extend(batch.tau_ext[k].tolist())
+        out.append(sample)
+    return out
