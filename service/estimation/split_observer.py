@@ -361,10 +361,13 @@ class SplitObserver:
     def _motion_from_velocity(self, t: float, dt: float, v: np.ndarray) -> None:
         """β for the momentum observer's stream: its v is clean, so speed and Δv/dt tell motion."""
         v_prev = self._v_prev if self._v_prev is not None else v
-        speed = float(np.abs(v).max())
-        acceleration = float(np.abs(v - v_prev).max()) / dt
         self._v_prev = v
-        self._set_motion(t, dt, speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0)
+        # Compared in v's own units (no divisions): this runs on every sample of a clean-v stream.
+        config = self.config
+        moving = np.abs(v).max() > config.motion_velocity_rad_s or (
+            np.abs(v - v_prev).max() > config.motion_acceleration_rad_s2 * dt
+        )
+        self._set_motion(t, dt, bool(moving))
 
     def _set_motion(self, t: float, dt: float, moving: bool) -> None:
         """β: 1 at once on motion (or the robot's word of it); fades to 0 after a still spell."""
