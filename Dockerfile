@@ -19,11 +19,12 @@ RUN python3 -m venv /opt/digitact \
     && /opt/digitact/bin/pip install --quiet --no-index --find-links /wheels /wheels/*.whl \
     && rm -rf /opt/digitact/lib/python3*/site-packages/torch/include /opt/digitact/lib/python3*/site-packages/torch/test
 
-# The project's own wheel, from the sources (.dockerignore lets in only the package, its metadata and
-# the wheelhouse, for the build requirements).
+# The project's own wheels, from the sources: the light client (client/, digitact-client, which the
+# main package depends on) and the main package (.dockerignore lets in only the packages, their
+# metadata and the wheelhouse, for the build requirements).
 FROM deps AS project
 COPY . /src
-RUN /opt/digitact/bin/pip wheel --quiet --no-deps --no-index --find-links /wheels --wheel-dir /dist /src
+RUN /opt/digitact/bin/pip wheel --quiet --no-deps --no-index --find-links /wheels --wheel-dir /dist /src/client /src
 
 FROM ${BASE_IMAGE}
 LABEL org.opencontainers.image.title="DigiTact" \
