@@ -44,21 +44,22 @@ RECOGNIZER_PAYLOADS = [
     ("kind", "payload", "client_type"), RECOGNIZER_PAYLOADS, ids=[k for k, _, _ in RECOGNIZER_PAYLOADS]
 )
 def test_the_recognizers_events_reach_a_client_with_every_field(kind, payload, client_type):
-    """The server publishes the recognizer's own event values; a client decodes them into its types."""
+    """The server publishes the recognizer's own event values; a client decodes them into its types,
+    every field the client's type has carried across (server-side extras stay behind)."""
     message = converters.event_to_proto(PublishedEvent("arm-1", "abc", 1, kind, payload, 0.0))
     back = converters.event_from_proto(pb.Event.FromString(message.SerializeToString())).payload
     assert type(back) is client_type
-    assert back.as_dict() == payload.as_dict()
+    sent = payload.as_dict()
+    assert back.as_dict() == {key: sent[key] for key in back.as_dict()}
 
 
 @pytest.mark.parametrize("name", ["DigitEvent", "NumberEvent", "TouchEvent"])
-def test_the_recognizers_event_types_match_the_clients(name):
-    """Until the recognizer takes its event types from digitact_client, a field added to one side only
-    fails here rather than on the wire."""
-    server, client = getattr(recognizer, name), getattr(events, name)
-    assert [(f.name, f.type) for f in dataclasses.fields(server)] == [
-        (f.name, f.type) for f in dataclasses.fields(client)
-    ]
+def test_the_recognizers_event_types_have_every_field_of_the_clients(name):
+    """event_to_proto reads the client type's fields off the recognizer's values: a field added to the
+    client's type (and the wire) but not to the recognizer's fails here, not in a live server."""
+    server = {f.name: f.type for f in dataclasses.fields(getattr(recognizer, name))}
+    client = {f.name: f.type for f in dataclasses.fields(getattr(events, name))}
+    assert {key: server.get(key) for key in client} == client
 
 
 def test_wire_link_numbers_agree_with_the_robot_model():
