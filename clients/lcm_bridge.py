@@ -14,6 +14,7 @@ command stream instead would leave drake-iiwa-driver holding the last command
 it got, which mid-motion is a stop at once, not within any limit.
 """
 
+import contextlib
 import logging
 import queue
 import threading
@@ -121,7 +122,14 @@ class LcmBridge:
         return self
 
     def close(self) -> None:
-        """Ends the service streams and unsubscribes (the driver then holds the last command)."""
+        """Sends the samples of the last partial block, ends the service streams and unsubscribes (the
+        driver then holds the last command). Stop the LcmPump first, so no status arrives meanwhile."""
+        with self._lock:
+            if self.connected.is_set() and self._messages.rows:
+                batch, self._messages = self._to_batch(self._messages), self._new_block()
+                with contextlib.suppress(queue.Full):
+                    self._outbox.put_nowait(batch)
+                    self.stats.samples_sent += len(batch.t)
         self._closed.set()
         for subscription in self._subscriptions:
             self.lc.unsubscribe(subscription)
@@ -210,9 +218,10 @@ class LcmBridge:
 
     def _to_batch(self, messages: Messages) -> RobotSampleBatch:
         """A block as the service takes it; the columns are service.recordings' mapping of lcmt_iiwa_status."""
-        q, v, tau, _ = (np.asarray([row[k] for row in messages.rows], float) for k in range(4))
+        q, v, tau, tau_ext = (np.asarray([row[k] for row in messages.rows], float) for k in range(4))
         t = (np.asarray(messages.stamp_ns, np.int64) - self._t0_ns) * 1e-9
-        return RobotSampleBatch(t, q, None if self.no_velocity else v, tau)
+        # The driver's joint_torque_external (KUKA's own estimate) goes along for passthrough mode.
+        return RobotSampleBatch(t, q, None if self.no_velocity else v, tau, tau_ext)
 
     # --- watching the LCM side -----------------------------------------------------------------
 
@@ -307,10 +316,13 @@ class LcmBridge:
     def _outgoing(self, stop: threading.Event, pending: list[CommandStatus]):
         """The session's messages: the first is a block of samples (the service wants samples first)."""
         started = False
-        while not (stop.is_set() or self._closed.is_set()):
+        while not stop.is_set():
+            closing = self._closed.is_set()
             try:
-                item = self._outbox.get(timeout=0.1)
+                item = self._outbox.get(timeout=0.1) if not closing else self._outbox.get_nowait()
             except queue.Empty:
+                if closing:
+                    return  # everything queued before close() has gone out
                 continue
             if isinstance(item, RobotSampleBatch):
                 yield item
