@@ -16,6 +16,7 @@ from digitact.service.recognition.model import (
     WRENCH_NAMES,
     DigitModel,
     ModelFileError,
+    Prediction,
     TrainingConfig,
     split_cases,
 )
@@ -92,10 +93,13 @@ class FixedModel:
     def __init__(self, digit=3, confidence=0.9):
         self.digit, self.confidence = digit, confidence
 
-    def predict(self, X, channels):
+    def classify(self, X, channels):
         p = np.full((1, 10), (1 - self.confidence) / 9)
         p[0, self.digit] = self.confidence
-        return np.array([self.digit]), np.array([self.confidence]), np.array([self.confidence < 0.6]), p
+        unsure = np.array([self.confidence < 0.6])
+        return Prediction(
+            np.array([self.digit]), np.array([self.confidence]), p, np.array([np.nan]), unsure, np.zeros(1, bool)
+        )
 
 
 def touch(start, end, link=8, digit=True):
@@ -141,7 +145,7 @@ def test_arm_taps_double_taps_and_pushes_are_touch_events_not_digits():
 
 def test_low_confidence_digits_are_rejected_and_not_part_of_numbers():
     events = events_for([touch(1.0, 3.0), touch(3.4, 5.0)], model=FixedModel(confidence=0.3))
-    assert all(e.rejected for e in events if isinstance(e, DigitEvent))
+    assert all(e.rejected and e.reject_reason == "unsure" for e in events if isinstance(e, DigitEvent))
     assert not any(isinstance(e, NumberEvent) for e in events)
 
 

@@ -32,8 +32,15 @@ Datasets are cached in out/default_model_work/ (delete it to simulate again: abo
 cores). ``--evaluate-only`` keeps the network (the shipped one, or ``--model``) and rewrites the
 report into ``--out``. ``--compare DIR …`` scores models on the validation writers alone.
 
+5. Touches that are no digit (``tools/novelty_report.py``): the model's novelty scorer (``novelty.pt``)
+   is fitted on the training sets' digits and its thresholds chosen on the validation writers' digits
+   (1 % of them turned away) after training, or with ``--fit-novelty`` for a kept network
+   (``--evaluate-only --fit-novelty``); the report tells what it rejects of touches made from the
+   held-out and unseen-style digits.
+
     python tools/make_default_model.py [--epochs 200] [--inference-rotations 3] [--hidden 64]
     python tools/make_default_model.py --evaluate-only --model out/cand/A --out out/cand/A
+    python tools/make_default_model.py --evaluate-only --fit-novelty
     python tools/make_default_model.py --compare service/recognition/default_model out/cand/B
 """
 
@@ -46,6 +53,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from novelty_report import fit_novelty, novelty_section
 
 from digitact.clients.simulation.dataset import FEATURES, DatasetSpec, cached_dataset
 from digitact.clients.simulation.digits import HELD_OUT_FAMILY
@@ -56,7 +64,6 @@ from digitact.service.atomic_files import write_atomically
 from digitact.service.recognition.classifiers import ARCHITECTURES, ClassifierConfig
 from digitact.service.recognition.default_model import default_model_dir
 from digitact.service.recognition.model import LR_SCHEDULES, DigitModel, TrainingConfig
-from digitact.service.recognition.online import CHANNEL_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 WORK = REPO / "out" / "default_model_work"
@@ -276,42 +283,45 @@ def targets_lines(readings: dict) -> list[str]:
     return lines
 
 
-def not_digits(X: np.ndarray, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """Touches that are no digit, built from real ones: noise of the digits' spread at their mean press,
-    digits with their samples shuffled in time, and the first half of one digit with the second of another."""
-    n = len(X) // 2
-    noise = rng.normal(size=(n, *X.shape[1:])).astype(np.float32) * X.std(axis=(0, 1))
-    fz = CHANNEL_NAMES.index("Fz")
-    noise[..., fz] = X[..., fz].mean()
-    shuffled = np.stack([case[rng.permutation(len(case))] for case in X[:n]])
-    halves = np.concatenate([X[:n, : X.shape[1] // 2], X[n : 2 * n, X.shape[1] // 2 :]], axis=1)
-    return {"noise": noise, "shuffled in time": shuffled, "two half digits": halves}
-
-
 def reject_table(model: DigitModel, data: dict, digits: np.ndarray, confidence: np.ndarray) -> list[str]:
-    """What the reject threshold ("please draw it again") turns away, by threshold, on ``data`` (read by
-    ``model`` as ``digits`` with ``confidence``) and on touches that are no digit made from it."""
-    channels = tuple(data["channels"])
+    """What the confidence threshold ("please draw it again") turns away of the real digits ``data`` (read
+    by ``model`` as ``digits`` with ``confidence``), by threshold; touches that are no digit are the next
+    section's."""
     right = digits == data["digit"]
-    made_up = not_digits(data["X"], np.random.default_rng(0))
-    garbage = {name: model.predict(X, channels)[1] for name, X in made_up.items()}
     lines = [
-        "## Reject threshold",
+        "## Reject threshold (unsure digits)",
         "",
-        f"On the validation writers ({len(right)} digits, {int((~right).sum())} read wrong), and on touches that are "
-        "no digit made from them (`not_digits` in this script): what each confidence threshold turns away. The model "
-        f"ships with {model.reject_threshold:g}.",
+        f"On the validation writers ({len(right)} digits, {int((~right).sum())} read wrong): what each confidence "
+        f"threshold turns away. The model ships with {model.reject_threshold:g}.",
         "",
-        "| threshold | right digits refused | wrong digits refused | " + " | ".join(garbage) + " |",
-        "|---|---|---|" + "---|" * len(garbage),
+        "| threshold | right digits refused | wrong digits refused |",
+        "|---|---|---|",
     ]
     for threshold in (0.5, 0.6, 0.7, 0.8, 0.9):
-        refused = [f"{(c < threshold).mean() * 100:.0f} %" for c in garbage.values()]
         lines.append(
             f"| {threshold:g} | {(confidence[right] < threshold).mean() * 100:.1f} % | "
-            f"{int((confidence[~right] < threshold).sum())} of {int((~right).sum())} | " + " | ".join(refused) + " |"
+            f"{int((confidence[~right] < threshold).sum())} of {int((~right).sum())} |"
         )
     return [*lines, ""]
+
+
+def novelty_lines(model: DigitModel, readings: dict, refit: bool) -> list[str]:
+    """The section "Touches that are no digit" (after fitting the model's novelty scorer on the training
+    sets and the validation writers if ``refit``); none for a model without a scorer."""
+    if not refit and model.novelty is None:
+        return []
+    train = stacked([dataset(name)[0] for name in TRAINING_SETS], ("X", "digit"))
+    validation_X = stacked([readings[name][0] for name in VALIDATION_SETS], ("X",))["X"]
+    if refit:
+        model.novelty = fit_novelty(model, train["X"], validation_X)
+    style_X = stacked([readings[name][0] for name in STYLE_VALIDATION_SETS], ("X",))["X"]
+    groups = {
+        kind: stacked([readings[name][0] for name in SCORED_SETS if name.startswith(prefix)], ("X",))["X"]
+        for kind, prefix in (("held-out writers", "held-out"), ("unseen style", "unseen"))
+    }
+    lines, figures = novelty_section(model, train, validation_X, style_X, groups)
+    model.summary["novelty"] = figures
+    return lines
 
 
 def main() -> None:
@@ -333,6 +343,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2, help="torch threads for training")
     parser.add_argument("--out", type=Path, default=None, help="model folder (default: the shipped one)")
     parser.add_argument("--evaluate-only", action="store_true", help="keep the network, rewrite the report")
+    parser.add_argument(
+        "--fit-novelty", action="store_true", help="with --evaluate-only: fit the novelty scorer (novelty.pt) again"
+    )
     parser.add_argument("--simulate-only", action="store_true", help="simulate (cache) every dataset, then stop")
     parser.add_argument("--only-sets", default="", help="with --simulate-only: ';'-separated dataset names")
     parser.add_argument("--compare", type=Path, nargs="+", metavar="MODEL_DIR", help="score on validation only")
@@ -436,6 +449,7 @@ def main() -> None:
     validation = stacked([readings[name][0] for name in VALIDATION_SETS], ("X", "digit"))
     digits, confidence, *_ = model.predict(validation["X"], tuple(validation["channels"]))
     lines += reject_table(model, validation, digits, confidence)
+    lines += novelty_lines(model, readings, refit=args.fit_novelty or not args.evaluate_only)
     summary["accuracy_by_set"] = scores
     summary["validation_mean"] = float(validation_mean)
     model.save(out, extra={"dataset": "tools/make_default_model.py"})

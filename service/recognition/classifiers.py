@@ -128,9 +128,13 @@ class BiLSTMNet(nn.Module):
         self.lstm = nn.LSTM(n_inputs, hidden, batch_first=True, bidirectional=True)
         self.head = nn.Linear(2 * hidden, classes)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def pooled(self, x: torch.Tensor) -> torch.Tensor:
+        """(batch, 2·hidden): the pooled feature vector the head reads (both directions' last states)."""
         _, (h, _) = self.lstm(x)  # h: (2, batch, hidden), forward's end and backward's start
-        return self.head(torch.cat([h[0], h[1]], dim=1))
+        return torch.cat([h[0], h[1]], dim=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.pooled(x))
 
 
 class CNNNet(nn.Module):
@@ -152,9 +156,13 @@ class CNNNet(nn.Module):
         )
         self.head = nn.Linear(4 * width, classes)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def pooled(self, x: torch.Tensor) -> torch.Tensor:
+        """(batch, 4·width): the pooled feature vector the head reads (average and max over time)."""
         z = self.features(x.transpose(1, 2))
-        return self.head(torch.cat([z.mean(dim=2), z.amax(dim=2)], dim=1))
+        return torch.cat([z.mean(dim=2), z.amax(dim=2)], dim=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.pooled(x))
 
 
 def build_network(config: ClassifierConfig) -> nn.Module:

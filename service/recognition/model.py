@@ -1,9 +1,10 @@
-"""A trained digit model: network + input normalization + classes + reject threshold, saved as a folder.
+"""A trained digit model: network + input normalization + classes + reject rules, saved as a folder.
 
 The folder holds ``weights.pt`` (tensors only, loaded with ``weights_only=True``:
 no code runs on load) and ``model.json`` (configuration, channels,
-normalization, classes, training summary and scores). Both are written
-atomically; a missing, corrupt or mismatched file is a ModelFileError naming it.
+normalization, classes, training summary and scores), and optionally ``novelty.pt``
+(a ``NoveltyScorer``, tensors only too: without it only unsure digits are rejected). All are
+written atomically; a missing, corrupt or mismatched file is a ModelFileError naming it.
 """
 
 import json
@@ -27,6 +28,7 @@ from digitact.service.recognition.augmentation import (
     rotations_physical,
 )
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network, scale_cases, select_channels
+from digitact.service.recognition.novelty import NOVELTY_FILE, NoveltyScorer
 from digitact.service.recognition.online import CHANNEL_NAMES
 
 __all__ = [
@@ -34,6 +36,7 @@ __all__ = [
     "LR_SCHEDULES",
     "DigitModel",
     "ModelFileError",
+    "Prediction",
     "TrainingConfig",
     "augment_dataset",
     "split_cases",
@@ -42,6 +45,8 @@ __all__ = [
 FORMAT_VERSION = 1
 WRENCH_NAMES = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 AUGMENTATIONS = ("none", "paper", "physical")
+UNSURE = "unsure"
+NOT_A_DIGIT = "not a digit"
 LR_SCHEDULES = ("constant", "cosine")
 
 
@@ -166,6 +171,35 @@ def augment_dataset(
     return np.concatenate(parts).astype(np.float32), np.concatenate(labels)
 
 
+@dataclass(frozen=True)
+class Prediction:
+    """What a model reads in n series."""
+
+    digits: np.ndarray
+    """(n,) the most likely digit."""
+    confidence: np.ndarray
+    """(n,) its probability."""
+    probabilities: np.ndarray
+    """(n, classes)."""
+    novelty: np.ndarray
+    """(n,) the NoveltyScorer's score (above 1: no digit); NaN without a scorer."""
+    unsure: np.ndarray
+    """(n,) bool: confidence below the reject threshold."""
+    not_a_digit: np.ndarray
+    """(n,) bool: the novelty score above 1."""
+
+    @property
+    def rejected(self) -> np.ndarray:
+        """(n,) bool: unsure or no digit ("please draw it again")."""
+        return self.unsure | self.not_a_digit
+
+    def reject_reason(self, index: int) -> str | None:
+        """Why series ``index`` is rejected (``"not a digit"`` before ``"unsure"``), None if it is not."""
+        if self.not_a_digit[index]:
+            return NOT_A_DIGIT
+        return UNSURE if self.unsure[index] else None
+
+
 class DigitModel:
     """A classifier ready to use: ``predict_proba`` takes resampled series with the dataset's channels."""
 
@@ -179,6 +213,7 @@ class DigitModel:
         reject_threshold: float = 0.6,
         inference_rotations: int = 1,
         summary: dict | None = None,
+        novelty: NoveltyScorer | None = None,
     ) -> None:
         self.config = config
         self.network = network.eval()
@@ -187,6 +222,8 @@ class DigitModel:
         self.reject_threshold = reject_threshold
         self.inference_rotations = inference_rotations
         self.summary = summary or {}
+        self.novelty = novelty
+        """Rejects touches that are no digit; None: only the softmax threshold rejects."""
 
     @property
     def inference_rotations(self) -> int:
@@ -209,28 +246,63 @@ class DigitModel:
 
         With ``inference_rotations`` K > 1 the mean over the series rotated by 0, 360/K, … degrees
         (our physical rotation), run as one batch of K·n."""
-        X = np.asarray(X, np.float32)
-        source = tuple(source_channels)
-        rotations = self.inference_rotations
-        if rotations == 1:
-            return self._probabilities(X, source)
-        W = X[..., _wrench_view(source)]
-        n = len(W)
-        turned = rotations_physical(W, 360.0 / rotations * np.arange(rotations))  # (K, n, T, 6)
-        p = self._probabilities(turned.reshape(rotations * n, *W.shape[1:]).astype(np.float32), WRENCH_NAMES)
-        return p.reshape(rotations, n, -1).mean(axis=0)
+        return self._forward(np.asarray(X, np.float32), tuple(source_channels), features=False)[0]
 
-    def _probabilities(self, X: np.ndarray, source: tuple[str, ...]) -> np.ndarray:
+    def pooled_features(
+        self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES, *, rotations: bool = True
+    ) -> np.ndarray:
+        """(K, n, d): the network's pooled feature vectors (what its head reads) for series ``X`` at each
+        of the K inference rotations (K = 1 with ``rotations=False``: as given)."""
+        return self._forward(np.asarray(X, np.float32), tuple(source_channels), features=True, rotate=rotations)[1]
+
+    def _forward(
+        self, X: np.ndarray, source: tuple[str, ...], *, features: bool, rotate: bool = True
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """(probabilities (n, classes) averaged over the rotations, pooled features (K, n, d) or None)."""
+        rotations = self.inference_rotations if rotate else 1
+        n = len(X)
+        if rotations > 1:
+            W = X[..., _wrench_view(source)]
+            turned = rotations_physical(W, 360.0 / rotations * np.arange(rotations))  # (K, n, T, 6)
+            X, source = turned.reshape(rotations * n, *W.shape[1:]).astype(np.float32), WRENCH_NAMES
         inputs = _model_inputs(X, self.config, source)
         tensor = torch.from_numpy(((inputs - self.mean_) / self.std_).astype(np.float32))
+        pooled = None
         with torch.inference_mode():
-            return torch.softmax(self.network(tensor), dim=1).numpy()
+            if features:
+                pooled = self.network.pooled(tensor)
+                logits = self.network.head(pooled)
+            else:
+                logits = self.network(tensor)
+            p = torch.softmax(logits, dim=1).numpy()
+        if pooled is not None:
+            pooled = pooled.numpy().reshape(rotations, n, -1)
+        return p.reshape(rotations, n, -1).mean(axis=0), pooled
+
+    def classify(self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES) -> Prediction:
+        """The digits in series ``X`` (n, T, c) whose channels are ``source_channels``, with why any is
+        rejected: unsure (confidence below ``reject_threshold``) or no digit (``novelty``'s score above 1)."""
+        X = np.asarray(X, np.float32)
+        source = tuple(source_channels)
+        p, features = self._forward(X, source, features=self.novelty is not None)
+        confidence = p.max(axis=1)
+        if self.novelty is None:
+            novelty = np.full(len(X), np.nan)
+        else:
+            novelty = self.novelty.score(features, X[..., _wrench_view(source)])
+        return Prediction(
+            digits=p.argmax(axis=1),
+            confidence=confidence,
+            probabilities=p,
+            novelty=novelty,
+            unsure=confidence < self.reject_threshold,
+            not_a_digit=novelty > 1.0,  # NaN (no scorer) compares False
+        )
 
     def predict(self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES):
-        """(digits (n,), confidence (n,), rejected (n,) bool, probabilities (n, 10))."""
-        p = self.predict_proba(X, source_channels)
-        confidence = p.max(axis=1)
-        return p.argmax(axis=1), confidence, confidence < self.reject_threshold, p
+        """(digits (n,), confidence (n,), rejected (n,) bool, probabilities (n, 10)); ``classify`` says why."""
+        prediction = self.classify(X, source_channels)
+        return prediction.digits, prediction.confidence, prediction.rejected, prediction.probabilities
 
     # --- training ----------------------------------------------------------------------------
 
@@ -338,7 +410,8 @@ class DigitModel:
     # --- files -------------------------------------------------------------------------------
 
     def save(self, folder: str | os.PathLike, *, extra: dict | None = None) -> Path:
-        """Writes ``weights.pt`` and ``model.json`` into ``folder`` (each atomically)."""
+        """Writes ``weights.pt`` and ``model.json`` into ``folder`` (each atomically), and ``novelty.pt``
+        if the model has a novelty scorer."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         state = {key: value.detach().cpu() for key, value in self.network.state_dict().items()}
@@ -359,6 +432,8 @@ class DigitModel:
         }
         text = json.dumps(document, indent=2, default=float)
         write_atomically(folder / "model.json", lambda handle: handle.write(text.encode()))
+        if self.novelty is not None:
+            self.novelty.save(folder / NOVELTY_FILE)
         return folder
 
     @staticmethod
@@ -399,6 +474,17 @@ class DigitModel:
             network.load_state_dict(state)
         except RuntimeError as error:
             raise ModelFileError(f"{weights_path}: weights do not match model.json's network ({error})") from error
+        novelty = None
+        if (folder / NOVELTY_FILE).is_file():  # optional: older folders reject unsure digits only
+            try:
+                novelty = NoveltyScorer.load(folder / NOVELTY_FILE)
+            except ValueError as error:
+                raise ModelFileError(str(error)) from error
+            width = 2 * config.hidden if config.architecture == "bilstm" else 8 * config.hidden
+            if novelty.bank.shape[1] != width:
+                raise ModelFileError(
+                    f"{folder / NOVELTY_FILE}: features of {novelty.bank.shape[1]} values, the network gives {width}"
+                )
         try:
             return DigitModel(
                 config,
@@ -408,6 +494,7 @@ class DigitModel:
                 reject_threshold=reject,
                 inference_rotations=rotations,
                 summary=document.get("summary", {}),
+                novelty=novelty,
             )
         except ValueError as error:
             raise ModelFileError(f"{meta_path}: {error}") from error

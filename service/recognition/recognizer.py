@@ -67,6 +67,9 @@ class DigitEvent:
     confidence: float
     probabilities: tuple[float, ...]
     rejected: bool
+    reject_reason: str | None = None
+    """Why it is rejected: ``"unsure"`` (low confidence) or ``"not a digit"`` (the model's novelty
+    scorer); None when it is not. Python-side only (logs, ``recognize``'s JSON), not in the API."""
 
     def as_dict(self) -> dict:
         return {
@@ -76,6 +79,7 @@ class DigitEvent:
             "confidence": self.confidence,
             "probabilities": list(self.probabilities),
             "rejected": self.rejected,
+            "reject_reason": self.reject_reason,
         }
 
 
@@ -281,14 +285,15 @@ class DigitRecognizer:
             keep = t <= min(t[0] + self.config.fixed_window_s, touch.segment.t_end)
             t, x = t[keep], x[keep]
         series = resample_segment(t, x, SEGMENT_LENGTH)[None]
-        digits, confidence, rejected, probabilities = self.digit_model.predict(series, CHANNEL_NAMES)
+        prediction = self.digit_model.classify(series, CHANNEL_NAMES)
         event = DigitEvent(
             t_start=touch.segment.t_start,
             t_end=touch.segment.t_end,
-            digit=int(digits[0]),
-            confidence=float(confidence[0]),
-            probabilities=tuple(float(p) for p in probabilities[0]),
-            rejected=bool(rejected[0]),
+            digit=int(prediction.digits[0]),
+            confidence=float(prediction.confidence[0]),
+            probabilities=tuple(float(p) for p in prediction.probabilities[0]),
+            rejected=bool(prediction.rejected[0]),
+            reject_reason=prediction.reject_reason(0),
         )
         if not event.rejected:
             self._number.append(event)

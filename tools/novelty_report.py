@@ -1,0 +1,225 @@
+"""Fitting a digit model's novelty scorer and reporting what it turns away (for make_default_model.py).
+
+The scorer's bank holds the TRAINING digits' features (each case at a fresh random rotation, half of
+them reversed, as the network was trained); its thresholds are chosen on the VALIDATION writers' real
+digits only (1 % of them turned away). The methods were compared on touches made from the
+style-validation writers' digits; what is reported is measured on touches made from the held-out
+writers' and the unseen style's digits, which choose nothing.
+"""
+
+import time
+
+import numpy as np
+import torch
+from scipy.special import logsumexp
+
+from digitact.evaluation.non_digits import non_digits
+from digitact.service.recognition.augmentation import reverse_physical, rotate_physical
+from digitact.service.recognition.model import WRENCH_NAMES, DigitModel
+from digitact.service.recognition.novelty import NoveltyScorer
+from digitact.service.recognition.online import CHANNEL_NAMES
+
+REJECTED_SHARE = 0.01
+"""Of the validation writers' real digits, the share the novelty scorer may turn away."""
+WRENCH = slice(7, 13)  # Fx..Mz in the datasets' 13 channels
+CHUNK = 1024  # cases per forward pass: bounds the LSTM's memory on large sets
+
+
+TARGET_REJECTED = 0.95
+"""Issue 18's target: the share of touches that are no digit to reject."""
+
+
+def features(model: DigitModel, X: np.ndarray, source=CHANNEL_NAMES, *, rotations: bool = True) -> np.ndarray:
+    """(K, n, d) pooled features of ``X`` (its channels ``source``), a chunk at a time."""
+    parts = [model.pooled_features(X[k : k + CHUNK], source, rotations=rotations) for k in range(0, len(X), CHUNK)]
+    return np.concatenate(parts, axis=1)
+
+
+def training_features(model: DigitModel, X: np.ndarray, seed: int = 0, copies: int = 3) -> np.ndarray:
+    """(copies·n, d): the features of the training digits ``X`` (n, T, 13), each copy at fresh random
+    rotations within ±180° with half the cases reversed (the network's training augmentation)."""
+    rng = np.random.default_rng(seed)
+    W = X[..., WRENCH]
+    out = []
+    for _ in range(copies):
+        turned = W.copy()
+        flip = rng.random(len(turned)) < 0.5
+        turned[flip] = reverse_physical(turned[flip])
+        turned = rotate_physical(turned, rng.uniform(-180.0, 180.0, len(turned))).astype(np.float32)
+        out.append(features(model, turned, WRENCH_NAMES, rotations=False)[0])
+    return np.concatenate(out)
+
+
+def fit_novelty(model: DigitModel, train_X: np.ndarray, validation_X: np.ndarray) -> NoveltyScorer:
+    """The scorer for ``model``: its bank from the training digits, its thresholds on the validation digits."""
+    scorer = NoveltyScorer.fit(training_features(model, train_X))
+    scorer.calibrate(features(model, validation_X), validation_X[..., WRENCH], rejected=REJECTED_SHARE)
+    return scorer
+
+
+def _other_scores(model: DigitModel, train_X: np.ndarray, train_y: np.ndarray) -> dict:
+    """The alternatives measured against the chosen scorer: {name: score(X) (n,)}, higher = less digit-like."""
+    bank = training_features(model, train_X)
+    labels = np.tile(train_y, len(bank) // len(train_y))  # the copies, in order
+    means = np.stack([bank[labels == c].mean(axis=0) for c in range(model.config.classes)])
+    residual = bank - means[labels]
+    precision = np.linalg.inv(residual.T @ residual / len(bank) + 1e-6 * np.eye(bank.shape[1]))
+
+    def mahalanobis(X):
+        f = features(model, X)
+        d = f[..., None, :] - means
+        return np.einsum("knci,ij,kncj->knc", d, precision, d).min(axis=-1).mean(axis=0)
+
+    def energy(X):
+        f = torch.from_numpy(features(model, X))
+        with torch.inference_mode():
+            logits = model.network.head(f).numpy()
+        return -logsumexp(logits, axis=-1).mean(axis=0)
+
+    def softmax(X):
+        return -model.predict_proba(X, CHANNEL_NAMES).max(axis=1)
+
+    return {
+        "Mahalanobis distance to the nearest class mean (shared covariance)": mahalanobis,
+        "energy (−log Σ exp logits)": energy,
+        "softmax confidence": softmax,
+    }
+
+
+def method_lines(model: DigitModel, train: dict, validation_X: np.ndarray, style_X: np.ndarray) -> list[str]:
+    """How the method was chosen: each candidate's threshold at 1 % of the validation digits, and what it
+    turns away of the touches made from the style-validation writers' digits (no scored set is read)."""
+    made = non_digits(style_X, np.random.default_rng(1))
+    candidates = _other_scores(model, train["X"], train["digit"])
+    scorer = model.novelty
+    candidates["nearest training features alone"] = lambda X: scorer.feature_distance(features(model, X))
+    candidates["the shipped rule (nearest features or roughness)"] = lambda X: scorer.score(
+        features(model, X), X[..., WRENCH]
+    )
+    header = "| method | style-validation digits | " + " | ".join(made) + " |"
+    lines = [header, "|---|---|" + "---|" * len(made)]
+    for name, score in candidates.items():
+        threshold = np.quantile(score(validation_X), 1.0 - REJECTED_SHARE)
+        cells = [f"{(score(style_X) > threshold).mean() * 100:.1f} %"]
+        cells += [f"{(score(X) > threshold).mean() * 100:.0f} %" for X in made.values()]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def per_digit_cost_ms(model: DigitModel, repeats: int = 300) -> tuple[float, float]:
+    """(with, without the scorer) the median wall time of ``predict`` on one digit [ms], one thread,
+    as benchmarks/classifier.py times it (runs interleaved, so the machine's wander hits both alike)."""
+    X = np.random.default_rng(0).normal(size=(1, 100, 13)).astype(np.float32)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    scorer = model.novelty
+    times = {True: [], False: []}
+    try:
+        for _ in range(repeats):
+            for on in (True, False):
+                model.novelty = scorer if on else None
+                started = time.perf_counter()
+                model.predict(X)
+                times[on].append((time.perf_counter() - started) * 1e3)
+    finally:
+        model.novelty = scorer
+        torch.set_num_threads(threads)
+    return float(np.median(times[True][10:])), float(np.median(times[False][10:]))
+
+
+def rejection_lines(
+    model: DigitModel, groups: dict[str, np.ndarray], validation_X: np.ndarray
+) -> tuple[list[str], dict[str, float]]:
+    """The table of touches turned away, by kind (rows) and the writers whose digits made them (columns):
+    the share rejected in all (either rule) and by the novelty scorer; then the real digits rejected."""
+    made = {name: non_digits(X, np.random.default_rng(2)) for name, X in groups.items()}
+    lines = [
+        "| touch | " + " | ".join(f"{name}: rejected (not a digit / unsure only)" for name in groups) + " |",
+        "|---|" + "---|" * len(groups),
+    ]
+    summary = {}
+    kinds = next(iter(made.values()))
+    for kind in kinds:
+        cells = []
+        for name in groups:
+            p = model.classify(made[name][kind], CHANNEL_NAMES)
+            cells.append(
+                f"**{p.rejected.mean() * 100:.1f} %** ({p.not_a_digit.mean() * 100:.1f} % / "
+                f"{(p.unsure & ~p.not_a_digit).mean() * 100:.1f} %) of {len(p.rejected)}"
+            )
+            summary[f"{name}/{kind}"] = float(p.rejected.mean())
+        lines.append(f"| {kind} | " + " | ".join(cells) + " |")
+    for name, X in {"validation writers": validation_X, **groups}.items():
+        p = model.classify(X, CHANNEL_NAMES)
+        summary[f"{name}/real digits"] = float(p.not_a_digit.mean())
+    cells = [
+        f"{summary[f'{name}/real digits'] * 100:.2f} % ({round(summary[f'{name}/real digits'] * len(X))} "
+        f"of {len(X)}) as not a digit"
+        for name, X in groups.items()
+    ]
+    lines.append("| real digits | " + " | ".join(cells) + " |")
+    return lines, summary
+
+
+def shortfall_lines(summary: dict[str, float]) -> list[str]:
+    """A paragraph naming the kinds of touch below the target (a line saying so if none is)."""
+    short = sorted(
+        {key.split("/")[1] for key, value in summary.items() if "real digits" not in key and value < TARGET_REJECTED}
+    )
+    if not short:
+        return [f"Every kind of touch is rejected at ≥ {TARGET_REJECTED * 100:.0f} % for each kind of writer.", ""]
+    return [
+        f"Where it falls short of the target (≥ {TARGET_REJECTED * 100:.0f} % of each kind): "
+        + ", ".join(short)
+        + ". These are smooth strokes of a digit's press that a hand can draw, and a network trained to read "
+        "digits at any angle with up to 15 % of their ends cropped finds digits in them (the first third of a 7 "
+        "is a 1 turned by 90°); telling them apart needs the network trained with such touches as a class of "
+        "their own (a retraining), or a rule on the touch's size or duration, which the resampled series no "
+        "longer holds.",
+        "",
+    ]
+
+
+def novelty_section(
+    model: DigitModel, train: dict, validation_X: np.ndarray, style_X: np.ndarray, groups: dict[str, np.ndarray]
+) -> tuple[list[str], dict[str, float]]:
+    """The report's section "Touches that are no digit" and the figures for model.json's summary."""
+    table, summary = rejection_lines(model, groups, validation_X)
+    with_ms, without_ms = per_digit_cost_ms(model)
+    scorer = model.novelty
+    lines = [
+        "## Touches that are no digit",
+        "",
+        "A touch is rejected when the softmax is unsure (confidence below "
+        f"{model.reject_threshold:g}) or when the model's novelty scorer (`service/recognition/novelty.py`, "
+        "`novelty.pt`) says it is no digit: its pooled Bi-LSTM features, as a direction, lie far from those of "
+        f"every training digit (1 − the mean cosine similarity of the {scorer.k} nearest of "
+        f"{len(scorer.bank)} training vectors, averaged over the inference rotations, above "
+        f"{scorer.feature_threshold:.4f}), or its wrench is rough (the median share of a channel that a "
+        f"9-sample moving average leaves, above {scorer.roughness_threshold:.3f}: a drawn stroke is smooth). "
+        f"Both thresholds were chosen on the validation writers' real digits alone ({len(validation_X)}: "
+        f"{summary['validation writers/real digits'] * 100:.2f} % turned away as no digit); the touches below "
+        "are made (`digitact/evaluation/non_digits.py`) from the held-out writers' and the unseen style's digits "
+        "and were never used to choose anything.",
+        "",
+        *table,
+        "",
+        f"Cost: {with_ms:.3f} ms per digit with the scorer, {without_ms:.3f} ms without "
+        f"(+{with_ms - without_ms:.3f} ms; `predict` on one digit, one thread, median of interleaved runs).",
+        "",
+        *shortfall_lines(summary),
+        "How the method was chosen: each candidate's threshold at 1 % of the validation digits, what it turns "
+        "away of touches made from the style-validation writers' digits (a training family; no scored set read):",
+        "",
+        *method_lines(model, train, validation_X, style_X),
+        "",
+    ]
+    summary.update(
+        {
+            "cost_ms_with": with_ms,
+            "cost_ms_without": without_ms,
+            "feature_threshold": scorer.feature_threshold,
+            "roughness_threshold": scorer.roughness_threshold,
+        }
+    )
+    return lines, summary
