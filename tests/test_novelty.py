@@ -122,3 +122,21 @@ def test_real_digits_of_a_quick_session_are_not_rejected_as_no_digit(shipped, mo
     assert [e.digit for e in digits] == list(labels["label_digit"])
     assert not any(e.reject_reason == NOT_A_DIGIT for e in digits), [e.as_dict() for e in digits]
     assert all(e.as_dict()["reject_reason"] in (None, "unsure") for e in digits)
+
+
+def test_roughness_alone_takes_the_whole_budget_and_needs_no_features():
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 1.0, 100)
+    smooth = np.stack([np.sin(2 * np.pi * (t + phase))[:, None] * np.ones(6) for phase in rng.uniform(0, 1, 200)])
+    wrench = smooth + rng.normal(0.0, 0.02, smooth.shape)
+    scorer = NoveltyScorer(bank=np.eye(4, dtype=np.float32), k=2)
+    scorer.calibrate(None, wrench, rejected=0.05)
+    assert not scorer.uses_features and np.isinf(scorer.feature_threshold)
+    assert 0.03 <= (scorer.score(None, wrench) > 1.0).mean() <= 0.07
+    # A constant series (no channel moves) is no stroke, whatever the threshold.
+    assert roughness(np.full((1, 100, 6), 2.5))[0] == 1.0
+    assert scorer.score(None, np.full((1, 100, 6), 2.5))[0] > 1.0
+
+
+def test_the_shipped_scorer_checks_roughness_only(shipped):
+    assert shipped.novelty is not None and not shipped.novelty.uses_features

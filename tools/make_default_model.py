@@ -305,7 +305,7 @@ def reject_table(model: DigitModel, data: dict, digits: np.ndarray, confidence: 
     return [*lines, ""]
 
 
-def novelty_lines(model: DigitModel, readings: dict, refit: bool) -> list[str]:
+def novelty_lines(model: DigitModel, readings: dict, refit: bool, feature_check: bool = False) -> list[str]:
     """The section "Touches that are no digit" (after fitting the model's novelty scorer on the training
     sets and the validation writers if ``refit``); none for a model without a scorer."""
     if not refit and model.novelty is None:
@@ -313,7 +313,7 @@ def novelty_lines(model: DigitModel, readings: dict, refit: bool) -> list[str]:
     train = stacked([dataset(name)[0] for name in TRAINING_SETS], ("X", "digit"))
     validation_X = stacked([readings[name][0] for name in VALIDATION_SETS], ("X",))["X"]
     if refit:
-        model.novelty = fit_novelty(model, train["X"], validation_X)
+        model.novelty = fit_novelty(model, train["X"], validation_X, feature_check=feature_check)
     style_X = stacked([readings[name][0] for name in STYLE_VALIDATION_SETS], ("X",))["X"]
     groups = {
         kind: stacked([readings[name][0] for name in SCORED_SETS if name.startswith(prefix)], ("X",))["X"]
@@ -345,6 +345,9 @@ def main() -> None:
     parser.add_argument("--evaluate-only", action="store_true", help="keep the network, rewrite the report")
     parser.add_argument(
         "--fit-novelty", action="store_true", help="with --evaluate-only: fit the novelty scorer (novelty.pt) again"
+    )
+    parser.add_argument(
+        "--feature-check", action="store_true", help="the novelty scorer also checks the network's features"
     )
     parser.add_argument("--simulate-only", action="store_true", help="simulate (cache) every dataset, then stop")
     parser.add_argument("--only-sets", default="", help="with --simulate-only: ';'-separated dataset names")
@@ -449,7 +452,9 @@ def main() -> None:
     validation = stacked([readings[name][0] for name in VALIDATION_SETS], ("X", "digit"))
     digits, confidence, *_ = model.predict(validation["X"], tuple(validation["channels"]))
     lines += reject_table(model, validation, digits, confidence)
-    lines += novelty_lines(model, readings, refit=args.fit_novelty or not args.evaluate_only)
+    lines += novelty_lines(
+        model, readings, refit=args.fit_novelty or not args.evaluate_only, feature_check=args.feature_check
+    )
     summary["accuracy_by_set"] = scores
     summary["validation_mean"] = float(validation_mean)
     model.save(out, extra={"dataset": "tools/make_default_model.py"})

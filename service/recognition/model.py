@@ -284,7 +284,7 @@ class DigitModel:
         rejected: unsure (confidence below ``reject_threshold``) or no digit (``novelty``'s score above 1)."""
         X = np.asarray(X, np.float32)
         source = tuple(source_channels)
-        p, features = self._forward(X, source, features=self.novelty is not None)
+        p, features = self._forward(X, source, features=self.novelty is not None and self.novelty.uses_features)
         confidence = p.max(axis=1)
         if self.novelty is None:
             novelty = np.full(len(X), np.nan)

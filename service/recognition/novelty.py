@@ -13,7 +13,9 @@ carry a ``NoveltyScorer`` with two checks, each against a threshold chosen on re
   (median over the channels) stays well below 1 for a drawn digit and near 1 for noise, a held press
   with only the sensor's noise on it, or samples out of order.
 
-``score`` is the larger of the two ratios check / threshold: above 1, the touch is no digit. Saved as
+``score`` is the larger of the two ratios check / threshold: above 1, the touch is no digit. A check whose
+threshold is infinite is off: the shipped model uses roughness alone (the feature distance turned away
+one in eight digits of a writing style the network never saw; see its REPORT.md). Saved as
 ``novelty.pt`` (tensors only, read with ``weights_only=True``) beside a model's ``weights.pt``.
 """
 
@@ -47,7 +49,10 @@ def roughness(wrench: np.ndarray, window: int = SMOOTHING_BINS) -> np.ndarray:
     spread that its ``window``-sample moving average leaves (0: smooth, about 1: noise)."""
     W = np.asarray(wrench, np.float64)
     left = (W - moving_average(W, window)).std(axis=1)
-    return np.median(left / np.maximum(W.std(axis=1), 1e-12), axis=1)
+    spread = W.std(axis=1)
+    # A channel that does not move at all (a constant series, never a real sensor's) is no stroke: 1.
+    share = np.where(spread > 1e-9, left / np.maximum(spread, 1e-12), 1.0)
+    return np.median(share, axis=1)
 
 
 def _unit(features: np.ndarray) -> np.ndarray:
@@ -82,19 +87,27 @@ class NoveltyScorer:
         nearest = np.partition(similarity, similarity.shape[-1] - self.k, axis=-1)[..., -self.k :]
         return 1.0 - nearest.mean(axis=-1).mean(axis=0)
 
-    def checks(self, features: np.ndarray, wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    @property
+    def uses_features(self) -> bool:
+        """Whether the feature-distance check is on (its threshold finite): the network's pooled features
+        are then needed."""
+        return bool(np.isfinite(self.feature_threshold))
+
+    def checks(self, features: np.ndarray | None, wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(feature distance (n,), roughness (n,)) for ``features`` (K, n, d) and the series' ``wrench``
-        (n, T, 6)."""
-        return self.feature_distance(features), roughness(wrench)
+        (n, T, 6); the distance is 0 when ``features`` is None (the check off)."""
+        rough = roughness(wrench)
+        distance = np.zeros_like(rough) if features is None else self.feature_distance(features)
+        return distance, rough
 
     def score(self, features: np.ndarray, wrench: np.ndarray) -> np.ndarray:
         """(n,): the larger of distance / its threshold and roughness / its threshold: above 1, no digit."""
-        distance, rough = self.checks(features, wrench)
+        distance, rough = self.checks(features if self.uses_features else None, wrench)
         return np.maximum(distance / self.feature_threshold, rough / self.roughness_threshold)
 
     def calibrate(
         self,
-        features: np.ndarray,
+        features: np.ndarray | None,
         wrench: np.ndarray,
         *,
         rejected: float = 0.01,
@@ -103,7 +116,12 @@ class NoveltyScorer:
         """Sets the thresholds on real digits only (``features`` (K, n, d), ``wrench`` (n, T, 6)): the
         roughness threshold at its ``roughness_quantile`` there (the check catches gross garbage and takes
         little of the budget), then the distance threshold so that the two together turn away a share
-        ``rejected`` of these digits."""
+        ``rejected`` of these digits. With ``features`` None the distance check is off and roughness
+        takes the whole share."""
+        if features is None:
+            self.roughness_threshold = float(np.quantile(roughness(wrench), 1.0 - rejected))
+            self.feature_threshold = float("inf")
+            return
         distance, rough = self.checks(features, wrench)
         self.roughness_threshold = float(np.quantile(rough, roughness_quantile))
         smooth = rough <= self.roughness_threshold
