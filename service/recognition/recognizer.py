@@ -24,6 +24,8 @@ from digitact.service.models import RobotModel
 from digitact.service.recognition.model import DigitModel
 from digitact.service.recognition.online import CHANNEL_NAMES, OnlinePipeline, PipelineConfig, Touch
 from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
+from digitact_client.events import DigitEvent as ClientDigitEvent
+from digitact_client.events import NumberEvent, TouchEvent
 
 __all__ = ["DigitEvent", "DigitRecognizer", "NumberEvent", "RecognizerConfig", "TouchEvent", "recognize_log"]
 
@@ -58,67 +60,15 @@ class RecognizerConfig:
 
 
 @dataclass(frozen=True)
-class DigitEvent:
-    """A digit drawn on the pad, reported at lift-off."""
+class DigitEvent(ClientDigitEvent):
+    """A digit drawn on the pad, reported at lift-off: the client's event plus why it is rejected."""
 
-    t_start: float
-    t_end: float
-    digit: int
-    confidence: float
-    probabilities: tuple[float, ...]
-    rejected: bool
     reject_reason: str | None = None
     """Why it is rejected: ``"unsure"`` (low confidence) or ``"not a digit"`` (the model's novelty
     scorer); None when it is not. Python-side only (logs, ``recognize``'s JSON), not in the API."""
 
     def as_dict(self) -> dict:
-        return {
-            "t_start": self.t_start,
-            "t_end": self.t_end,
-            "digit": self.digit,
-            "confidence": self.confidence,
-            "probabilities": list(self.probabilities),
-            "rejected": self.rejected,
-            "reject_reason": self.reject_reason,
-        }
-
-
-@dataclass(frozen=True)
-class NumberEvent:
-    """Several digits drawn with short pauses, in order."""
-
-    t_start: float
-    t_end: float
-    digits: tuple[int, ...]
-    confidence: float
-    """The lowest of its digits' confidences."""
-
-    @property
-    def value(self) -> str:
-        return "".join(str(d) for d in self.digits)
-
-    def as_dict(self) -> dict:
-        return {
-            "t_start": self.t_start,
-            "t_end": self.t_end,
-            "number": self.value,
-            "digits": list(self.digits),
-            "confidence": self.confidence,
-        }
-
-
-@dataclass(frozen=True)
-class TouchEvent:
-    """A touch that is not a digit: kind ``arm_tap``, ``arm_double_tap``, ``arm_push`` or ``pad_tap``;
-    with ``report_contacts`` also ``contact_start`` (link -1 when not yet known) and ``contact_end``."""
-
-    t_start: float
-    t_end: float
-    kind: str
-    link: int
-
-    def as_dict(self) -> dict:
-        return {"t_start": self.t_start, "t_end": self.t_end, "kind": self.kind, "link": self.link}
+        return {**super().as_dict(), "reject_reason": self.reject_reason}
 
 
 Event = DigitEvent | NumberEvent | TouchEvent
