@@ -7,6 +7,15 @@ estimate of its last sample back (``reply: last_sample``); the latency of a mess
 it to receiving that estimate. Server CPU is read from /proc, and the server's own time per message
 from its Prometheus histogram (``digitact_estimate_seconds``, before and after each run).
 
+What the VM's stalls cannot blur is CPU time: each run reports the process CPU (utime + stime) of the
+server and its session workers divided by the robot-samples the server counted
+(``digitact_samples_total``), beside the bare Drake calls per sample (``estimator.py``'s
+``time_bare_drake``, timed in this process right after the run while the server idles) and their
+ratio. The messages are built and serialized before each run, so this process's own CPU per sample
+(reported too) is what sending them and reading the replies costs. ``--profile`` records the server
+with py-spy in one more run at 8 robots (or the largest run below), so the profiler's cost stays out of
+the figures; the flame graph goes to ``out/profiles/``.
+
 This machine is a VM whose vCPUs the host deschedules now and then for tens of milliseconds (a plain
 10 ms sleep loop here wakes > 5 ms late 1-13 % of the time, up to 180 ms, varying from minute to
 minute): a probe process doing only that, paced like a robot, runs beside every load and its p99 is
@@ -14,13 +23,15 @@ reported beside the service's. End-to-end p99 below the machine's own jitter can
 N passes when nothing is missing, the server's own p99 time per message (its histogram) is ≤ 5 ms and
 the end-to-end median is ≤ 5 ms; N grows until one fails. Prints a table, then one JSON object.
 
-    python benchmarks/service_throughput.py [--batch 10] [--seconds 8] [--robots 1,2,4,8,16,24,32]
+    python benchmarks/service_throughput.py [--batch 10] [--seconds 8] [--robots 1,2,4,8,16,24,32] [--profile]
 """
 
 import argparse
 import json
 import os
 import platform
+import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -29,7 +40,9 @@ import time
 import urllib.request
 from pathlib import Path
 
+import grpc
 import numpy as np
+from estimator import time_bare_drake  # benchmarks/ is on sys.path when this script runs
 
 from digitact.clients.client import DigiTactClient, RobotSampleBatch, block_to_proto, samples_to_proto
 from digitact.clients.simulation.scenarios import home_pose
@@ -40,6 +53,9 @@ from digitact_client.generated import digitact_pb2 as pb
 RATE_HZ = 1000.0
 LATENCY_TARGET_MS = 5.0
 WARMUP_S = 1.5
+CPU_FIGURES_ROBOTS = 8  # the run whose CPU per sample is the headline (issue 19's reference load)
+STREAM_METHOD = "/digitact.v1.DigiTact/StreamRobotState"
+PROFILES = Path(__file__).resolve().parents[1] / "out" / "profiles"
 
 
 def free_port() -> int:
@@ -52,24 +68,35 @@ def _stat(pid: int) -> list[str]:
     return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
 
 
-def cpu_seconds(pid: int) -> float:
-    """CPU time of ``pid`` and its child processes (the server's session workers) [s]."""
-    pids = [pid]
+def process_cpu_seconds(pid: int) -> float:
+    """utime + stime of process ``pid`` alone, all its threads, none of its children [s] (0 once it is gone)."""
+    try:
+        fields = _stat(pid)
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def descendants(pid: int) -> list[int]:
+    """Every live process below ``pid`` (session workers and whatever they start)."""
+    children: dict[int, list[int]] = {}
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
             try:
-                if int(_stat(int(entry.name))[1]) == pid:
-                    pids.append(int(entry.name))
+                children.setdefault(int(_stat(int(entry.name))[1]), []).append(int(entry.name))
             except (OSError, ValueError, IndexError):
-                pass
-    total = 0.0
-    for p in pids:
-        try:
-            fields = _stat(p)
-        except OSError:
-            continue
-        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    return total
+                pass  # gone between listing and reading
+    found, todo = [], [pid]
+    while todo:
+        kids = children.get(todo.pop(), [])
+        found += kids
+        todo += kids
+    return found
+
+
+def cpu_seconds(pid: int) -> float:
+    """CPU time of ``pid`` and its descendants (the server's session workers) [s]."""
+    return sum(process_cpu_seconds(p) for p in [pid, *descendants(pid)])
 
 
 def rss_mb(pid: int) -> float:
@@ -104,15 +131,18 @@ def start_probe(seconds: float) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", PROBE, str(seconds)], stdout=subprocess.PIPE, text=True)
 
 
-def server_histogram(metrics_port: int) -> dict[float, float]:
-    """The server's per-message time histogram: cumulative count by bucket bound [s]."""
+def server_metrics(metrics_port: int) -> tuple[dict[float, float], float]:
+    """The server's per-message time histogram (cumulative count by bucket bound [s]) and the robot-samples
+    it has received so far."""
     text = urllib.request.urlopen(f"http://127.0.0.1:{metrics_port}/metrics", timeout=5).read().decode()
-    out = {}
+    histogram, samples = {}, float("nan")
     for line in text.splitlines():
         if line.startswith("digitact_estimate_seconds_bucket"):
             bound = line.split('le="')[1].split('"')[0]
-            out[float("inf") if bound == "+Inf" else float(bound)] = float(line.split()[-1])
-    return out
+            histogram[float("inf") if bound == "+Inf" else float(bound)] = float(line.split()[-1])
+        elif line.startswith("digitact_samples_total "):
+            samples = float(line.split()[-1])
+    return histogram, samples
 
 
 def histogram_percentile(before: dict, after: dict, q: float) -> float:
@@ -145,13 +175,32 @@ def messages_for(log, batch: int, seconds: float, offset: int, layout: str = "bl
     return out
 
 
-class Robot(threading.Thread):
-    """One robot's stream: sends its messages on time, records each one's latency."""
+def serialized(messages: list[pb.RobotState], robot_id: str) -> list[tuple[bytes, float]]:
+    """Each message as wire bytes with the time of its last sample, the first naming the robot and asking
+    for the last sample's estimate back: done before the run, so sending costs the generator no protobuf."""
+    out = []
+    for i, message in enumerate(messages):
+        if i == 0:
+            message.robot_id = robot_id
+            message.reply = pb.ESTIMATE_REPLY_LAST_SAMPLE
+        last_t = message.block.t[-1] if message.HasField("block") else message.samples[-1].t
+        out.append((message.SerializeToString(), last_t))
+    return out
 
-    def __init__(self, client, robot_id, messages, batch, start_at):
+
+def raw_state_stream(channel: grpc.Channel):
+    """StreamRobotState taking already serialized RobotState bytes (no request serializer)."""
+    return channel.stream_stream(
+        STREAM_METHOD, request_serializer=None, response_deserializer=pb.WrenchEstimate.FromString
+    )
+
+
+class Robot(threading.Thread):
+    """One robot's stream: sends its pre-serialized messages on time, records each one's latency."""
+
+    def __init__(self, stream, messages: list[tuple[bytes, float]], batch: int, start_at: float) -> None:
         super().__init__(daemon=True)
-        self.client, self.robot_id, self.messages, self.batch = client, robot_id, messages, batch
-        self.start_at = start_at
+        self.stream, self.messages, self.batch, self.start_at = stream, messages, batch, start_at
         self.sent_at: dict[float, float] = {}
         self.latencies: list[tuple[float, float]] = []  # (send time since start, latency s)
         self.late_sends = 0
@@ -160,23 +209,19 @@ class Robot(threading.Thread):
 
     def requests(self):
         period = self.batch / RATE_HZ
-        for i, message in enumerate(self.messages):
+        for i, (data, last_t) in enumerate(self.messages):
             due = self.start_at + (i + 1) * period  # when its last sample exists on a real robot
             delay = due - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
             elif delay < -period:
                 self.late_sends += 1
-            if i == 0:
-                message.robot_id = self.robot_id
-                message.reply = pb.ESTIMATE_REPLY_LAST_SAMPLE
-            last_t = message.block.t[-1] if message.HasField("block") else message.samples[-1].t
             self.sent_at[last_t] = time.perf_counter()
-            yield message
+            yield data
 
-    def run(self):
+    def run(self) -> None:
         try:
-            for estimate in self.client.raw_stream(self.requests()):
+            for estimate in self.stream(self.requests()):
                 now = time.perf_counter()
                 sent = self.sent_at.pop(estimate.t)
                 self.latencies.append((sent - self.start_at, now - sent))
@@ -185,30 +230,101 @@ class Robot(threading.Thread):
             self.error = error
 
 
+def bare_drake_us(model: RobotModel, log, samples: int = 3000, chunks: int = 5) -> float:
+    """Time [µs] of the bare Drake calls the estimator makes per sample, timed as ``estimator.py`` does on
+    the first ``samples`` of ``log`` (the robots' own stream): the lowest of ``chunks`` medians, since a
+    VM slowdown of a few hundred ms shifts a whole median (11 → 16 µs here) and the reference is the
+    machine's quiet speed."""
+    part = {"q": log.q[:samples], "v": log.v[:samples]}
+    return min(float(np.median(time_bare_drake(model, part, 1))) for _ in range(chunks))
+
+
+def start_profiler(server_pid: int, path: Path) -> subprocess.Popen | None:
+    """py-spy recording ``server_pid`` (and its session workers) into the flame graph ``path`` until
+    ``finish_profiler``; None, having said why in one line, when py-spy is missing or cannot attach."""
+    py_spy = shutil.which("py-spy") or shutil.which("py-spy", path=str(Path(sys.executable).parent))
+    if not py_spy:
+        print("profile: py-spy is not installed (pip install py-spy, in the dev extra); going on without one")
+        return None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # --nonblocking reads stacks without pausing the server: pausing it 100 times a second took the 8-robot
+    # p50 from 5 to 560 ms; this way the profiled run's figures stay within a few % of an unprofiled one.
+    command = [py_spy, "record", "--pid", str(server_pid), "--subprocesses", "--nonblocking", "--format", "flamegraph"]
+    command += ["--output", str(path)]
+    profiler = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        profiler.wait(1.5)  # an attach that fails (ptrace refused, no such process) ends py-spy within ~0.5 s
+    except subprocess.TimeoutExpired:
+        return profiler  # attached and sampling
+    if profiler.returncode != 0:
+        reason = (profiler.communicate()[0].strip().splitlines() or ["no output"])[0][:200]
+        print(
+            f"profile: py-spy cannot attach to the server (pid {server_pid}): {reason}; going on without a "
+            "profile (without ptrace attach: py-spy record -o out.svg -- python -m digitact.cli serve ...)"
+        )
+        return None
+    return profiler
+
+
+def finish_profiler(profiler: subprocess.Popen, path: Path) -> Path | None:
+    """Stops py-spy (SIGINT: it then writes ``path``); the path, or None having said why."""
+    profiler.send_signal(signal.SIGINT)
+    output = profiler.communicate(timeout=120)[0]
+    if profiler.returncode == 0 and path.is_file():
+        return path
+    print(f"profile: py-spy failed (exit {profiler.returncode}): {' '.join(output.split())[-200:]}")
+    return None
+
+
 def run_load(
-    target: str, logs, n_robots: int, batch: int, seconds: float, server_pid: int, metrics_port: int, layout: str
+    target: str,
+    logs,
+    n_robots: int,
+    batch: int,
+    seconds: float,
+    server_pid: int,
+    metrics_port: int,
+    layout: str,
+    model: RobotModel,
+    profile: Path | None = None,
 ) -> dict:
-    clients = [DigiTactClient(target) for _ in range(max(1, n_robots // 8))]
-    messages = [messages_for(logs[r % len(logs)], batch, seconds, 997 * r, layout) for r in range(n_robots)]
+    """One run of ``n_robots`` streams for ``seconds``: latencies, the server's histogram and CPU per sample,
+    the generator's CPU per sample and the bare Drake calls per sample timed right after; with ``profile``,
+    py-spy records the server meanwhile into that file."""
+    # Started before the messages are built, so the wait for a failed attach costs the run nothing.
+    profiler = start_profiler(server_pid, profile) if profile else None
+    channels = [grpc.insecure_channel(target) for _ in range(max(1, n_robots // 8))]
+    streams = [raw_state_stream(channel) for channel in channels]
+    messages = [
+        serialized(messages_for(logs[r % len(logs)], batch, seconds, 997 * r, layout), f"bench-{r}")
+        for r in range(n_robots)
+    ]
     start_at = time.perf_counter() + 1.0
-    robots = [Robot(clients[r % len(clients)], f"bench-{r}", messages[r], batch, start_at) for r in range(n_robots)]
-    cpu0, wall0 = cpu_seconds(server_pid), time.perf_counter()
-    histogram0 = server_histogram(metrics_port)
+    robots = [Robot(streams[r % len(streams)], messages[r], batch, start_at) for r in range(n_robots)]
+    histogram0, samples0 = server_metrics(metrics_port)
     probe = start_probe(seconds)
     for robot in robots:
         robot.start()
+    # The CPU window opens when the first samples are due: opening the streams is setup, not per-sample work.
+    time.sleep(max(0.0, start_at - time.perf_counter()))
+    cpu0, own0, wall0 = cpu_seconds(server_pid), process_cpu_seconds(os.getpid()), time.perf_counter()
     for robot in robots:
         robot.join(seconds + 30)
-    cpu = (cpu_seconds(server_pid) - cpu0) / (time.perf_counter() - wall0)
-    histogram1 = server_histogram(metrics_port)
+    cpu_s, own_s = cpu_seconds(server_pid) - cpu0, process_cpu_seconds(os.getpid()) - own0
+    wall_s = time.perf_counter() - wall0
+    histogram1, samples1 = server_metrics(metrics_port)
     _, probe_p99 = (float(x) for x in probe.communicate(timeout=60)[0].split())
-    for client in clients:
-        client.close()
+    profile_path = finish_profiler(profiler, profile) if profiler else None
+    for channel in channels:
+        channel.close()
+    bare_us = bare_drake_us(model, logs[0])  # after the run: the server idles, nothing else competes
+    received = samples1 - samples0
+    server_us = cpu_s / received * 1e6 if received > 0 else float("nan")
     latencies = np.array([lat for robot in robots for t, lat in robot.latencies if t > WARMUP_S]) * 1e3
     sent = sum(len(robot.messages) for robot in robots)
     replies = sum(robot.replies for robot in robots)
     errors = [repr(robot.error) for robot in robots if robot.error]
-    return {
+    row = {
         "robots": n_robots,
         "batch": batch,
         "layout": layout,
@@ -222,15 +338,44 @@ def run_load(
         "max_ms": float(latencies.max()) if latencies.size else float("nan"),
         "missing": sent - replies,
         "late_sends": sum(robot.late_sends for robot in robots),
-        "server_cpu": cpu,
+        "server_cpu": cpu_s / wall_s,
+        "samples_received": int(received) if received == received else 0,  # NaN when the counter is missing
+        "server_cpu_us_per_sample": round(server_us, 2),
+        "bare_drake_us_per_sample": round(bare_us, 2),
+        "cpu_ratio": round(server_us / bare_us, 2),
+        "loadgen_cpu_us_per_sample": round(own_s / received * 1e6, 2) if received > 0 else float("nan"),
         "server_rss_mb": rss_mb(server_pid),
         "errors": errors[:3],
     }
+    if profile_path:
+        row["profile"] = str(profile_path.relative_to(PROFILES.parents[1]))
+    return row
+
+
+def cpu_figures(rows: list[dict]) -> dict:
+    """The headline CPU figures: from the run with 8 robots, else the largest run below 8, else the first."""
+    below = [row for row in rows if row["robots"] <= CPU_FIGURES_ROBOTS]
+    chosen = max(below, key=lambda row: row["robots"]) if below else (rows[0] if rows else None)
+    if chosen is None:
+        return {}
+    return {
+        "cpu_figures_robots": chosen["robots"],
+        "server_cpu_us_per_sample": chosen["server_cpu_us_per_sample"],
+        "bare_drake_us_per_sample": chosen["bare_drake_us_per_sample"],
+        "cpu_ratio": chosen["cpu_ratio"],
+        "loadgen_cpu_us_per_sample": chosen["loadgen_cpu_us_per_sample"],
+    }
+
+
+def profile_robots(rows: list[dict]) -> int:
+    """N for the profiled run: 8, or the largest run below 8 when 8 was not reached."""
+    return cpu_figures(rows).get("cpu_figures_robots", CPU_FIGURES_ROBOTS)
 
 
 HEADER = (
     f"{'robots':>6} {'batch':>5} {'p50 ms':>7} {'p90 ms':>7} {'p99 ms':>7} {'probe p99':>9} {'srv p99':>7} "
-    f"{'missing':>7} {'late':>5} {'srv CPU':>7} {'RSS MB':>7}"
+    f"{'missing':>7} {'late':>5} {'srv CPU':>7} {'srv us/smp':>10} {'Drake us':>8} {'ratio':>6} {'gen us/smp':>10} "
+    f"{'RSS MB':>7}"
 )
 
 
@@ -238,8 +383,22 @@ def format_row(row: dict) -> str:
     return (
         f"{row['robots']:6d} {row['batch']:5d} {row['p50_ms']:7.2f} {row['p90_ms']:7.2f} {row['p99_ms']:7.2f} "
         f"{row['probe_p99_ms']:9.2f} {row['server_p99_ms']:7.2f} {row['missing']:7d} {row['late_sends']:5d} "
-        f"{row['server_cpu']:7.0%} {row['server_rss_mb']:7.0f}" + (f"  {row['errors']}" if row["errors"] else "")
+        f"{row['server_cpu']:7.0%} {row['server_cpu_us_per_sample']:10.1f} {row['bare_drake_us_per_sample']:8.2f} "
+        f"{row['cpu_ratio']:6.2f} {row['loadgen_cpu_us_per_sample']:10.1f} {row['server_rss_mb']:7.0f}"
+        + (f"  {row['errors']}" if row["errors"] else "")
     )
+
+
+def profiled_run(args, target: str, logs, rows: list[dict], server_pid: int, metrics_port: int, model) -> dict:
+    """One more run, at 8 robots or the largest below, with py-spy recording the server; prints where the
+    flame graph went. Its figures stay out of the headline ones (py-spy takes CPU on the same cores)."""
+    n = profile_robots(rows)
+    path = PROFILES / f"service_throughput-{n}robots-{args.workers}workers-{time.strftime('%Y%m%d-%H%M%S')}.svg"
+    row = run_load(target, logs, n, args.batch, args.seconds, server_pid, metrics_port, args.layout, model, path)
+    print(format_row(row) + "  (under py-spy)", flush=True)
+    if "profile" in row:
+        print(f"profile: flame graph of the server at {n} robots in {row['profile']}")
+    return row
 
 
 def main() -> None:
@@ -252,6 +411,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=0, help="the server's session_workers (0: in its process)")
     parser.add_argument("--model", help="digit model folder for the server (default: the shipped one)")
     parser.add_argument("--layout", choices=("block", "samples"), default="block", help="how a message holds samples")
+    parser.add_argument(
+        "--profile", action="store_true", help="one more run at 8 robots (or the largest below) under py-spy"
+    )
     args = parser.parse_args()
 
     model = RobotModel()
@@ -273,7 +435,7 @@ def main() -> None:
         print(HEADER)
         best = 0
         for n in [int(x) for x in args.robots.split(",")]:
-            row = run_load(target, logs, n, args.batch, args.seconds, server.pid, metrics_port, args.layout)
+            row = run_load(target, logs, n, args.batch, args.seconds, server.pid, metrics_port, args.layout, model)
             rows.append(row)
             print(format_row(row), flush=True)
             ok = (
@@ -287,9 +449,12 @@ def main() -> None:
             best = n
         batch_rows = []
         for batch in [int(x) for x in args.batches.split(",")] if args.batches not in ("", "none") else []:
-            row = run_load(target, logs, args.batch_robots, batch, args.seconds, server.pid, metrics_port, args.layout)
+            row = run_load(
+                target, logs, args.batch_robots, batch, args.seconds, server.pid, metrics_port, args.layout, model
+            )
             batch_rows.append(row)
             print(format_row(row), flush=True)
+        profile_row = profiled_run(args, target, logs, rows, server.pid, metrics_port, model) if args.profile else None
     finally:
         server.terminate()
         server.wait(30)
@@ -305,8 +470,10 @@ def main() -> None:
         "session_workers": args.workers,
         "layout": args.layout,
         "largest_n": best,
+        **cpu_figures(rows),
         "runs": rows,
         "batch_comparison": batch_rows,
+        "profile_run": profile_row,
     }
     print(json.dumps(result))
 
