@@ -87,13 +87,16 @@ class RobotSession:
 
     def _replies(self, block) -> list[ContactEstimate]:
         """The estimates the reply mode asks for, without any that is not finite (the estimator was
-        reset at it, see ``estimator_resets``): a non-finite estimate is never sent."""
+        reset at it, see ``estimator_resets``): a non-finite estimate is never sent. Their contact is the
+        online chain's (none unless a touch is in progress, then the touch's place), not one sample's
+        isolation, which has no baseline: a model a little off or a moving arm would read as contact."""
         if self.reply_mode == "each_sample":
             finite = block.finite()
-            return [block.estimate(k) for k in range(len(block)) if finite[k]]
+            links = self.recognizer.contact_links()
+            return [block.estimate(k, contact_link=int(links[k])) for k in range(len(block)) if finite[k]]
         if self.reply_mode == "last_sample":
             last = self.recognizer.last_estimate
-            return [last] if last.is_finite() else []
+            return [last.with_contact_link(int(self.recognizer.contact_links()[-1]))] if last.is_finite() else []
         return []
 
     @property

@@ -74,6 +74,19 @@ class ContactEstimate:
             raise ValueError("give contact_point and contact_link, or the estimator that made the estimate")
         self._point, self._link, self._source = contact_point, contact_link, source
 
+    def with_contact_link(self, link: int) -> "ContactEstimate":
+        """The same estimate with its contact link given (e.g. the online chain's, see RobotSession)."""
+        return ContactEstimate(
+            self.t,
+            self.tau_ext,
+            self.wrench,
+            self.residual,
+            contact_point=self._point,
+            contact_link=int(link),
+            source=self._source,
+            motion=self.motion,
+        )
+
     def is_finite(self) -> bool:
         """Whether τ_ext, the wrench and the residual are all finite numbers."""
         return bool(np.isfinite(self.tau_ext).all() and np.isfinite(self.wrench).all() and np.isfinite(self.residual))
@@ -137,14 +150,15 @@ class EstimateBlock:
         """(n,) bool: which samples' estimates are all finite numbers (τ_ext, wrench and residual)."""
         return np.isfinite(self.raw).all(axis=1) & np.isfinite(self.residual)
 
-    def estimate(self, k: int) -> ContactEstimate:
-        """Sample ``k``'s estimate."""
+    def estimate(self, k: int, *, contact_link: int | None = None) -> ContactEstimate:
+        """Sample ``k``'s estimate; its contact link isolated from that sample alone unless given."""
         raw = self.raw[k]
         return ContactEstimate(
             float(self.t[k]),
             raw[:7],
             raw[7:],
             float(self.residual[k]),
+            contact_link=contact_link,
             source=self._source,
             motion=float(self.motion[k]),
         )

@@ -90,6 +90,10 @@ class DigitRecognizer:
         self._pending_tap: Touch | None = None
         self._contact_open = False  # a contact_start went out for the touch in progress
         self.last_estimate: ContactEstimate | None = None
+        self.touching = np.zeros(0, bool)
+        """(n,) after the last ``step``/``step_block``: whether a touch was in progress after each sample."""
+        self.last_touch_link = NO_CONTACT
+        """Where the last touch that ended was (isolation.NO_CONTACT / PAD_CONTACT / an arm link)."""
 
     def set_motion_hint(self, moving: bool) -> None:
         """The robot says a commanded motion is running (or no longer is): the estimator treats the
@@ -100,7 +104,19 @@ class DigitRecognizer:
         """Feeds one sample; returns the events that became due with it (its estimate: ``last_estimate``)."""
         was_touching = self.pipeline.segmenter.in_contact
         self.last_estimate, touch = self.pipeline.step(t, q, v, tau_measured, tau_ext)
+        self.touching = np.array([self.pipeline.segmenter.in_contact])
         return self._events(t, was_touching, touch)
+
+    def contact_links(self) -> np.ndarray:
+        """(n,) where the chain says the last call's samples were touched: NO_CONTACT while no touch is in
+        progress (whatever a single sample's isolation says: the raw state has no baseline), else the
+        touch's place (the one in progress, isolated on its mean so far, or the one that just ended)."""
+        touching = self.touching
+        links = np.full(len(touching), NO_CONTACT)
+        if touching.any():
+            in_progress = self.pipeline.current_touch_link() if self.pipeline.segmenter.in_contact else None
+            links[touching] = self.last_touch_link if in_progress is None else in_progress
+        return links
 
     def step_block(
         self,
@@ -125,6 +141,7 @@ class DigitRecognizer:
         times = t.tolist()
         events: list[Event] = []
         n, k = len(times), 0
+        touching = np.zeros(n, bool)  # idle runs leave it False
         idle_runs = all_finite  # a block with non-finite estimates goes sample by sample, skipping them
         while k < n:
             if not all_finite and not finite[k]:
@@ -146,10 +163,12 @@ class DigitRecognizer:
                         break
             was_touching = segmenter.in_contact
             touch = advance(times[k], q[k], raw[k], motion[k])
+            touching[k] = segmenter.in_contact
             if touch is not None or segmenter.in_contact != was_touching or pipeline.confirmed_now or self._waiting():
                 events += self._events(times[k], was_touching, touch)
             k += 1
         self.last_estimate = block.estimate(n - 1)
+        self.touching = touching
         return block, events
 
     def _next_due(self, t: np.ndarray, k: int) -> int:
@@ -168,6 +187,7 @@ class DigitRecognizer:
         events: list[Event] = []
         raw = np.empty((len(t), 13))
         residual = np.empty(len(t))
+        touching = np.zeros(len(t), bool)
         for k, t_k in enumerate(t.tolist()):
             events += self.step(
                 t_k,
@@ -178,6 +198,8 @@ class DigitRecognizer:
             )
             estimate = self.last_estimate
             raw[k, :7], raw[k, 7:], residual[k] = estimate.tau_ext, estimate.wrench, estimate.residual
+            touching[k] = self.touching[0]
+        self.touching = touching
         return EstimateBlock(t, raw, residual, self.pipeline.estimator), events
 
     def _waiting(self) -> bool:
@@ -200,6 +222,7 @@ class DigitRecognizer:
                 events.append(TouchEvent(segment.t_start, segment.t_end, "contact_end", touch.contact_link))
                 self._contact_open = False
         if touch is not None:
+            self.last_touch_link = touch.contact_link
             events += self._on_touch(touch)
         events += self._expire(t, touching=self.pipeline.segmenter.in_contact)
         return events
