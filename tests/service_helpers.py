@@ -1,5 +1,6 @@
 """Helpers of the service tests: a server on a free loopback port, event collectors, simulated logs."""
 
+import contextlib
 import socket
 import threading
 import time
@@ -8,6 +9,8 @@ import numpy as np
 
 from digitact.clients.client import DigiTactClient
 from digitact.clients.simulation.sessions import fast_session_log
+from digitact.service.api.server import DigiTactServer
+from digitact.service.core.config import ServerConfig
 from digitact.service.logs import RobotLog
 
 
@@ -15,6 +18,20 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def running_server(core=None, *, grace_s: float = 0.5, **config):
+    """A started DigiTactServer on loopback (port 0 and a free metrics port unless ``config`` says),
+    serving ``core`` (default: the configured models), stopped with ``grace_s`` on leaving."""
+    config.setdefault("port", 0)
+    config.setdefault("metrics_port", free_port())
+    server = DigiTactServer(ServerConfig(**config), core=core)
+    server.start()
+    try:
+        yield server
+    finally:
+        server.stop(grace_s)
 
 
 def fast_log(q_home: np.ndarray, digits: list[int], seed: int, *, noise_nm: float = 0.02) -> RobotLog:

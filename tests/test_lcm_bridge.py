@@ -15,7 +15,7 @@ from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import IiwaStatusSender
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.lcm import LcmPublisherSystem
-from service_helpers import free_port
+from service_helpers import free_port, running_server
 
 from digitact.clients.client import DigiTactClient
 from digitact.clients.lcm_bridge import LcmBridge
@@ -204,26 +204,23 @@ def test_the_bridge_holds_the_arm_when_the_service_goes_away_and_reconnects(q_ho
 
 
 def test_the_bridge_sends_every_status_including_the_last_partial_block(q_home, limits):
-    port = free_port()
-    server = DigiTactServer(ServerConfig(port=port))
-    server.start()
-    lc = lcm.LCM("memq://")
-    arm = FakeArm(lc, q_home)
-    client = DigiTactClient(f"127.0.0.1:{port}", timeout_s=2.0)
-    bridge = LcmBridge(lc, client, "flushed", limits, lcm_url="memq://", block=10).start()
-    sent_batches = []
-    real_to_batch = bridge._to_batch
-    bridge._to_batch = lambda messages: sent_batches.append(real_to_batch(messages)) or sent_batches[-1]
-    try:
-        assert bridge.connected.wait(10)
-        arm.run(0.125)  # 25 statuses: two full blocks and one of 5
-    finally:
-        bridge.close()
-        client.close()
-    deadline = time.monotonic() + 5
-    while server.metrics.samples_in < 25 and time.monotonic() < deadline:
-        time.sleep(0.05)
-    server.stop(0)
+    with running_server(grace_s=0) as server:
+        lc = lcm.LCM("memq://")
+        arm = FakeArm(lc, q_home)
+        client = DigiTactClient(server.target, timeout_s=2.0)
+        bridge = LcmBridge(lc, client, "flushed", limits, lcm_url="memq://", block=10).start()
+        sent_batches = []
+        real_to_batch = bridge._to_batch
+        bridge._to_batch = lambda messages: sent_batches.append(real_to_batch(messages)) or sent_batches[-1]
+        try:
+            assert bridge.connected.wait(10)
+            arm.run(0.125)  # 25 statuses: two full blocks and one of 5
+        finally:
+            bridge.close()
+            client.close()
+        deadline = time.monotonic() + 5
+        while server.metrics.samples_in < 25 and time.monotonic() < deadline:
+            time.sleep(0.05)
     assert bridge.stats.statuses == 25 and bridge.stats.samples_sent == 25
     assert server.metrics.samples_in == 25
     assert [len(b.t) for b in sent_batches] == [10, 10, 5]

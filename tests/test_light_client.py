@@ -15,12 +15,10 @@ import time
 from pathlib import Path
 
 import pytest
-from service_helpers import fast_log, free_port
+from service_helpers import fast_log, running_server
 
 from digitact.clients.client import DigiTactClient
 from digitact.clients.replay import replay_log
-from digitact.service.api.server import DigiTactServer
-from digitact.service.core.config import ServerConfig
 from digitact.service.core.core import DigiTactCore
 
 REPO = Path(__file__).resolve().parents[1]
@@ -160,11 +158,8 @@ def core(model):
 
 @pytest.fixture(scope="module")
 def server(core):
-    config = ServerConfig(port=0, metrics_port=free_port())
-    server = DigiTactServer(config, core=core)
-    server.start()
-    yield server
-    server.stop(0.5)
+    with running_server(core) as server:
+        yield server
 
 
 @pytest.mark.slow

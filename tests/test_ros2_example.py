@@ -15,12 +15,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from service_helpers import free_port
+from service_helpers import running_server
 
 from digitact.clients.simulation.scenarios import home_pose
 from digitact.clients.simulation.sessions import fast_session_log
-from digitact.service.api.server import DigiTactServer
-from digitact.service.core.config import ServerConfig
 from digitact.service.core.core import DigiTactCore
 from digitact.service.models import RobotModel
 
@@ -75,10 +73,8 @@ def lbr_states(log) -> list:
 
 @pytest.fixture()
 def server():
-    server = DigiTactServer(ServerConfig(port=0, metrics_port=free_port()), core=DigiTactCore(robot_model=RobotModel()))
-    server.start()
-    yield server
-    server.stop(0.5)
+    with running_server(DigiTactCore(robot_model=RobotModel())) as server:
+        yield server
 
 
 def test_the_ros2_example_streams_lbr_state_and_logs_the_digits(server, monkeypatch):

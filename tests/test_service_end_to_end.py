@@ -9,7 +9,7 @@ import grpc
 import numpy as np
 import pytest
 from grpc_reflection.v1alpha.proto_reflection_descriptor_database import ProtoReflectionDescriptorDatabase
-from service_helpers import EventCollector, fast_log, free_port
+from service_helpers import EventCollector, fast_log, free_port, running_server
 
 from digitact.clients.client import DigiTactClient
 from digitact.clients.replay import log_batches, replay_log
@@ -33,11 +33,8 @@ def core(model):
 
 @pytest.fixture(scope="module")
 def server(core):
-    config = ServerConfig(port=0, metrics_port=free_port())
-    server = DigiTactServer(config, core=core)
-    server.start()
-    yield server
-    server.stop(0.5)
+    with running_server(core) as server:
+        yield server
 
 
 @pytest.fixture()
