@@ -4,6 +4,9 @@ Everything both sides of the wire convert (commands, statuses, events, enum tabl
 client distribution (``digitact_client.converters``) and is re-exported here for the servicer.
 """
 
+import json
+from typing import Any, Protocol
+
 from digitact.service.core.core import Classification
 from digitact.service.estimation.estimator import ContactEstimate
 from digitact_client.converters import (
@@ -43,6 +46,8 @@ __all__ = [
     "event_kinds_from_proto",
     "event_kinds_to_proto",
     "event_to_proto",
+    "feed_message",
+    "info_to_proto",
     "reply_mode_from_proto",
     "reply_mode_to_proto",
     "sample_count",
@@ -90,4 +95,34 @@ def classification_to_proto(result: Classification) -> pb.Classification:
         confidence=result.confidence,
         probabilities=list(result.probabilities),
         rejected=result.rejected,
+    )
+
+
+class _Feedable(Protocol):
+    def feed(self, samples, block=None) -> list[ContactEstimate]: ...
+
+
+def feed_message(session: _Feedable, message: pb.RobotState) -> list[pb.WrenchEstimate]:
+    """Feeds one RobotState's samples (either form) to ``session``; its replies as messages."""
+    return [estimate_to_proto(e) for e in session.feed(message.samples, block=block_of(message))]
+
+
+def info_to_proto(info: dict[str, Any]) -> pb.ServiceInfo:
+    """``DigiTactCore.info()`` as a GetInfo reply."""
+    model, robot = info["model"], info["robot_model"]
+    return pb.ServiceInfo(
+        version=info["version"],
+        model=pb.ModelInfo(
+            classes=model["classes"],
+            channels=model["channels"],
+            architecture=model["architecture"],
+            reject_threshold=model["reject_threshold"],
+            training_json=json.dumps(model["summary"], default=str),
+            source=model["source"],
+        ),
+        robot_model=pb.RobotModelInfo(
+            directives=robot["directives"], joint_names=robot["joint_names"], pad_frame=robot["pad_frame"]
+        ),
+        config_json=info["config_json"],
+        connected_robots=info["connected_robots"],
     )

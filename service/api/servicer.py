@@ -1,7 +1,6 @@
 """The DigiTact servicer: convert → call the core → convert, and map errors; nothing else lives here."""
 
 import functools
-import json
 import logging
 import threading
 import time
@@ -110,8 +109,7 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
                     if isinstance(session, RemoteSession):
                         replies = session.feed_message(message)
                     else:
-                        estimates = session.feed(message.samples, block=converters.block_of(message))
-                        replies = [converters.estimate_to_proto(e) for e in estimates]
+                        replies = converters.feed_message(session, message)
                 except InvalidArgumentError:
                     self.metrics.observe_bad_message()
                     raise
@@ -159,24 +157,7 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
 
     @unary
     def GetInfo(self, request, context):
-        info = self._core().info()
-        model, robot = info["model"], info["robot_model"]
-        return pb.ServiceInfo(
-            version=info["version"],
-            model=pb.ModelInfo(
-                classes=model["classes"],
-                channels=model["channels"],
-                architecture=model["architecture"],
-                reject_threshold=model["reject_threshold"],
-                training_json=json.dumps(model["summary"], default=str),
-                source=model["source"],
-            ),
-            robot_model=pb.RobotModelInfo(
-                directives=robot["directives"], joint_names=robot["joint_names"], pad_frame=robot["pad_frame"]
-            ),
-            config_json=info["config_json"],
-            connected_robots=info["connected_robots"],
-        )
+        return converters.info_to_proto(self._core().info())
 
     @unary
     def SendCommand(self, request, context):

@@ -12,7 +12,7 @@ import logging
 import multiprocessing
 import threading
 
-from digitact.service.api.converters import block_of, estimate_to_proto, sample_count
+from digitact.service.api.converters import feed_message, sample_count
 from digitact.service.core.config import ServiceConfig
 from digitact.service.core.errors import DomainError, UnavailableError
 from digitact.service.core.fanout import EventHub
@@ -55,8 +55,7 @@ def _worker_main(conn, config: ServiceConfig) -> None:
             elif op == "feed":
                 robot_id, data = args
                 message = pb.RobotState.FromString(data)
-                estimates = sessions[robot_id].feed(message.samples, block=block_of(message))
-                result = [estimate_to_proto(e).SerializeToString() for e in estimates]
+                result = [reply.SerializeToString() for reply in feed_message(sessions[robot_id], message)]
             elif op == "status":
                 robot_id, statuses = args
                 sessions[robot_id].report_command_status(statuses)
