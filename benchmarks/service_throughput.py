@@ -423,7 +423,7 @@ def main() -> None:
     config = Path(os.environ.get("TMPDIR", "/tmp")) / f"digitact-bench-{port}.yaml"
     metrics_port = free_port()
     config.write_text(
-        f"port: {port}\nmetrics_port: {metrics_port}\nmax_workers: 256\nsession_workers: {args.workers}\n"
+        f"port: {port}\nmetrics_port: {metrics_port}\nchain_threads: 4\nsession_workers: {args.workers}\n"
         "service:\n  limits:\n    max_robots: 256\n"
     )
     server = start_server("--config", str(config), *(["--model", args.model] if args.model else []))

@@ -1,20 +1,25 @@
-"""Server lifecycle: bind (TLS, token), health NOT_SERVING → load the core → SERVING; graceful stop."""
+"""Server lifecycle: bind (TLS, token), health NOT_SERVING → load the core → SERVING; graceful stop.
 
+The gRPC server is grpc.aio on an event loop of its own thread, so ``start``/``stop`` stay plain calls
+for the command line, tests and embedding programs.
+"""
+
+import asyncio
 import gc
 import ipaddress
 import logging
 import signal
 import threading
-from collections.abc import Callable
-from concurrent import futures
+from collections.abc import Callable, Coroutine
 from pathlib import Path
 
 import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
-from grpc_reflection.v1alpha import reflection
 
 from digitact.service.api.auth import TokenInterceptor, read_bearer_token
+from digitact.service.api.hosts import LocalSessionHost, SessionHost
 from digitact.service.api.metrics import ServiceMetrics
+from digitact.service.api.reflection_v1 import enable_reflection
 from digitact.service.api.servicer import DigiTactServicer
 from digitact.service.api.workers import SessionWorkers
 from digitact.service.core.config import ServerConfig
@@ -83,11 +88,15 @@ class DigiTactServer:
         self.config = config or ServerConfig()
         self._core_factory = (lambda: core) if core is not None else core_factory
         self.metrics = ServiceMetrics()
-        self.servicer = DigiTactServicer(self.metrics)
-        self.health = health.HealthServicer()
+        self.servicer = DigiTactServicer(self.metrics, chain_threads=self.config.chain_threads)
+        self.health: health.aio.HealthServicer | None = None
         self.port: int | None = None
+        self.host: SessionHost | None = None
         self._stopped = threading.Event()
-        self._server: grpc.Server | None = None
+        self._stopping = threading.Lock()
+        self._server: grpc.aio.Server | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._loop_thread: threading.Thread | None = None
         self.token = read_token(self.config.token_file)
         self.credentials = _credentials(self.config)
         if not is_loopback(self.config.address) and (self.credentials is None or not self.token):
@@ -107,14 +116,15 @@ class DigiTactServer:
             host = f"[{host}]"
         return f"{host}:{self.port}"
 
-    def start(self) -> int:
-        """Binds, serves health (NOT_SERVING), loads the core, then SERVING. Returns the bound port."""
+    def _on_loop(self, coroutine: Coroutine):
+        """Runs ``coroutine`` on the server's event loop and returns its result (from any other thread)."""
+        return asyncio.run_coroutine_threadsafe(coroutine, self._loop).result()
+
+    async def _bind(self) -> int:
         config = self.config
         limits = config.service.limits
-        interceptors = [TokenInterceptor(self.token)] if self.token else []
-        server = grpc.server(
-            futures.ThreadPoolExecutor(max_workers=config.max_workers, thread_name_prefix="digitact-rpc"),
-            interceptors=interceptors,
+        server = grpc.aio.server(
+            interceptors=[TokenInterceptor(self.token)] if self.token else [],
             options=[
                 ("grpc.max_receive_message_length", limits.max_message_bytes),
                 ("grpc.max_send_message_length", limits.max_message_bytes),
@@ -122,10 +132,10 @@ class DigiTactServer:
             ],
         )
         digitact_pb2_grpc.add_DigiTactServicer_to_server(self.servicer, server)
+        self.health = health.aio.HealthServicer()
         health_pb2_grpc.add_HealthServicer_to_server(self.health, server)
-        reflection.enable_server_reflection((SERVICE_NAME, health.SERVICE_NAME, reflection.SERVICE_NAME), server)
-        for name in ("", SERVICE_NAME):
-            self.health.set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
+        enable_reflection((SERVICE_NAME, health.SERVICE_NAME), server)
+        await self._set_health(health_pb2.HealthCheckResponse.NOT_SERVING)
         host = config.address if ":" not in config.address or config.address.startswith("[") else f"[{config.address}]"
         where = f"{host}:{config.port}"
         try:
@@ -136,13 +146,29 @@ class DigiTactServer:
             raise ServerSetupError(f"port: cannot bind {where} ({error})") from error
         if port == 0 and config.port != 0:
             raise ServerSetupError(f"port: cannot bind {where} (in use?)")
-        self.port = port
+        await server.start()
         self._server = server
-        server.start()
         log.info(
             "listening",
             extra={"address": where, "port": port, "tls": self.credentials is not None, "token": bool(self.token)},
         )
+        return port
+
+    async def _set_health(self, status) -> None:
+        for name in ("", SERVICE_NAME):
+            await self.health.set(name, status)
+
+    def start(self) -> int:
+        """Binds, serves health (NOT_SERVING), loads the core, then SERVING. Returns the bound port."""
+        config = self.config
+        self._loop = asyncio.new_event_loop()
+        self._loop_thread = threading.Thread(target=self._loop.run_forever, name="digitact-grpc", daemon=True)
+        self._loop_thread.start()
+        try:
+            self.port = self._on_loop(self._bind())
+        except BaseException:
+            self._end_loop()
+            raise
         if config.metrics_port:
             self.metrics.serve_http(config.metrics_address, config.metrics_port, lambda: self.servicer.core)
         core = self._core_factory() if self._core_factory else DigiTactCore(config.service)
@@ -151,26 +177,40 @@ class DigiTactServer:
         gc.collect()
         gc.freeze()
         if config.session_workers > 0:
-            self.servicer.workers = SessionWorkers(config.service, config.session_workers, core.hub)
-        self.servicer.core = core
-        for name in ("", SERVICE_NAME):
-            self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
+            self.host = SessionWorkers(config.service, config.session_workers, core.hub)
+        else:
+            self.host = LocalSessionHost(core)
+        self.servicer.attach(core, self.host)
+        self._on_loop(self._set_health(health_pb2.HealthCheckResponse.SERVING))
         log.info("serving", extra={"model": core.model_source})
-        return port
+        return self.port
+
+    def _end_loop(self) -> None:
+        loop, thread = self._loop, self._loop_thread
+        if loop is None:
+            return
+        loop.call_soon_threadsafe(loop.stop)
+        if thread is not None:
+            thread.join(10)
+        if not loop.is_running():
+            loop.close()
 
     def stop(self, grace_s: float | None = None) -> None:
         """NOT_SERVING, end subscriptions, let open streams finish within the grace period, stop."""
-        if self._server is None or self._stopped.is_set():
-            return
-        grace = self.config.grace_s if grace_s is None else grace_s
-        self.health.enter_graceful_shutdown()
-        if self.servicer.core is not None:
-            self.servicer.core.shutdown()
-        self._server.stop(grace).wait()
-        if self.servicer.workers is not None:
-            self.servicer.workers.close()
-        self._stopped.set()
-        log.info("stopped")
+        with self._stopping:
+            if self._server is None or self._stopped.is_set():
+                return
+            grace = self.config.grace_s if grace_s is None else grace_s
+            self._on_loop(self.health.enter_graceful_shutdown())
+            if self.servicer.core is not None:
+                self.servicer.core.shutdown()
+            self._on_loop(self._server.stop(grace))
+            self.servicer.close()  # the session closes the ended streams left queued
+            if self.host is not None:
+                self.host.close()
+            self._end_loop()
+            self._stopped.set()
+            log.info("stopped")
 
     def wait(self) -> None:
         """Blocks until the server has stopped."""

@@ -1,181 +1,273 @@
-"""The DigiTact servicer: convert → call the core → convert, and map errors; nothing else lives here."""
+"""The DigiTact servicer on grpc.aio: convert → call the core → convert, and map errors.
 
+Open streams hold no thread: each waits on the server's event loop. What takes CPU or may block
+(a robot's chain, a session worker's reply, opening and closing sessions, Classify) runs in the
+servicer's thread pools; one call at a time per robot stream, so a robot's messages keep their order,
+and the loop stays free for health checks, unary calls and new streams however many are open.
+"""
+
+import asyncio
 import functools
 import logging
-import threading
 import time
+from collections.abc import AsyncIterator, Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import grpc
 
 from digitact.service.api import converters
 from digitact.service.api.errors import status_for
+from digitact.service.api.hosts import HostedSession, SessionHost
 from digitact.service.api.metrics import ServiceMetrics
-from digitact.service.api.workers import RemoteSession, SessionWorkers
+from digitact.service.core.core import DigiTactCore
 from digitact.service.core.errors import InvalidArgumentError, UnavailableError
 from digitact_client.generated import digitact_pb2 as pb
 from digitact_client.generated import digitact_pb2_grpc
 
-__all__ = ["DigiTactServicer"]
+__all__ = ["DigiTactServicer", "queue_items"]
 
 log = logging.getLogger("digitact.service")
 
-# How often a waiting stream checks whether its client is still there [s].
-POLL_S = 0.25
 CANCEL_GRACE_S = 0.1
 """How long a robot stream that ended waits to learn whether it was cancelled [s]."""
 
 
-def _fail(context: grpc.ServicerContext, error: Exception, method: str) -> None:
+async def _settle(context: grpc.aio.ServicerContext) -> None:
+    ended = asyncio.Event()
+    context.add_done_callback(lambda _: ended.set())
+    try:
+        await asyncio.wait_for(ended.wait(), CANCEL_GRACE_S)
+    except TimeoutError:
+        pass
+
+
+async def _fail(context: grpc.aio.ServicerContext, error: Exception, method: str) -> None:
     code = status_for(error)
     if code == grpc.StatusCode.INTERNAL:
         log.exception("internal error in %s", method, exc_info=error)
-        context.abort(code, f"internal error ({type(error).__name__}); see the server log")
-    context.abort(code, str(error))
+        await context.abort(code, f"internal error ({type(error).__name__}); see the server log")
+    await context.abort(code, str(error))
 
 
 def unary(method):
-    """Maps the core's errors to status codes for a unary method."""
+    """Maps the core's errors to status codes for a unary method (a coroutine)."""
 
     @functools.wraps(method)
-    def wrapper(self, request, context):
+    async def wrapper(self, request, context):
         try:
-            return method(self, request, context)
+            return await method(self, request, context)
         except Exception as error:
             failure = error
-        _fail(context, failure, method.__name__)
+        await _fail(context, failure, method.__name__)
 
     return wrapper
 
 
 def streaming(method):
-    """Maps the core's errors to status codes for a server-streaming method (a generator)."""
+    """Maps the core's errors to status codes for a server-streaming method (an async generator)."""
 
     @functools.wraps(method)
-    def wrapper(self, request, context):
+    async def wrapper(self, request, context):
+        replies = method(self, request, context)
         try:
-            yield from method(self, request, context)
+            async for reply in replies:
+                yield reply
             return
         except Exception as error:
             failure = error
-        _fail(context, failure, method.__name__)
+        finally:
+            # Close the method's generator now (its finally releases the session or subscription), not
+            # whenever the collector finds it.
+            await replies.aclose()
+        await _fail(context, failure, method.__name__)
 
     return wrapper
 
 
+async def queue_items(queue) -> AsyncIterator:
+    """What a core queue (event subscription, command inbox) hands out, awaited on the event loop.
+
+    The queue's ``on_ready`` hook, called from whichever thread puts or closes, wakes this reader; it
+    ends once the queue is closed and drained.
+    """
+    loop = asyncio.get_running_loop()
+    ready = asyncio.Event()
+
+    def wake() -> None:
+        try:
+            loop.call_soon_threadsafe(ready.set)
+        except RuntimeError:  # the loop has stopped: nobody is waiting any more
+            pass
+
+    queue.on_ready = wake
+    try:
+        while True:
+            ready.clear()  # before looking, so a put after the look still wakes the wait below
+            item = queue.get(0)
+            if item is not None:
+                yield item
+                continue
+            if queue.closed:
+                return
+            await ready.wait()
+    finally:
+        queue.on_ready = None
+
+
 class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
-    """Serves one DigiTactCore; until it is loaded every call gets UNAVAILABLE."""
+    """Serves one DigiTactCore; until ``attach`` every call gets UNAVAILABLE."""
 
-    def __init__(self, metrics: ServiceMetrics | None = None) -> None:
-        self.core = None
-        self.workers: SessionWorkers | None = None
-        """Session worker processes, when the server runs sessions outside its own process."""
+    def __init__(self, metrics: ServiceMetrics | None = None, *, chain_threads: int = 4) -> None:
+        self.core: DigiTactCore | None = None
+        self.host: SessionHost | None = None
         self.metrics = metrics or ServiceMetrics()
+        self._chains = ThreadPoolExecutor(max(1, chain_threads), thread_name_prefix="digitact-chain")
+        # Classify gets its own thread so a busy fleet of robots cannot queue it.
+        self._unary = ThreadPoolExecutor(1, thread_name_prefix="digitact-classify")
 
-    def _core(self):
+    def attach(self, core: DigiTactCore, host: SessionHost) -> None:
+        """Starts serving ``core``, its robot sessions made by ``host``."""
+        self.host = host
+        self.core = core
+
+    def close(self) -> None:
+        """Waits for the chain work still queued (session closes) and stops the pools."""
+        self._chains.shutdown(wait=True)
+        self._unary.shutdown(wait=True)
+
+    def _core(self) -> DigiTactCore:
         core = self.core
         if core is None:
             raise UnavailableError("the service is still loading its models; retry shortly")
         return core
 
-    @streaming
-    def StreamRobotState(self, request_iterator, context):
-        core = self._core()
-        session, reason = None, ""
-        terminated = threading.Event()  # set when the RPC ends: before this handler returns, only by a cancel
-        if not context.add_callback(terminated.set):
-            terminated.set()  # already over
+    async def _in_pool(self, pool: ThreadPoolExecutor, call: Callable, *args, **kwargs):
+        return await asyncio.wrap_future(pool.submit(call, *args, **kwargs))
+
+    def _feed(self, session: HostedSession, message: pb.RobotState) -> list[pb.WrenchEstimate]:
+        started = time.perf_counter()
         try:
-            for message in request_iterator:
+            replies = session.feed_message(message)
+        except InvalidArgumentError:
+            self.metrics.observe_bad_message()
+            raise
+        self.metrics.observe_message(converters.sample_count(message), time.perf_counter() - started)
+        return replies
+
+    @streaming
+    async def StreamRobotState(self, request_iterator, context):
+        core = self._core()
+        host = self.host
+        session: HostedSession | None = None
+        opening: Future | None = None  # the open_session call, until it has answered
+        last: Future | None = None  # the latest call made for this stream
+        reason = ""
+        try:
+            async for message in request_iterator:
                 if session is None:
                     reply_mode = converters.reply_mode_from_proto(message.reply)
-                    factory = self.workers.open if self.workers else None
-                    session = core.open_session(message.robot_id, reply_mode, factory=factory)
+                    opening = last = self._chains.submit(
+                        core.open_session, message.robot_id, reply_mode, factory=host.open
+                    )
+                    session = await asyncio.wrap_future(opening)
+                    opening = None
                     log.info("robot connected", extra={"robot_id": session.robot_id, "peer": context.peer()})
                 elif message.robot_id and message.robot_id != session.robot_id:
                     raise InvalidArgumentError(
                         "robot_id", f"{message.robot_id!r} on a stream opened as {session.robot_id!r}"
                     )
                 if message.command_status:
-                    session.report_command_status(
-                        [
-                            converters.command_status_from_proto(status, f"command_status[{i}]")
-                            for i, status in enumerate(message.command_status)
-                        ]
-                    )
-                    if not message.samples and not message.HasField("block"):
+                    statuses = [
+                        converters.command_status_from_proto(status, f"command_status[{i}]")
+                        for i, status in enumerate(message.command_status)
+                    ]
+                    last = self._chains.submit(session.report_command_status, statuses)
+                    await asyncio.wrap_future(last)
+                    if converters.sample_count(message) == 0:
                         continue
-                started = time.perf_counter()
-                try:
-                    if isinstance(session, RemoteSession):
-                        replies = session.feed_message(message)
-                    else:
-                        replies = converters.feed_message(session, message)
-                except InvalidArgumentError:
-                    self.metrics.observe_bad_message()
-                    raise
-                self.metrics.observe_message(converters.sample_count(message), time.perf_counter() - started)
-                yield from replies
-        except grpc.RpcError:
-            # The request stream broke under us: the client cancelled or its connection dropped. Nobody is
-            # left to tell; end quietly.
+                last = self._chains.submit(self._feed, session, message)
+                for reply in await asyncio.wrap_future(last):
+                    yield reply
+            # A cancel can reach the request stream as its plain end and the RPC's cancellation a moment
+            # later: give it that moment before taking the end for a clean one.
+            await _settle(context)
+            if context.cancelled():
+                reason = "client went away"
+        except asyncio.CancelledError:
+            # The client cancelled or its connection dropped: nobody is left to tell.
             reason = "client went away"
+            raise
         except Exception as error:
             reason = str(error) or type(error).__name__
             raise
         finally:
-            if session is not None:
-                # A cancel can reach the request stream as its plain end, the RPC's termination a moment
-                # later: give it that moment before taking the end for a clean one.
-                if not reason and terminated.wait(CANCEL_GRACE_S):
-                    reason = "client went away"
-                core.close_session(session, reason)
-                log.info(
-                    "robot disconnected",
-                    extra={"robot_id": session.robot_id, "samples": session.samples_in, "reason": reason or "done"},
-                )
+            if session is not None or opening is not None:
+                # Not awaited: a cancelled stream must not wait, and the pool runs it after this stream's
+                # last call (which it waits for), so nothing of the session runs twice at once.
+                self._chains.submit(self._end_stream, core, session, opening, last, reason)
+
+    def _end_stream(
+        self,
+        core: DigiTactCore,
+        session: HostedSession | None,
+        opening: Future | None,
+        last: Future | None,
+        reason: str,
+    ) -> None:
+        if last is not None:
+            try:
+                last.result()
+            except Exception:  # the stream's own error: already answered
+                pass
+        if session is None and opening is not None:
+            # Cancelled while the session was opening: close what was opened.
+            try:
+                session = opening.result()
+            except Exception:
+                return
+        if session is None:
+            return
+        core.close_session(session, reason)
+        log.info(
+            "robot disconnected",
+            extra={"robot_id": session.robot_id, "samples": session.samples_in, "reason": reason or "done"},
+        )
 
     @streaming
-    def SubscribeEvents(self, request, context):
+    async def SubscribeEvents(self, request, context):
         core = self._core()
         subscription = core.subscribe(list(request.robot_ids), converters.event_kinds_from_proto(request.kinds))
-        context.add_callback(subscription.close)  # a cancelled client wakes the waiting reader
         try:
-            while context.is_active():
-                item = subscription.get(timeout=POLL_S)
-                if item is None:
-                    if subscription.closed and context.is_active():
-                        raise UnavailableError("the server is shutting down; reconnect to another or later")
-                    continue
+            async for item in queue_items(subscription):
                 yield converters.event_to_proto(*item)
+            if not context.done():
+                raise UnavailableError("the server is shutting down; reconnect to another or later")
         finally:
             core.unsubscribe(subscription)
 
     @unary
-    def Classify(self, request, context):
-        result = self._core().classify(list(request.channels), request.values, request.t)
+    async def Classify(self, request, context):
+        core = self._core()
+        result = await self._in_pool(self._unary, core.classify, list(request.channels), request.values, request.t)
         return converters.classification_to_proto(result)
 
     @unary
-    def GetInfo(self, request, context):
+    async def GetInfo(self, request, context):
         return converters.info_to_proto(self._core().info())
 
     @unary
-    def SendCommand(self, request, context):
+    async def SendCommand(self, request, context):
         self._core().send_command(converters.command_from_proto(request))
         return pb.SendCommandReply(delivered=True)
 
     @streaming
-    def SubscribeCommands(self, request, context):
+    async def SubscribeCommands(self, request, context):
         core = self._core()
         inbox = core.open_command_inbox(request.robot_id)
-        context.add_callback(inbox.close)
         try:
-            while context.is_active():
-                command = inbox.get(timeout=POLL_S)
-                if command is None:
-                    if inbox.closed and context.is_active():
-                        raise UnavailableError("the server is shutting down; reconnect to another or later")
-                    continue
+            async for command in queue_items(inbox):
                 yield converters.command_to_proto(command)
+            if not context.done():
+                raise UnavailableError("the server is shutting down; reconnect to another or later")
         finally:
             core.close_command_inbox(inbox)

@@ -2,6 +2,7 @@
 
 import threading
 from collections import deque
+from collections.abc import Callable
 
 from digitact.service.core.errors import AlreadyExistsError, NotFoundError, ResourceExhaustedError
 from digitact_client.commands import COMMAND_KINDS, COMMAND_STATES, Command, CommandStatus
@@ -18,6 +19,8 @@ class CommandInbox:
         self.closed = False
         self._queue: deque[Command] = deque()
         self._ready = threading.Condition()
+        self.on_ready: Callable[[], None] | None = None
+        """Called (from the sending thread) after each put and on close: an asyncio reader's wake-up."""
 
     def put(self, command: Command) -> None:
         """Queues ``command``; ResourceExhaustedError when the robot has not read ``size`` of them."""
@@ -26,6 +29,8 @@ class CommandInbox:
                 raise ResourceExhaustedError(f"robot_id: {self.robot_id!r} has {self.size} unread commands")
             self._queue.append(command)
             self._ready.notify()
+        if self.on_ready is not None:
+            self.on_ready()
 
     def get(self, timeout: float | None = None) -> Command | None:
         """The next command; None on timeout or once closed."""
@@ -38,13 +43,16 @@ class CommandInbox:
         with self._ready:
             self.closed = True
             self._ready.notify_all()
+        if self.on_ready is not None:
+            self.on_ready()
 
 
 class CommandRouter:
     """Robots' command inboxes by robot id; ``send`` refuses when the robot has none or it is full."""
 
-    def __init__(self, *, queue_size: int) -> None:
+    def __init__(self, *, queue_size: int, max_inboxes: int = 64) -> None:
         self._queue_size = queue_size
+        self._max = max_inboxes
         self._inboxes: dict[str, CommandInbox] = {}
         self._lock = threading.Lock()
 
@@ -52,6 +60,10 @@ class CommandRouter:
         with self._lock:
             if robot_id in self._inboxes:
                 raise AlreadyExistsError(f"robot_id: {robot_id!r} already has a command subscription")
+            if len(self._inboxes) >= self._max:
+                raise ResourceExhaustedError(
+                    f"max_command_subscriptions: {self._max} command subscriptions are open, the limit of this server"
+                )
             inbox = self._inboxes[robot_id] = CommandInbox(robot_id, self._queue_size)
         return inbox
 

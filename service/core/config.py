@@ -26,8 +26,10 @@ class LimitsConfig:
     """Largest message the server receives [bytes] (gRPC answers RESOURCE_EXHAUSTED beyond)."""
     max_robots: int = 64
     """Robot state streams at once."""
-    max_subscribers: int = 256
-    """Event subscriptions at once."""
+    max_subscribers: int = 1024
+    """Event subscriptions at once (an idle one costs a queue, no thread)."""
+    max_command_subscriptions: int = 64
+    """Command subscriptions (one per robot id) at once."""
     event_queue_size: int = 1024
     """Events held for a subscriber that reads slowly; beyond it the oldest are dropped (and counted)."""
     command_queue_size: int = 32
@@ -76,8 +78,9 @@ class ServerConfig:
     """Prometheus metrics on this HTTP port (0: off)."""
     metrics_address: str = "127.0.0.1"
     """Interface for the metrics endpoint."""
-    max_workers: int = 128
-    """Server threads: each open stream holds one."""
+    chain_threads: int = 4
+    """Threads that run the robots' chains, Classify and session closes off the event loop (streams
+    themselves hold no thread). More than the robots that feed at once gains nothing."""
     grace_s: float = 5.0
     """On SIGTERM/SIGINT, how long open streams may take to finish [s]."""
     session_workers: int = 0

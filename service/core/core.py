@@ -68,7 +68,9 @@ class DigiTactCore:
         self.digit_model.predict(np.zeros((1, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32))
         limits = self.config.limits
         self.hub = EventHub(queue_size=limits.event_queue_size, max_subscribers=limits.max_subscribers)
-        self.commands = CommandRouter(queue_size=limits.command_queue_size)
+        self.commands = CommandRouter(
+            queue_size=limits.command_queue_size, max_inboxes=limits.max_command_subscriptions
+        )
         self._sessions: dict[str, RobotSession] = {}
         self._lock = threading.Lock()
 
@@ -87,11 +89,13 @@ class DigiTactCore:
             if robot_id in self._sessions:
                 raise AlreadyExistsError(f"robot_id: {robot_id!r} is already streaming (one stream per robot)")
             if len(self._sessions) >= self.config.limits.max_robots:
-                raise ResourceExhaustedError(f"{len(self._sessions)} robots streaming, the limit of this server")
+                raise ResourceExhaustedError(
+                    f"max_robots: {len(self._sessions)} robots are streaming, the limit of this server"
+                )
             # Reserve the id before the (slower) recognizer is built, so a racing duplicate is refused.
             self._sessions[robot_id] = None  # type: ignore[assignment]
         try:
-            session = factory(robot_id, reply_mode) if factory else self._local_session(robot_id)
+            session = factory(robot_id, reply_mode) if factory else self.new_local_session(robot_id)
         except BaseException:
             with self._lock:
                 del self._sessions[robot_id]
@@ -101,7 +105,8 @@ class DigiTactCore:
             self._sessions[robot_id] = session
         return session
 
-    def _local_session(self, robot_id: str) -> RobotSession:
+    def new_local_session(self, robot_id: str) -> RobotSession:
+        """A session in this process (no id bookkeeping: ``open_session`` does that)."""
         recognizer = DigitRecognizer(self.robot_model, self.digit_model, self.config.recognizer)
         return RobotSession(
             robot_id, recognizer, self.hub, max_samples_per_message=self.config.limits.max_samples_per_message

@@ -8,7 +8,7 @@ memory beyond ``queue_size`` events per subscriber.
 import threading
 import time
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 from digitact.service.core.errors import ResourceExhaustedError
 from digitact_client.events import EVENT_KINDS, PublishedEvent
@@ -29,6 +29,8 @@ class Subscription:
         self._closed = False
         self._ready = threading.Condition()
         self.dropped_total = 0
+        self.on_ready: Callable[[], None] | None = None
+        """Called (from the publishing thread) after each put and on close: an asyncio reader's wake-up."""
 
     def wants(self, event: PublishedEvent) -> bool:
         return (not self.robot_ids or event.robot_id in self.robot_ids) and (not self.kinds or event.kind in self.kinds)
@@ -52,7 +54,9 @@ class Subscription:
             self._queue.append([event, self._dropped])
             self._dropped = 0
             self._ready.notify()
-            return bool(lost)
+        if self.on_ready is not None:
+            self.on_ready()
+        return bool(lost)
 
     def get(self, timeout: float | None = None) -> tuple[PublishedEvent, int] | None:
         """The next event and how many were dropped before it; None on timeout or once closed and drained."""
@@ -72,6 +76,8 @@ class Subscription:
         with self._ready:
             self._closed = True
             self._ready.notify_all()
+        if self.on_ready is not None:
+            self.on_ready()
 
     def __len__(self) -> int:
         return len(self._queue)
@@ -98,7 +104,9 @@ class EventHub:
         subscription = Subscription(robot_ids, kinds, self._queue_size)
         with self._lock:
             if len(self._subscriptions) >= self._max:
-                raise ResourceExhaustedError(f"{self._max} event subscriptions open, the limit of this server")
+                raise ResourceExhaustedError(
+                    f"max_subscribers: {self._max} event subscriptions are open, the limit of this server"
+                )
             self._subscriptions.append(subscription)
         return subscription
 
