@@ -202,13 +202,22 @@ class ContactEstimator:
         the next step, so pass fresh arrays.
         """
         self._check_inputs(tau_measured, tau_ext)
-        context = self.observer.context
         if self._passthrough:
-            self.model.plant.SetPositions(context, q)
+            wrench, residual = self.wrench_solver.solve(q, tau_ext)
         else:
             tau_ext = self.observer.step(t, q, v, tau_measured)
-        wrench, residual = self.wrench_solver.solve(q, tau_ext, context)
+            wrench, residual = self.wrench_solver.solve(q, tau_ext, self.observer.context)
         return ContactEstimate(t, tau_ext, wrench, residual, source=self, motion=self.motion_weight)
+
+    @property
+    def keyframe_reuse(self) -> float:
+        """The fraction of the observer's samples since it was made that reused a keyframe's dynamics
+        instead of calling Drake (``MomentumObserverConfig.keyframe_rad``); 0 in passthrough mode."""
+        if self._passthrough:
+            return 0.0
+        keyframes = getattr(self.observer, "keyframes", None) or [self.observer.keyframe]
+        samples = sum(key.samples for key in keyframes)
+        return sum(key.reused for key in keyframes) / samples if samples else 0.0
 
     @property
     def motion_weight(self) -> float:
@@ -239,8 +248,6 @@ class ContactEstimator:
         if not self._passthrough:
             tau_ext = self.observer.step_block(t, q, v, tau_measured)
             motion = getattr(self.observer, "block_motion_weights", None)
-        else:
-            self.model.plant.SetPositions(self.observer.context, q[-1])
         wrench, residual = self.wrench_solver.solve_block(q, tau_ext)
         return EstimateBlock(t, np.hstack([tau_ext, wrench]), residual, self, motion)
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.multibody.tree import MultibodyForces
 
+from digitact.service.estimation.keyframes import Keyframe
 from digitact.service.filters import first_order_run
 from digitact.service.models import NUM_JOINTS, RobotModel
 
@@ -112,6 +113,17 @@ class MomentumObserverConfig:
     """
     velocity_cutoff_hz: float = 40.0
     """``momentum``: cut-off of the filtered derivative of q used when a stream carries no v [Hz]."""
+    keyframe_rad: float = 1e-4
+    """Reuse M(q) and τ_g(q) from the last keyframe while the joints stay within this distance of it
+    (Euclidean norm of q − q_key) [rad], leaving out C(q, v) v meanwhile; evaluate them exactly, and
+    make a new keyframe, once q strays further (``keyframes``). 0: every sample exact.
+
+    1e-4 rad, five times the spread of 2 µrad encoder noise over seven joints (below ~2e-5 a holding
+    arm's noise alone moves the keyframe): on a simulated stroke with encoder noise (500 Hz and
+    1 kHz, with exact, noisy or no v) 91–96 % of the samples reuse the keyframe, and the pad wrench
+    differs from per-sample exact evaluation by 0.09–0.11 % RMS of the touch's (5e-5: 0.05 %, 81–92 %
+    reused; 2e-4: 0.2 %, 95–98 %); on a free swing every sample but ~1 % is exact and τ_ext differs
+    by at most 1.1 mN·m (2e-4: 3 mN·m). tests/test_keyframes.py checks these bounds."""
 
     def __post_init__(self) -> None:
         if self.method not in OBSERVER_METHODS:
@@ -146,6 +158,8 @@ class MomentumObserverConfig:
             raise ValueError(f"gain must be positive, got {self.gain}")
         if not self.velocity_cutoff_hz > 0:
             raise ValueError(f"velocity_cutoff_hz must be positive, got {self.velocity_cutoff_hz}")
+        if not self.keyframe_rad >= 0:
+            raise ValueError(f"keyframe_rad must be ≥ 0, got {self.keyframe_rad!r}")
 
 
 def smoothing_factor(rate: float, dt: float) -> float:
@@ -236,6 +250,8 @@ class MomentumObserver:
         self._velocity = FirstOrderFilter(self.config.velocity_cutoff_hz)
         self._bias = FirstOrderFilter(self.config.velocity_cutoff_hz)
         self._no_forces = MultibodyForces(self._plant)  # applied forces for inverse dynamics: none
+        self.keyframe = Keyframe(self.config.keyframe_rad)
+        """Where the dynamics were last evaluated (``keyframes``); the context holds its positions."""
         self.reset()
 
     @property
@@ -253,6 +269,8 @@ class MomentumObserver:
         self._h_prev = np.zeros(NUM_JOINTS)
         self._tau_prev = np.zeros(NUM_JOINTS)
         self._fast_path: bool | None = None  # which update ran last (they keep different history)
+        self._reuse = False  # the fast path's last sample stayed near the keyframe
+        self.keyframe.clear()
         self._r = np.zeros(NUM_JOINTS)
         self._velocity.reset()
         self._bias.reset()
@@ -280,11 +298,18 @@ class MomentumObserver:
             difference = np.zeros(NUM_JOINTS) if self._q_prev is None else (q - self._q_prev) / dt
             v = self._velocity.step(dt, difference)
             self._q_prev = q
-        plant, context = self._plant, self._context
-        plant.SetPositions(context, q)
-        plant.SetVelocities(context, v)
-        M = plant.CalcMassMatrix(context)
-        h = plant.CalcBiasTerm(context) - tau_measured - plant.CalcGravityGeneralizedForces(context)
+        plant, context, key = self._plant, self._context, self.keyframe
+        if key.near(q):
+            # Holding still: the keyframe's M and τ_g; C(q, v) v, quadratic in a tiny v, left out.
+            M = key.mass
+            h = -tau_measured - key.gravity
+        else:
+            plant.SetPositions(context, q)
+            plant.SetVelocities(context, v)
+            M = plant.CalcMassMatrix(context)
+            gravity = plant.CalcGravityGeneralizedForces(context)
+            h = plant.CalcBiasTerm(context) - tau_measured - gravity
+            key.move_to(q, gravity, M)
         if estimate_velocity:
             h = self._bias.step(dt, h)
         if self._t_prev is not None:
@@ -307,15 +332,25 @@ class MomentumObserver:
     def _step_inverse_dynamics(
         self, t: float, dt: float, q: np.ndarray, v: np.ndarray, tau_measured: np.ndarray
     ) -> np.ndarray:
-        """``step`` for measured v and the ``hold`` quadrature (the context still holds the last sample)."""
-        plant, context = self._plant, self._context
+        """``step`` for measured v and the ``hold`` quadrature (the context holds the previous sample,
+        or the keyframe it stayed near)."""
+        plant, context, key = self._plant, self._context, self.keyframe
         if self._t_prev is not None:
-            # τ_ID(q_{k−1}, v_{k−1}, Δv/dt) = M Δv/dt + C v − τ_g at the previous sample.
-            inverse_dynamics = plant.CalcInverseDynamics(context, (v - self._v_prev) / dt, self._no_forces)
-            innovation = inverse_dynamics - plant.CalcGravityGeneralizedForces(context) - self._tau_prev
+            if self._reuse:
+                # The previous sample held still near the keyframe: M and τ_g from there, C v left out.
+                innovation = key.mass_matrix(plant, context) @ ((v - self._v_prev) / dt) - key.gravity
+            else:
+                # τ_ID(q_{k−1}, v_{k−1}, Δv/dt) = M Δv/dt + C v − τ_g at the previous sample.
+                gravity = plant.CalcGravityGeneralizedForces(context)
+                key.gravity = gravity
+                innovation = plant.CalcInverseDynamics(context, (v - self._v_prev) / dt, self._no_forces) - gravity
+            innovation -= self._tau_prev
             self._r = self._r + smoothing_factor(self.config.gain, dt) * (innovation - self._r)
-        plant.SetPositions(context, q)
-        plant.SetVelocities(context, v)
+        self._reuse = key.near(q)
+        if not self._reuse:
+            plant.SetPositions(context, q)
+            plant.SetVelocities(context, v)
+            key.move_to(q)  # τ_g there comes with the next sample's inverse dynamics
         self._t_prev, self._v_prev, self._tau_prev = t, v, tau_measured
         return self._r
 
@@ -338,18 +373,28 @@ class MomentumObserver:
             for k in range(n):
                 out[k] = self.step(float(t[k]), q[k], None if v is None else v[k], tau_measured[k])
             return out
-        plant, context, no_forces = self._plant, self._context, self._no_forces
+        plant, context, no_forces, key = self._plant, self._context, self._no_forces, self.keyframe
         first = 0 if previous_t else 1  # the first sample after a reset has no innovation
         innovation = np.empty((n - first, NUM_JOINTS))
         acceleration = np.diff(np.vstack([self._v_prev[None], v]), axis=0)[first:] / dt[:, None]
         state = np.hstack([q, v])
+        reuse = self._reuse
         for k in range(n):
             if k >= first:
+                # As ``_step_inverse_dynamics``: the keyframe's M and τ_g while the arm held still, else
                 # τ_ID at the previous sample (the context's state) for the mean acceleration since.
-                innovation[k - first] = plant.CalcInverseDynamics(
-                    context, acceleration[k - first], no_forces
-                ) - plant.CalcGravityGeneralizedForces(context)
-            plant.SetPositionsAndVelocities(context, state[k])
+                if reuse:
+                    innovation[k - first] = key.mass_matrix(plant, context) @ acceleration[k - first] - key.gravity
+                else:
+                    gravity = plant.CalcGravityGeneralizedForces(context)
+                    key.gravity = gravity
+                    inverse_dynamics = plant.CalcInverseDynamics(context, acceleration[k - first], no_forces)
+                    innovation[k - first] = inverse_dynamics - gravity
+            reuse = key.near(q[k])
+            if not reuse:
+                plant.SetPositionsAndVelocities(context, state[k])
+                key.move_to(q[k])
+        self._reuse = reuse
         innovation -= np.vstack([self._tau_prev[None], tau_measured[:-1]])[first:]
         out = np.empty((n, NUM_JOINTS))
         out[:first] = self._r

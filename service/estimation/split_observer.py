@@ -46,6 +46,7 @@ import numpy as np
 from pydrake.multibody.tree import MultibodyForces
 
 from digitact.service.estimation.chain_filter import ChainFilter, readout_noise_gain
+from digitact.service.estimation.keyframes import Keyframe
 from digitact.service.estimation.observer import MomentumObserver, MomentumObserverConfig
 from digitact.service.models import NUM_JOINTS, RobotModel
 
@@ -151,9 +152,12 @@ class SplitObserver:
         self.config = config
         self.model = model
         self._plant = model.plant
-        self._context = model.create_context()  # at the raw q: gravity, and the wrench fit's Jacobian
+        self._context = model.create_context()  # at the keyframe's raw q: gravity, M, the wrench fit's Jacobian
         self._filtered_context = model.create_context()  # at (q_f, v_f): the dynamic part
         self._no_forces = MultibodyForces(self._plant)
+        self.keyframe = Keyframe(config.keyframe_rad)
+        """Where τ_g (and M) were last evaluated (``keyframes``); ``_context`` holds its positions."""
+        self._reuse = False  # the last sample stayed near the keyframe
         self.position_noise_rad: np.ndarray | None = None
         """(7,) the joints' position noise learnt at the stream's start [rad] (None: not yet)."""
         self.velocity_noise_rad_s: np.ndarray | None = None
@@ -173,6 +177,11 @@ class SplitObserver:
     def context(self):
         """The plant context at the last sample's raw positions (shared with the wrench fit)."""
         return self._momentum.context if self._use_momentum else self._context
+
+    @property
+    def keyframes(self) -> list[Keyframe]:
+        """The keyframes of the estimators in use (this one's, and the momentum observer's beside it)."""
+        return [self.keyframe] if self._momentum is None else [self.keyframe, self._momentum.keyframe]
 
     @property
     def method_in_use(self) -> str:
@@ -212,6 +221,8 @@ class SplitObserver:
         self._set_chain(ChainFilter(self.config.kinematic_order, self.config.kinematic_bandwidth_hz))
         self._use_momentum = False
         self._momentum_provisional = False
+        self.keyframe.clear()
+        self._reuse = False
         if self._momentum is not None:
             self._momentum.reset()
         self._learning: list[tuple[float, np.ndarray, np.ndarray]] | None = None
@@ -261,7 +272,7 @@ class SplitObserver:
             times = np.array([learning[0][0], learning[-1][0]])
             dt = float(np.diff(times)[0]) / (len(learning) - 1)
             self._momentum_provisional = self._velocity_is_clean(
-                learning, self._plant.CalcMassMatrix(self._context), dt
+                learning, self.keyframe.mass_matrix(self._plant, self._context), dt
             )
         if not done:
             return
@@ -269,7 +280,7 @@ class SplitObserver:
         self._momentum_provisional = False
         times = np.array([sample[0] for sample in learning])
         dt = float(np.median(np.diff(times)))
-        mass_matrix = self._plant.CalcMassMatrix(self._context)
+        mass_matrix = self.keyframe.mass_matrix(self._plant, self._context)
         self.position_noise_rad = np.maximum(
             position_noise(np.array([sample[1] for sample in learning])), POSITION_NOISE_FLOOR_RAD
         )
@@ -318,9 +329,16 @@ class SplitObserver:
             t_prev = None  # v stopped coming, or a gap: learn the stream again
             self.reset()
         self._t_prev = t
-        plant, context = self._plant, self._context
-        plant.SetPositions(context, q)
-        s = -tau_measured - plant.CalcGravityGeneralizedForces(context)
+        key = self.keyframe
+        self._reuse = reuse = key.near(q)
+        if reuse:
+            gravity = key.gravity  # holding still: the keyframe's (the context stays there)
+        else:
+            plant, context = self._plant, self._context
+            plant.SetPositions(context, q)
+            gravity = plant.CalcGravityGeneralizedForces(context)
+            key.move_to(q, gravity)
+        s = -tau_measured - gravity
         restart = t_prev is None or t - t_prev > config.max_gap_s
         if restart:
             # Stream start or a gap the filters should not bridge: start at rest at this sample.
@@ -352,7 +370,12 @@ class SplitObserver:
         return (1.0 - beta) * (self._fast + dynamic) + beta * matched
 
     def _dynamic(self, kinematics: np.ndarray) -> np.ndarray:
-        """M(q̂) â + C(q̂, v̂) v̂ by inverse dynamics with no applied forces; ``kinematics`` (3, 7)."""
+        """M(q̂) â + C(q̂, v̂) v̂ by inverse dynamics with no applied forces; ``kinematics`` (3, 7).
+
+        While the sample holds still near the keyframe: M(q_key) â, with C v̂ (quadratic in a tiny v̂)
+        left out."""
+        if self._reuse:
+            return self.keyframe.mass_matrix(self._plant, self._context) @ kinematics[2]
         plant, filtered = self._plant, self._filtered_context
         plant.SetPositions(filtered, kinematics[0])
         plant.SetVelocities(filtered, kinematics[1])
@@ -387,21 +410,24 @@ class SplitObserver:
 
     def state_size(self) -> int:
         """Length of ``state_vector`` (for a Drake system's discrete state)."""
-        return 4 + NUM_JOINTS + (self._chain.order + 1) * 2 * NUM_JOINTS
+        return 4 + NUM_JOINTS + (self._chain.order + 1) * 2 * NUM_JOINTS + 1 + 2 * NUM_JOINTS
 
     def state_vector(self) -> np.ndarray:
         """The filters' memory as one vector: [started, t_prev, β, last motion t, fast path (7),
-        chain state (order × 14), chain input (14)]. Only for a fixed bandwidth and ``split``: the
-        noise learning of ``adapt_bandwidth`` and ``auto`` keeps lists, not a vector."""
+        chain state (order × 14), chain input (14), keyframe known, keyframe q (7), its τ_g (7)].
+        Only for a fixed bandwidth and ``split``: the noise learning of ``adapt_bandwidth`` and
+        ``auto`` keeps lists, not a vector."""
         if self._t_prev is None:
             return np.zeros(self.state_size())
-        chain = self._chain
+        chain, key = self._chain, self.keyframe
+        keyframe = np.zeros(1 + 2 * NUM_JOINTS) if key.q is None else np.concatenate([[1.0], key.q, key.gravity])
         return np.concatenate(
             [
                 [1.0, self._t_prev, self._beta, max(self._last_motion_t, -1e300)],
                 self._fast,
                 chain.state.ravel(),
                 chain.last_input,
+                keyframe,
             ]
         )
 
@@ -417,6 +443,15 @@ class SplitObserver:
         self._chain.state = np.array(x[start : start + n * m]).reshape(n, m)
         self._chain.last_input = np.array(x[start + n * m : start + n * m + m])
         self._learning = None
+        # The keyframe is part of the memory (a Drake system keeps nothing else): the context goes
+        # back there, and M there is evaluated again if needed (the same numbers: a function of q).
+        start += n * m + m
+        if x[start] < 0.5:
+            self.keyframe.clear()
+        else:
+            q_key = x[start + 1 : start + 1 + NUM_JOINTS]
+            self.keyframe.move_to(q_key, np.array(x[start + 1 + NUM_JOINTS : start + 1 + 2 * NUM_JOINTS]))
+            self._plant.SetPositions(self._context, self.keyframe.q)
 
     def step_block(self, t: np.ndarray, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
         """``step`` for n samples: t (n,), q, tau_measured (n, 7) → τ̂_ext (n, 7) after each sample."""

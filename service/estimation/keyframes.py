@@ -1,0 +1,73 @@
+"""Drake's dynamics at keyframes: M(q) and τ_g(q) reused while the arm holds still.
+
+People write on the pad while the arm holds still, so the joint positions wander only by the
+encoders' noise and a compliant arm's small give under the finger. Over such a spell M(q) and
+τ_g(q) hardly change, yet evaluating them costs most of an observer's time per sample. A
+``Keyframe`` remembers where they were last evaluated; while q stays within a bound of that place
+(``MomentumObserverConfig.keyframe_rad``) the observers reuse them, and once q strays further they
+evaluate exactly again there. Velocity terms (C(q, v) v) are left out while reusing: the arm is
+barely moving then (see ``MomentumObserverConfig.keyframe_rad`` for the error measured).
+"""
+
+import numpy as np
+
+__all__ = ["Keyframe"]
+
+
+class Keyframe:
+    """The joint positions where Drake last evaluated the arm's dynamics, and what it found there.
+
+    The observer keeps its plant context at the keyframe (it sets positions only when it moves the
+    keyframe), so the mass matrix, needed only once a sample reuses the keyframe, is evaluated
+    lazily there (``mass_matrix``): a moving arm, whose every sample is a keyframe, never pays it.
+    """
+
+    __slots__ = ("_tolerance2", "gravity", "mass", "q", "reused", "samples")
+
+    def __init__(self, bound_rad: float) -> None:
+        # Compare squared Euclidean distances (no square root per sample); a negative tolerance
+        # (bound 0) never matches, so every sample is evaluated exactly.
+        self._tolerance2 = bound_rad * bound_rad if bound_rad > 0 else -1.0
+        self.samples = 0
+        """Samples asked about since the observer was made (``near`` calls)."""
+        self.reused = 0
+        """Of these, the ones that reused the keyframe (no Drake call for the dynamics)."""
+        self.clear()
+
+    def clear(self) -> None:
+        """Forgets the keyframe: the next sample is evaluated exactly (and becomes the keyframe)."""
+        self.q: np.ndarray | None = None
+        """(7,) positions of the keyframe [rad] (None: none yet)."""
+        self.gravity: np.ndarray | None = None
+        """(7,) τ_g(q_key) [N·m], once evaluated."""
+        self.mass: np.ndarray | None = None
+        """(7, 7) M(q_key) [kg m²], once evaluated (see ``mass_matrix``)."""
+
+    def near(self, q: np.ndarray) -> bool:
+        """Whether ``q`` is within the bound of the keyframe, so its dynamics may be reused."""
+        self.samples += 1
+        key = self.q
+        if key is None:
+            return False
+        moved = q - key
+        if moved @ moved <= self._tolerance2:
+            self.reused += 1
+            return True
+        return False
+
+    def move_to(self, q: np.ndarray, gravity: np.ndarray | None = None, mass: np.ndarray | None = None) -> None:
+        """Makes ``q`` the keyframe (copied: callers' block views may be reused), with what is known there."""
+        self.q = np.array(q, dtype=float)
+        self.gravity = gravity
+        self.mass = mass
+
+    def mass_matrix(self, plant, context) -> np.ndarray:
+        """M(q_key), evaluated on first use; ``context`` must hold the keyframe's positions."""
+        if self.mass is None:
+            self.mass = plant.CalcMassMatrix(context)
+        return self.mass
+
+    @property
+    def reuse_fraction(self) -> float:
+        """The fraction of samples that reused the keyframe (0 before any)."""
+        return self.reused / self.samples if self.samples else 0.0
