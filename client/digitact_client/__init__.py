@@ -10,10 +10,11 @@ Needs grpcio, protobuf and numpy only; the server (the ``digitact`` distribution
 PyTorch) imports its wire types and converters from here, so both sides share one copy.
 """
 
-from digitact_client.client import DigiTactClient, ReceivedEvent
+from digitact_client.client import DigiTactClient, EventSubscription, ReceivedEvent
 from digitact_client.commands import Command, CommandStatus
 from digitact_client.events import (
     DigitEvent,
+    EstimatorReset,
     NumberEvent,
     PublishedEvent,
     RobotConnection,
@@ -28,6 +29,8 @@ __all__ = [
     "CommandStatus",
     "DigiTactClient",
     "DigitEvent",
+    "EstimatorReset",
+    "EventSubscription",
     "NumberEvent",
     "PublishedEvent",
     "ReceivedEvent",

@@ -5,10 +5,17 @@
             print(event.robot_id, event.payload.digit)
 
 Event streams reconnect with exponential backoff when the server goes away and
-never deliver an event twice (they remember (robot, session, sequence)).
+never deliver an event twice (they remember (robot, session, sequence)). A
+subscription is live once the server's first message (``subscribed``) came:
+
+    with client.subscribe(["robot-1"], ["digit"]) as events:
+        events.wait_live()          # from now on no event is missed
+        start_the_robot()
+        for event in events: ...
 """
 
 import logging
+import queue
 import threading
 import time
 from collections import deque
@@ -25,9 +32,9 @@ from digitact_client.events import PublishedEvent
 from digitact_client.generated import digitact_pb2 as pb
 from digitact_client.generated import digitact_pb2_grpc
 from digitact_client.health import check_health
-from digitact_client.samples import RobotSampleBatch, block_to_proto, samples_to_proto
+from digitact_client.samples import RobotSampleBatch, block_to_proto, sample_list_to_proto
 
-__all__ = ["DigiTactClient", "ReceivedEvent"]
+__all__ = ["DigiTactClient", "EventSubscription", "ReceivedEvent"]
 
 log = logging.getLogger("digitact.client")
 
@@ -144,7 +151,7 @@ class DigiTactClient:
                 if isinstance(item, RobotSampleBatch) and columnar:
                     message.block.CopyFrom(block_to_proto(item))
                 elif isinstance(item, RobotSampleBatch):
-                    message.samples.extend(samples_to_proto(item))
+                    message.samples.CopyFrom(sample_list_to_proto(item))
                 else:
                     message.command_status.extend(converters.command_status_to_proto(s) for s in item)
                 yield message
@@ -163,11 +170,15 @@ class DigiTactClient:
         reconnect: bool = True,
         max_backoff_s: float = 5.0,
         stop: threading.Event | None = None,
+        live: threading.Event | None = None,
     ) -> Iterator[ReceivedEvent]:
         """Events as they happen, reconnecting with backoff (1/4 s doubling to ``max_backoff_s``).
 
-        Ends when ``stop`` is set (checked between events and while reconnecting), or on an
-        error that retrying cannot fix (INVALID_ARGUMENT, UNAUTHENTICATED, ...).
+        ``live``, when given, is set when the server says the subscription is live (its first
+        message, ``subscribed``, which is not yielded) and cleared while the stream is lost. Ends
+        when ``stop`` is set (checked between events and while reconnecting), or on an error that
+        retrying cannot fix (INVALID_ARGUMENT, UNAUTHENTICATED, ...). ``subscribe`` wraps this
+        with a ``wait_live``.
         """
         request = pb.SubscribeRequest(robot_ids=list(robot_ids), kinds=converters.event_kinds_to_proto(kinds))
         seen: deque[tuple[str, str, int]] = deque(maxlen=4096)
@@ -181,6 +192,10 @@ class DigiTactClient:
             try:
                 for message in call:
                     backoff = 0.25
+                    if message.WhichOneof("kind") == "subscribed":
+                        if live is not None:
+                            live.set()
+                        continue
                     key = (message.robot_id, message.session_id, message.sequence)
                     if key in seen_set:
                         continue
@@ -199,9 +214,24 @@ class DigiTactClient:
                 log.info("event stream lost (%s); reconnecting in %.2f s", error.code().name, backoff)
             finally:
                 call.cancel()
+                if live is not None:
+                    live.clear()
             if stop.wait(backoff):
                 return
             backoff = min(2 * backoff, max_backoff_s)
+
+    def subscribe(
+        self,
+        robot_ids: Iterable[str] = (),
+        kinds: Iterable[str] = (),
+        *,
+        reconnect: bool = True,
+        max_backoff_s: float = 5.0,
+    ) -> "EventSubscription":
+        """``events`` read in a background thread from now on: iterate the result for the events, and
+        call its ``wait_live`` before starting what publishes them (no sleeping). Close it (or use it
+        as a context manager) to end the stream."""
+        return EventSubscription(self, robot_ids, kinds, reconnect=reconnect, max_backoff_s=max_backoff_s)
 
     def commands(self, robot_id: str, *, stop: threading.Event | None = None) -> Iterator[Command]:
         """Commands sent to ``robot_id`` (for a robot or its bridge), until ``stop`` is set."""
@@ -216,6 +246,68 @@ class DigiTactClient:
                 raise
         finally:
             call.cancel()
+
+
+_END = object()
+
+
+class EventSubscription:
+    """One event subscription, read by a thread into a queue (``DigiTactClient.subscribe``).
+
+    Iterating yields ``ReceivedEvent``s until the stream ends or ``close``; an error that ended
+    the stream is raised there. ``live`` is set while the server's subscription is live.
+    """
+
+    def __init__(self, client: DigiTactClient, robot_ids: Iterable[str], kinds: Iterable[str], **options) -> None:
+        self.live = threading.Event()
+        self._stop = threading.Event()
+        self._queue: queue.Queue = queue.Queue()
+        self._args = (list(robot_ids), list(kinds))
+        self._thread = threading.Thread(target=self._run, args=(client, options), daemon=True)
+        self._thread.start()
+
+    def _run(self, client: DigiTactClient, options: dict) -> None:
+        try:
+            for received in client.events(*self._args, stop=self._stop, live=self.live, **options):
+                self._queue.put(received)
+        except Exception as error:  # raised to the reader, in its thread
+            self._queue.put(error)
+        finally:
+            self._queue.put(_END)
+
+    def wait_live(self, timeout_s: float = 10.0) -> bool:
+        """Waits until the server says the subscription is live; False if it did not within
+        ``timeout_s`` (a server that does not send ``subscribed``, or one that is not up)."""
+        return self.live.wait(timeout_s)
+
+    def get(self, timeout_s: float | None = None) -> ReceivedEvent | None:
+        """The next event, or None when none came within ``timeout_s`` or the stream has ended."""
+        try:
+            item = self._queue.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+        if item is _END:
+            self._queue.put(_END)  # every later read ends too
+            return None
+        if isinstance(item, Exception):
+            self._queue.put(_END)
+            raise item
+        return item
+
+    def __iter__(self) -> Iterator[ReceivedEvent]:
+        while (item := self.get()) is not None:
+            yield item
+
+    def close(self, timeout_s: float = 5.0) -> None:
+        """Ends the stream and its thread."""
+        self._stop.set()
+        self._thread.join(timeout_s)
+
+    def __enter__(self) -> "EventSubscription":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def _cancel_when_set(stop: threading.Event, call) -> None:

@@ -6,7 +6,7 @@ import numpy as np
 
 from digitact_client.generated import digitact_pb2 as pb
 
-__all__ = ["RobotSampleBatch", "block_to_proto", "samples_to_proto"]
+__all__ = ["RobotSampleBatch", "block_to_proto", "sample_list_to_proto", "samples_to_proto"]
 
 
 @dataclass(frozen=True)
@@ -43,3 +43,8 @@ def samples_to_proto(batch: RobotSampleBatch) -> list[pb.RobotSample]:
             sample.tau_ext.extend(batch.tau_ext[k].tolist())
         out.append(sample)
     return out
+
+
+def sample_list_to_proto(batch: RobotSampleBatch) -> pb.SampleList:
+    """The batch's rows as a SampleList, for ``RobotState.samples``."""
+    return pb.SampleList(samples=samples_to_proto(batch))

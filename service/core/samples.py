@@ -105,22 +105,22 @@ class SampleBatch:
             )
 
 
-def _vectors(raw_samples, name: str, *, required: bool) -> np.ndarray | None:
+def _vectors(raw_samples, name: str, *, required: bool, field: str = "samples") -> np.ndarray | None:
     """The field ``name`` of every sample as (n, 7), or None when no sample has it."""
     lengths = [len(getattr(sample, name)) for sample in raw_samples]
     if not any(lengths):
         if required:
-            raise InvalidArgumentError(f"samples[0].{name}", f"required, expected {NUM_JOINTS} values, got none")
+            raise InvalidArgumentError(f"{field}[0].{name}", f"required, expected {NUM_JOINTS} values, got none")
         return None
     for i, length in enumerate(lengths):
         if length != NUM_JOINTS:
             problem = "missing while other samples of the message have it" if length == 0 else "wrong length"
             raise InvalidArgumentError(
-                f"samples[{i}].{name}", f"expected {NUM_JOINTS} values, got {length} ({problem})"
+                f"{field}[{i}].{name}", f"expected {NUM_JOINTS} values, got {length} ({problem})"
             )
     # list() first: numpy reads a protobuf repeated field element by element, twice as slowly.
     array = np.array([list(getattr(sample, name)) for sample in raw_samples], dtype=float)
-    return _finite(array, lambda i, j: (f"samples[{i}].{name}[{j}]", f"not a finite number ({array[i, j]})"))
+    return _finite(array, lambda i, j: (f"{field}[{i}].{name}[{j}]", f"not a finite number ({array[i, j]})"))
 
 
 def _finite(array: np.ndarray, error_at) -> np.ndarray:
@@ -167,29 +167,31 @@ def validate_samples(
     need_tau_ext: bool,
     max_samples: int,
     ranges: PhysicalRanges | None = None,
+    field: str = "samples",
 ) -> SampleBatch:
     """Checks a message's samples (objects with ``t, q, v, tau_measured, tau_ext`` sequences).
 
     ``last_t`` is the previous sample's time on this stream (None at its start): time must
     increase strictly. A message gives an optional vector for all its samples or for none.
-    Raises InvalidArgumentError naming e.g. ``samples[3].q``; nothing of a message is used
-    unless all of it is valid. With ``ranges``, values a real arm cannot report are refused too.
+    Raises InvalidArgumentError naming e.g. ``samples[3].q`` (``field`` is the list's path: the
+    API's is ``samples.samples``); nothing of a message is used unless all of it is valid. With
+    ``ranges``, values a real arm cannot report are refused too.
     """
     n = len(raw_samples)
     if n == 0:
-        raise InvalidArgumentError("samples", "empty: a message carries at least one sample")
+        raise InvalidArgumentError(field, "empty: a message carries at least one sample")
     if n > max_samples:
-        raise InvalidArgumentError("samples", f"{n} samples in one message, the limit is {max_samples}")
-    t = _times([sample.t for sample in raw_samples], last_t, lambda i: f"samples[{i}].t")
+        raise InvalidArgumentError(field, f"{n} samples in one message, the limit is {max_samples}")
+    t = _times([sample.t for sample in raw_samples], last_t, lambda i: f"{field}[{i}].t")
     batch = SampleBatch(
         t=t,
-        q=_vectors(raw_samples, "q", required=True),
-        v=_vectors(raw_samples, "v", required=False),
-        tau_measured=_vectors(raw_samples, "tau_measured", required=need_tau_measured),
-        tau_ext=_vectors(raw_samples, "tau_ext", required=need_tau_ext),
+        q=_vectors(raw_samples, "q", required=True, field=field),
+        v=_vectors(raw_samples, "v", required=False, field=field),
+        tau_measured=_vectors(raw_samples, "tau_measured", required=need_tau_measured, field=field),
+        tau_ext=_vectors(raw_samples, "tau_ext", required=need_tau_ext, field=field),
     )
     if ranges is not None:
-        ranges.check(batch, lambda name, i, j: f"samples[{i}].{name}[{j}]")
+        ranges.check(batch, lambda name, i, j: f"{field}[{i}].{name}[{j}]")
     return batch
 
 

@@ -8,7 +8,7 @@ from digitact.service.core.fanout import EventHub
 from digitact.service.core.samples import PhysicalRanges, validate_block, validate_samples
 from digitact.service.estimation.estimator import ContactEstimate
 from digitact.service.recognition.recognizer import DigitEvent, DigitRecognizer, NumberEvent, TouchEvent
-from digitact_client.events import RobotConnection
+from digitact_client.events import EstimatorReset, RobotConnection
 
 __all__ = ["REPLY_MODES", "RobotConnection", "RobotSession"]
 
@@ -24,6 +24,8 @@ def _kind(event) -> str:
         return "touch"
     if isinstance(event, CommandStatus):
         return "command_status"
+    if isinstance(event, EstimatorReset):
+        return "estimator_reset"
     return "robot"
 
 
@@ -69,16 +71,20 @@ class RobotSession:
         """
         if block is not None and len(raw_samples):
             raise InvalidArgumentError("block", "a message carries samples or a block, not both")
-        check = validate_block if block is not None else validate_samples
-        batch = check(
-            block if block is not None else raw_samples,
-            self._last_t,
-            need_tau_measured=self._need_tau_measured,
-            need_tau_ext=self._need_tau_ext,
-            max_samples=self._max_samples,
-            ranges=self._ranges,
-        )
+        options = {
+            "need_tau_measured": self._need_tau_measured,
+            "need_tau_ext": self._need_tau_ext,
+            "max_samples": self._max_samples,
+            "ranges": self._ranges,
+        }
+        if block is not None:
+            batch = validate_block(block, self._last_t, **options)
+        else:  # RobotState.samples is a SampleList: its samples are samples.samples[i]
+            batch = validate_samples(raw_samples, self._last_t, field="samples.samples", **options)
         block, events = self.recognizer.step_block(batch.t, batch.q, batch.v, batch.tau_measured, batch.tau_ext)
+        # Resets first: the events after them were decided on the restarted estimator.
+        for t, reason, count in self.recognizer.pipeline.take_resets():
+            self.publish(EstimatorReset(t, reason, count))
         for event in events:
             self.publish(event)
         self._last_t = float(batch.t[-1])

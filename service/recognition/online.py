@@ -15,6 +15,7 @@ zero.
 
 import logging
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +31,10 @@ from digitact.service.recognition.segmentation import NoiseLearner, Segment, Seg
 __all__ = ["CHANNEL_NAMES", "OnlinePipeline", "PipelineConfig", "Touch", "touches_in_log"]
 
 CHANNEL_NAMES = (*(f"tau{j}" for j in range(1, NUM_JOINTS + 1)), "Fx", "Fy", "Fz", "Mx", "My", "Mz")
+RESETS_KEPT = 16
+"""Estimator resets ``take_resets`` holds between two calls."""
+ESTIMATE_NOT_FINITE = "the contact estimate is not finite (a singular fit or an overflow)"
+"""Why the estimator was reset (``take_resets``)."""
 FZ, TAU2 = NUM_JOINTS + 2, 1
 
 logger = logging.getLogger(__name__)
@@ -112,6 +117,7 @@ class OnlinePipeline:
         """Touches dropped since the reset because the arm started moving under them."""
         self.estimator_resets = 0
         """Times since the reset the estimator's state stopped being finite and it was reset."""
+        self._resets: deque[tuple[float, str, int]] = deque(maxlen=RESETS_KEPT)
         self._touch_start: tuple[float, bool] | None = None  # (t, whether the arm was moving then)
         self._was_moving = False
         self.confirmed_now = False
@@ -139,6 +145,7 @@ class OnlinePipeline:
         self.estimator.reset()
         self.estimator_resets += 1
         count = self.estimator_resets
+        self._resets.append((t, ESTIMATE_NOT_FINITE, count))
         if count & (count - 1) == 0:  # the 1st, 2nd, 4th, 8th…: a stream that stays bad does not flood the log
             logger.warning(
                 "the estimate at t = %.6g s is not finite: the estimator restarts from the next sample "
@@ -147,6 +154,13 @@ class OnlinePipeline:
                 count,
                 extra={"stream_t": t, "estimator_resets": count},
             )
+
+    def take_resets(self) -> list[tuple[float, str, int]]:
+        """The estimator resets since the last call, as (t [s], reason, count since the stream began);
+        the last ``RESETS_KEPT`` only (a stream that stays bad is counted, not listed without bound)."""
+        resets = list(self._resets)
+        self._resets.clear()
+        return resets
 
     def estimate_block(
         self,

@@ -10,6 +10,12 @@ as a ``NumberEvent`` once that pause has passed. Touches on the arm become
 ``double_tap_window_s``), or a push (longer than ``push_min_s``); a single
 tap waits out the double-tap window before it is reported.
 
+Every contact's place settles once, ``place_settle_s`` after it began: the
+isolation of its mean signal so far (the first samples of a stroke, light and
+on the way down, read as an arm link). With ``report_contacts`` each contact
+comes out as ``contact_start`` (place unknown), ``contact_place`` (the
+settled place) and ``contact_end`` (the whole touch's place).
+
 The paper's fixed-window mode is available too (``fixed_window_s``): the
 series is the window after touch-down, its tail after lift-off dropped.
 """
@@ -24,8 +30,7 @@ from digitact.service.models import RobotModel
 from digitact.service.recognition.model import DigitModel
 from digitact.service.recognition.online import CHANNEL_NAMES, OnlinePipeline, PipelineConfig, Touch
 from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
-from digitact_client.events import DigitEvent as ClientDigitEvent
-from digitact_client.events import NumberEvent, TouchEvent
+from digitact_client.events import UNKNOWN_CONTACT, DigitEvent, NumberEvent, TouchEvent
 
 __all__ = ["DigitEvent", "DigitRecognizer", "NumberEvent", "RecognizerConfig", "TouchEvent", "recognize_log"]
 
@@ -53,22 +58,19 @@ class RecognizerConfig:
     fixed_window_s: float | None = None
     """The paper's fixed-window mode: the series is this long from touch-down [s] (None: until lift-off)."""
     report_contacts: bool = False
-    """Also report every contact's start and end as ``contact_start`` / ``contact_end`` touch events:
-    what a safety layer stops on, before the touch is known to be a tap, a push or a digit. The start
-    goes out once the touch is confirmed (``PipelineConfig.motion_onset_s`` after it began, at once if
-    the arm was already moving), so that the torques of the arm starting to move are never reported."""
+    """Also report every contact's start, place and end as ``contact_start`` / ``contact_place`` /
+    ``contact_end`` touch events: what a safety layer stops on, before the touch is known to be a tap,
+    a push or a digit. The start goes out once the touch is confirmed (``PipelineConfig.motion_onset_s``
+    after it began, at once if the arm was already moving), so that the torques of the arm starting to
+    move are never reported; its place is ``UNKNOWN_CONTACT``, and ``contact_place`` follows."""
+    place_settle_s: float = 0.06
+    """A contact's place is decided this long after it began, on its mean signal so far (retried as
+    often while the torques cannot tell; at the end at the latest) [s]. Shorter is sooner and wrong
+    more often: ``tools/contact_place_accuracy.py`` measures it against the simulator's truth."""
 
-
-@dataclass(frozen=True)
-class DigitEvent(ClientDigitEvent):
-    """A digit drawn on the pad, reported at lift-off: the client's event plus why it is rejected."""
-
-    reject_reason: str | None = None
-    """Why it is rejected: ``"unsure"`` (low confidence) or ``"not a digit"`` (the model's novelty
-    scorer); None when it is not. Python-side only (logs, ``recognize``'s JSON), not in the API."""
-
-    def as_dict(self) -> dict:
-        return {**super().as_dict(), "reject_reason": self.reject_reason}
+    def __post_init__(self) -> None:
+        if not self.place_settle_s > 0:
+            raise ValueError(f"place_settle_s must be > 0 s, got {self.place_settle_s!r}")
 
 
 Event = DigitEvent | NumberEvent | TouchEvent
@@ -89,6 +91,8 @@ class DigitRecognizer:
         self._number: list[DigitEvent] = []
         self._pending_tap: Touch | None = None
         self._contact_open = False  # a contact_start went out for the touch in progress
+        self._place: int | None = None  # the touch in progress' settled place (None: not settled yet)
+        self._next_place_try = 0.0  # when to try to settle it [s]
         self.last_estimate: ContactEstimate | None = None
         self.touching = np.zeros(0, bool)
         """(n,) after the last ``step``/``step_block``: whether a touch was in progress after each sample."""
@@ -110,13 +114,21 @@ class DigitRecognizer:
     def contact_links(self) -> np.ndarray:
         """(n,) where the chain says the last call's samples were touched: NO_CONTACT while no touch is in
         progress (whatever a single sample's isolation says: the raw state has no baseline), else the
-        touch's place (the one in progress, isolated on its mean so far, or the one that just ended)."""
+        touch's place as the events say it: UNKNOWN_CONTACT until it settled, then the settled place (or
+        the place of the touch that just ended)."""
         touching = self.touching
         links = np.full(len(touching), NO_CONTACT)
         if touching.any():
-            in_progress = self.pipeline.current_touch_link() if self.pipeline.segmenter.in_contact else None
-            links[touching] = self.last_touch_link if in_progress is None else in_progress
+            if self.pipeline.segmenter.in_contact:
+                links[touching] = UNKNOWN_CONTACT if self._place is None else self._place
+            else:
+                links[touching] = _known(self.last_touch_link)
         return links
+
+    @property
+    def settled_place(self) -> int | None:
+        """The touch in progress' settled place (an arm link, PAD_CONTACT); None before it settled."""
+        return self._place
 
     def step_block(
         self,
@@ -164,7 +176,13 @@ class DigitRecognizer:
             was_touching = segmenter.in_contact
             touch = advance(times[k], q[k], raw[k], motion[k])
             touching[k] = segmenter.in_contact
-            if touch is not None or segmenter.in_contact != was_touching or pipeline.confirmed_now or self._waiting():
+            if (
+                touch is not None
+                or segmenter.in_contact != was_touching
+                or pipeline.confirmed_now
+                or self._waiting()
+                or self._place_due(times[k])
+            ):
                 events += self._events(times[k], was_touching, touch)
             k += 1
         self.last_estimate = block.estimate(n - 1)
@@ -206,22 +224,42 @@ class DigitRecognizer:
         """Whether an event may come due without a touch ending (a tap or a number waiting)."""
         return self._pending_tap is not None or bool(self._number)
 
+    def _place_due(self, t: float) -> bool:
+        """Whether the touch in progress' place is to be settled at ``t``."""
+        return self._place is None and t >= self._next_place_try and self.pipeline.segmenter.in_contact
+
     def _events(self, t: float, was_touching: bool, touch: Touch | None) -> list[Event]:
         """The events due after a sample at ``t`` that ended ``touch`` (or None)."""
         events: list[Event] = []
-        if self.config.report_contacts:
-            pipeline = self.pipeline
-            if pipeline.confirmed_now:
-                # Once confirmed (a motion onset can no longer explain it): from its start until now.
-                events.append(TouchEvent(pipeline.touch_start_t, t, "contact_start", pipeline.current_touch_link()))
-                self._contact_open = True
-            if touch is not None:
-                segment = touch.segment
-                if not self._contact_open:  # over before it was confirmed (a very short tap)
-                    events.append(TouchEvent(segment.t_start, segment.t_start, "contact_start", touch.contact_link))
-                events.append(TouchEvent(segment.t_start, segment.t_end, "contact_end", touch.contact_link))
-                self._contact_open = False
+        pipeline = self.pipeline
+        report = self.config.report_contacts
+        if pipeline.segmenter.in_contact and not was_touching:
+            self._place = None
+            self._next_place_try = pipeline.touch_start_t + self.config.place_settle_s
+        if report and pipeline.confirmed_now:
+            # Once confirmed (a motion onset can no longer explain it): from its start until now. Where is
+            # not known yet: the first samples of a stroke, light and on the way down, read as the arm.
+            events.append(TouchEvent(pipeline.touch_start_t, t, "contact_start", UNKNOWN_CONTACT))
+            self._contact_open = True
+        if self._place_due(t) and pipeline.touch_confirmed:
+            link = pipeline.current_touch_link()
+            if link == NO_CONTACT:  # the torques cannot tell yet: again one settling time later
+                self._next_place_try = t + self.config.place_settle_s
+            else:
+                self._place = link
+                if report and self._contact_open:
+                    events.append(TouchEvent(pipeline.touch_start_t, t, "contact_place", link))
+        if report and touch is not None:
+            segment = touch.segment
+            place = _known(touch.contact_link)
+            if not self._contact_open:  # over before it was confirmed (a very short tap)
+                events.append(TouchEvent(segment.t_start, segment.t_start, "contact_start", UNKNOWN_CONTACT))
+            if self._place is None or not self._contact_open:  # over before it settled: its place now
+                events.append(TouchEvent(segment.t_start, segment.t_end, "contact_place", place))
+            events.append(TouchEvent(segment.t_start, segment.t_end, "contact_end", place))
+            self._contact_open = False
         if touch is not None:
+            self._place = None
             self.last_touch_link = touch.contact_link
             events += self._on_touch(touch)
         events += self._expire(t, touching=self.pipeline.segmenter.in_contact)
@@ -297,6 +335,11 @@ class DigitRecognizer:
                     )
                 )
         return events
+
+
+def _known(link: int) -> int:
+    """A touch's place for its events: NO_CONTACT (the isolation could not tell) as UNKNOWN_CONTACT."""
+    return UNKNOWN_CONTACT if link == NO_CONTACT else link
 
 
 def recognize_log(recognizer: DigitRecognizer, log) -> dict[str, list[dict]]:

@@ -28,7 +28,12 @@ if _version_not_supported:
 
 class DigiTactStub:
     """The DigiTact service. Errors are gRPC status codes whose message names the
-    offending field, e.g. INVALID_ARGUMENT "samples[3].q: expected 7 values, got 6".
+    offending field and the problem, e.g. INVALID_ARGUMENT
+    "samples.samples[3].q: expected 7 values, got 6". INVALID_ARGUMENT: a field
+    is missing, malformed or out of its physical range; ALREADY_EXISTS: a second
+    stream for a robot; NOT_FOUND: a command for a robot with no command
+    subscription; RESOURCE_EXHAUSTED: a limit of the server (the message names
+    it); UNAUTHENTICATED: a missing or wrong bearer token.
     """
 
     def __init__(self, channel):
@@ -71,7 +76,12 @@ class DigiTactStub:
 
 class DigiTactServicer:
     """The DigiTact service. Errors are gRPC status codes whose message names the
-    offending field, e.g. INVALID_ARGUMENT "samples[3].q: expected 7 values, got 6".
+    offending field and the problem, e.g. INVALID_ARGUMENT
+    "samples.samples[3].q: expected 7 values, got 6". INVALID_ARGUMENT: a field
+    is missing, malformed or out of its physical range; ALREADY_EXISTS: a second
+    stream for a robot; NOT_FOUND: a command for a robot with no command
+    subscription; RESOURCE_EXHAUSTED: a limit of the server (the message names
+    it); UNAUTHENTICATED: a missing or wrong bearer token.
     """
 
     def StreamRobotState(self, request_iterator, context):
@@ -86,8 +96,11 @@ class DigiTactServicer:
 
     def SubscribeEvents(self, request, context):
         """Events of the robots matching the request, as they happen, until the
-        client cancels. A subscriber that reads too slowly loses its oldest
-        events; the next event it gets says how many (Event.dropped_before).
+        client cancels. The first message is always Event.subscribed: from then
+        on the subscription is live (no event published after it is missed), so
+        a client can start its robot streams. A subscriber that reads too slowly
+        loses its oldest events; the next event it gets says how many
+        (Event.dropped_before).
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -166,7 +179,12 @@ def add_DigiTactServicer_to_server(servicer, server):
  # This class is part of an EXPERIMENTAL API.
 class DigiTact:
     """The DigiTact service. Errors are gRPC status codes whose message names the
-    offending field, e.g. INVALID_ARGUMENT "samples[3].q: expected 7 values, got 6".
+    offending field and the problem, e.g. INVALID_ARGUMENT
+    "samples.samples[3].q: expected 7 values, got 6". INVALID_ARGUMENT: a field
+    is missing, malformed or out of its physical range; ALREADY_EXISTS: a second
+    stream for a robot; NOT_FOUND: a command for a robot with no command
+    subscription; RESOURCE_EXHAUSTED: a limit of the server (the message names
+    it); UNAUTHENTICATED: a missing or wrong bearer token.
     """
 
     @staticmethod
