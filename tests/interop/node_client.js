@@ -52,6 +52,8 @@ function options() {
       "settle-s": { type: "string", default: "1.5" },
       // With one: how long to wait for the robot's "disconnected" event at most [s].
       "robot-event-s": { type: "string", default: "10" },
+      // With a `subscribed` event in the proto: how long the server may take to send it [s].
+      "subscribed-timeout-s": { type: "string", default: "10" },
       "timeout-s": { type: "string", default: "60" },
     },
     strict: true,
@@ -146,7 +148,11 @@ async function main() {
   const blockSize = Number(args.block);
   const client = new api.DigiTact(args.target, grpc.credentials.createInsecure());
 
-  const timer = setTimeout(() => fail(`timed out after ${args["timeout-s"]} s`), 1000 * Number(args["timeout-s"]));
+  let phase = "subscribing";
+  const timer = setTimeout(
+    () => fail(`timed out after ${args["timeout-s"]} s while ${phase}`),
+    1000 * Number(args["timeout-s"]),
+  );
 
   // --- the subscription, open (and known to be live if the proto can say so) before any sample goes out
   let robotEnded = null;
@@ -190,7 +196,13 @@ async function main() {
     if (error.code !== grpc.status.CANCELLED) fail(`SubscribeEvents: ${error.code} ${error.details}`);
   });
   if (hasSubscribed) {
-    await subscribed;
+    // The contract says the first message is `subscribed`: a server that never sends it fails here,
+    // rather than the test passing on a guessed delay.
+    const limit = Number(args["subscribed-timeout-s"]);
+    const late = new Promise((resolve) => setTimeout(() => resolve(false), 1000 * limit));
+    if (!(await Promise.race([subscribed.then(() => true), late]))) {
+      fail(`the proto's Event has \`subscribed\` but no such first message came within ${limit} s`);
+    }
   } else {
     // No way to know the subscription is live: headers may only come with the first event, so give
     // the server a moment (as the Python tests do).
@@ -199,6 +211,7 @@ async function main() {
   }
 
   // --- the robot stream: blocks of `blockSize` samples, as fast as the transport takes them
+  phase = "streaming the log";
   let replies = 0;
   let firstT = null;
   let lastT = null;
@@ -234,6 +247,7 @@ async function main() {
   } catch (error) {
     fail(`StreamRobotState: ${error.code} ${error.details}`);
   }
+  phase = "waiting for the last events";
   emit({ type: "replies", count: replies, messages, samples: n, first_t: firstT, last_t: lastT });
 
   // --- the last events: the robot's "disconnected" event comes after all of its others when the proto
