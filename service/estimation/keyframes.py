@@ -4,9 +4,12 @@ People write on the pad while the arm holds still, so the joint positions wander
 encoders' noise and a compliant arm's small give under the finger. Over such a spell M(q) and
 τ_g(q) hardly change, yet evaluating them costs most of an observer's time per sample. A
 ``Keyframe`` remembers where they were last evaluated; while q stays within a bound of that place
-(``MomentumObserverConfig.keyframe_rad``) the observers reuse them, and once q strays further they
-evaluate exactly again there. Velocity terms (C(q, v) v) are left out while reusing: the arm is
-barely moving then (see ``MomentumObserverConfig.keyframe_rad`` for the error measured).
+(``MomentumObserverConfig.keyframe_rad``) and the arm is still, the observers reuse them, and once
+q strays further, or the arm moves, they evaluate exactly again. Velocity terms (C(q, v) v) are left
+out while reusing, which is why the arm must be still as well as near: q alone does not bound v (two
+samples a jittered clock puts 0.1 ms apart on a swing at 1 rad/s are 1e-4 rad apart, and C v there
+is ~1 N·m). Still means |v| ≤ ``motion_velocity_rad_s`` for the momentum observer (C v ≤ 1.3 mN·m
+there on the iiwa) and β = 0 for the split estimator (``SplitObserver.motion_weight``).
 """
 
 import numpy as np
@@ -43,11 +46,12 @@ class Keyframe:
         self.mass: np.ndarray | None = None
         """(7, 7) M(q_key) [kg m²], once evaluated (see ``mass_matrix``)."""
 
-    def near(self, q: np.ndarray) -> bool:
-        """Whether ``q`` is within the bound of the keyframe, so its dynamics may be reused."""
+    def near(self, q: np.ndarray, still: bool = True) -> bool:
+        """Whether the dynamics of the keyframe may be reused at ``q``: the arm is ``still`` (the
+        caller's word) and ``q`` is within the bound of the keyframe."""
         self.samples += 1
         key = self.q
-        if key is None:
+        if key is None or not still:
             return False
         moved = q - key
         if moved @ moved <= self._tolerance2:

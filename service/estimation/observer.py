@@ -115,15 +115,18 @@ class MomentumObserverConfig:
     """``momentum``: cut-off of the filtered derivative of q used when a stream carries no v [Hz]."""
     keyframe_rad: float = 1e-4
     """Reuse M(q) and τ_g(q) from the last keyframe while the joints stay within this distance of it
-    (Euclidean norm of q − q_key) [rad], leaving out C(q, v) v meanwhile; evaluate them exactly, and
-    make a new keyframe, once q strays further (``keyframes``). 0: every sample exact.
+    (Euclidean norm of q − q_key) [rad] and the arm is still (|v| ≤ ``motion_velocity_rad_s``; for
+    ``split``: β = 0), leaving out C(q, v) v meanwhile; evaluate them exactly, and make a new
+    keyframe, once q strays further or the arm moves (``keyframes``). 0: every sample exact.
 
-    1e-4 rad, five times the spread of 2 µrad encoder noise over seven joints (below ~2e-5 a holding
-    arm's noise alone moves the keyframe): on a simulated stroke with encoder noise (500 Hz and
-    1 kHz, with exact, noisy or no v) 91–96 % of the samples reuse the keyframe, and the pad wrench
-    differs from per-sample exact evaluation by 0.09–0.11 % RMS of the touch's (5e-5: 0.05 %, 81–92 %
-    reused; 2e-4: 0.2 %, 95–98 %); on a free swing every sample but ~1 % is exact and τ_ext differs
-    by at most 1.1 mN·m (2e-4: 3 mN·m). tests/test_keyframes.py checks these bounds."""
+    1e-4 rad: well above what 2 µrad encoder noise alone does to a held arm's q (it moves the
+    keyframe on 10 % of samples at 1e-5, on hardly any from 1.5e-5). On a simulated stroke with the
+    sensors' noise (500 Hz and 1 kHz; exact, noisy or no v) 90–96 % of the samples then reuse the
+    keyframe and the pad wrench differs from per-sample exact evaluation by 0.09–0.11 % RMS of the
+    touch's (5e-5: 0.05 %, 81–92 % reused; 2e-4: 0.2 %, 95–98 %; 5e-4: 0.5 %, the budget), 0.14 %
+    with the pad Jacobian's own refresh (``PadWrenchConfig.jacobian_refresh_rad``) beside. On a free
+    swing 99 % of the samples are exact and τ_ext differs by at most 0.8 mN·m.
+    tests/test_keyframes.py checks these bounds."""
 
     def __post_init__(self) -> None:
         if self.method not in OBSERVER_METHODS:
@@ -252,6 +255,8 @@ class MomentumObserver:
         self._no_forces = MultibodyForces(self._plant)  # applied forces for inverse dynamics: none
         self.keyframe = Keyframe(self.config.keyframe_rad)
         """Where the dynamics were last evaluated (``keyframes``); the context holds its positions."""
+        # Keyframes are reused only while |v| stays below this (C v, left out then, is quadratic in v).
+        self._still_speed2 = self.config.motion_velocity_rad_s**2
         self.reset()
 
     @property
@@ -299,7 +304,7 @@ class MomentumObserver:
             v = self._velocity.step(dt, difference)
             self._q_prev = q
         plant, context, key = self._plant, self._context, self.keyframe
-        if key.near(q):
+        if key.near(q, v @ v <= self._still_speed2):
             # Holding still: the keyframe's M and τ_g; C(q, v) v, quadratic in a tiny v, left out.
             M = key.mass
             h = -tau_measured - key.gravity
@@ -346,7 +351,7 @@ class MomentumObserver:
                 innovation = plant.CalcInverseDynamics(context, (v - self._v_prev) / dt, self._no_forces) - gravity
             innovation -= self._tau_prev
             self._r = self._r + smoothing_factor(self.config.gain, dt) * (innovation - self._r)
-        self._reuse = key.near(q)
+        self._reuse = key.near(q, v @ v <= self._still_speed2)
         if not self._reuse:
             plant.SetPositions(context, q)
             plant.SetVelocities(context, v)
@@ -378,7 +383,7 @@ class MomentumObserver:
         innovation = np.empty((n - first, NUM_JOINTS))
         acceleration = np.diff(np.vstack([self._v_prev[None], v]), axis=0)[first:] / dt[:, None]
         state = np.hstack([q, v])
-        reuse = self._reuse
+        reuse, still_speed2 = self._reuse, self._still_speed2
         for k in range(n):
             if k >= first:
                 # As ``_step_inverse_dynamics``: the keyframe's M and τ_g while the arm held still, else
@@ -390,7 +395,8 @@ class MomentumObserver:
                     key.gravity = gravity
                     inverse_dynamics = plant.CalcInverseDynamics(context, acceleration[k - first], no_forces)
                     innovation[k - first] = inverse_dynamics - gravity
-            reuse = key.near(q[k])
+            velocity = v[k]
+            reuse = key.near(q[k], velocity @ velocity <= still_speed2)
             if not reuse:
                 plant.SetPositionsAndVelocities(context, state[k])
                 key.move_to(q[k])

@@ -330,7 +330,8 @@ class SplitObserver:
             self.reset()
         self._t_prev = t
         key = self.keyframe
-        self._reuse = reuse = key.near(q)
+        # Reused only while β (the last sample's) says the arm holds still: C v is left out then.
+        self._reuse = reuse = key.near(q, self._beta == 0.0)
         if reuse:
             gravity = key.gravity  # holding still: the keyframe's (the context stays there)
         else:

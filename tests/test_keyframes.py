@@ -1,0 +1,150 @@
+"""Keyframes (``MomentumObserverConfig.keyframe_rad``) against Drake's exact evaluation at every sample.
+
+The estimators reuse M(q) and τ_g(q) (and the wrench fit its pad Jacobian) while the arm holds
+still near the place they were evaluated. Judged on simulated streams with the sensors' noise
+(2 µrad encoder noise, jittered clock, drops): while a finger writes on the held arm the pad wrench
+stays within 0.5 % RMS of per-sample exact evaluation and most samples need no Drake call; while
+the arm swings nearly every sample is exact and τ_ext stays within a few mN·m.
+"""
+
+import numpy as np
+import pytest
+
+from digitact.clients.simulation.sensors import SensorConfig, SensorModel, stream_sensor
+from digitact.service.estimation.estimator import ContactEstimator, EstimatorConfig, estimate_log
+from digitact.service.estimation.keyframes import Keyframe
+from digitact.service.estimation.observer import MomentumObserverConfig
+from digitact.service.estimation.wrench import PadWrenchConfig
+from digitact.service.logs import validate_robot_log
+
+BUDGET = 0.005
+"""The wrench may differ from exact evaluation by this fraction of its RMS during touches."""
+
+
+def sensed(clean: dict, kind: str, rate_hz: float, seed: int = 0) -> dict:
+    """What a robot streaming ``kind`` (exact, noisy_v, no_v) at ``rate_hz`` makes of a clean log."""
+    return SensorModel(stream_sensor(SensorConfig(), kind, rate_hz), seed=seed).apply(clean)
+
+
+def exact_config() -> EstimatorConfig:
+    """Drake at every sample: no keyframes, and the pad Jacobian refreshed at every sample too."""
+    return EstimatorConfig(
+        observer=MomentumObserverConfig(keyframe_rad=0.0), wrench=PadWrenchConfig(jacobian_refresh_rad=0.0)
+    )
+
+
+def run(model, log: dict, config: EstimatorConfig) -> tuple[dict, float]:
+    """(estimate_log's arrays, the fraction of samples that reused a keyframe)."""
+    estimator = ContactEstimator(model, config)
+    stream = {k: log[k] for k in ("t", "q", "v", "tau_measured") if k in log}
+    return estimate_log(estimator, validate_robot_log(stream)), estimator.keyframe_reuse
+
+
+def rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(x * x, axis=1))))
+
+
+def wrench_difference(log: dict, result: dict, reference: dict) -> tuple[float, float]:
+    """(force, moment) RMS difference during touches, relative to the exact wrench's RMS there."""
+    touch = np.abs(log["wrench_true"][:, 2]) > 0.5
+    difference = result["wrench"][touch] - reference["wrench"][touch]
+    exact = reference["wrench"][touch]
+    return rms(difference[:, :3]) / rms(exact[:, :3]), rms(difference[:, 3:]) / rms(exact[:, 3:])
+
+
+@pytest.mark.parametrize(
+    ("kind", "rate_hz"), [("exact", 1000.0), ("noisy_v", 500.0), ("no_v", 1000.0)], ids=["v 1kHz", "noisy v", "no v"]
+)
+def test_a_stroke_on_the_held_arm_keeps_the_exact_wrench(model, stroke_log, kind, rate_hz):
+    """The default bound: the momentum observer (exact v), the split estimator (noisy v, no v)."""
+    log = sensed(stroke_log, kind, rate_hz)
+    reference, _ = run(model, log, exact_config())
+    result, reuse = run(model, log, EstimatorConfig())
+    force, moment = wrench_difference(log, result, reference)
+    assert force < BUDGET and moment < BUDGET, (force, moment)
+    assert reuse > 0.85  # most samples need no Drake call for the dynamics
+    # The keyframes' own share, with the Jacobian refreshed as by default in both: a fraction of it.
+    refreshed, _ = run(model, log, EstimatorConfig(observer=MomentumObserverConfig(keyframe_rad=0.0)))
+    force, moment = wrench_difference(log, result, refreshed)
+    assert force < 0.3 * BUDGET and moment < 0.3 * BUDGET, (force, moment)
+
+
+def test_a_bound_ten_times_wider_breaks_the_budget(model, stroke_log):
+    """The error grows with the bound (~1 % per mrad): the test above could fail."""
+    log = sensed(stroke_log, "noisy_v", 500.0)
+    reference, _ = run(model, log, exact_config())
+    wide = EstimatorConfig(observer=MomentumObserverConfig(keyframe_rad=1e-3))
+    result, reuse = run(model, log, wide)
+    force, _ = wrench_difference(log, result, reference)
+    assert force > BUDGET
+    assert reuse > 0.95
+
+
+@pytest.mark.parametrize("kind", ["exact", "no_v"], ids=["v", "no v"])
+@pytest.mark.parametrize("bound", [1e-4, 5e-4], ids=["default", "wide"])
+def test_a_swinging_arm_is_evaluated_exactly(model, free_motion_log, kind, bound):
+    """Nearly every sample of a swing is exact; where one is not (the start, at rest), τ_ext differs by
+    a few mN·m at most. Even a wide bound does not reuse while the arm moves: a jittered clock puts
+    samples ~0.1 ms apart, q barely moves between them, yet C(q, v) v (left out when reusing) is
+    ~1 N·m there, which the stillness condition keeps out."""
+    log = sensed(free_motion_log, kind, 1000.0)
+    reference, _ = run(model, log, exact_config())
+    result, reuse = run(model, log, EstimatorConfig(observer=MomentumObserverConfig(keyframe_rad=bound)))
+    assert np.abs(result["tau_ext"] - reference["tau_ext"]).max() < 0.005
+    assert reuse < 0.03
+
+
+def test_encoder_noise_alone_does_not_move_the_keyframe():
+    """A held arm's 2 µrad encoder noise (1 µrad resolution): the default bound reuses nearly every
+    sample; a bound of 5 µrad, below the noise's spread, almost never does."""
+    rng = np.random.default_rng(0)
+    q = np.round((0.3 + rng.normal(0.0, 2e-6, (5000, 7))) / 1e-6) * 1e-6
+    fractions = {}
+    for bound in (MomentumObserverConfig.keyframe_rad, 5e-6):
+        key = Keyframe(bound)
+        for x in q:
+            if not key.near(x):
+                key.move_to(x)
+        fractions[bound] = key.reuse_fraction
+    assert fractions[MomentumObserverConfig.keyframe_rad] > 0.999
+    assert fractions[5e-6] < 0.3
+
+
+@pytest.mark.parametrize(
+    ("kind", "method"),
+    [("exact", "auto"), ("noisy_v", "auto"), ("no_v", "auto"), ("no_v", "momentum")],
+    ids=["momentum, v", "split, noisy v", "split, no v", "momentum, no v"],
+)
+def test_blocks_reuse_keyframes_as_single_samples_do(model, stroke_log, free_motion_log, kind, method):
+    """The block path takes the same keyframes as the per-sample path: the same numbers."""
+    config = EstimatorConfig(observer=MomentumObserverConfig(method=method))
+    for clean in (stroke_log, free_motion_log):
+        log = sensed(clean, kind, 500.0, seed=3)
+        t, q, tau = log["t"], log["q"], log["tau_measured"]
+        v = log.get("v")
+        single = ContactEstimator(model, config)
+        reference = np.array(
+            [
+                np.r_[e.tau_ext, e.wrench, e.residual]
+                for e in (single.step(t[k], q[k], None if v is None else v[k], tau[k]) for k in range(t.size))
+            ]
+        )
+        for block in (10, 37):
+            blocks = ContactEstimator(model, config)
+            parts = []
+            for start in range(0, t.size, block):
+                part = slice(start, start + block)
+                result = blocks.estimate_block(t[part], q[part], None if v is None else v[part], tau[part])
+                parts.append(np.c_[result.raw, result.residual])
+            np.testing.assert_allclose(np.vstack(parts), reference, rtol=0, atol=1e-9, err_msg=f"block of {block}")
+            assert blocks.keyframe_reuse == pytest.approx(single.keyframe_reuse)
+        if clean is stroke_log:
+            assert single.keyframe_reuse > 0.5  # the keyframes were really used
+
+
+def test_a_zero_bound_evaluates_every_sample(model, stroke_log):
+    log = sensed(stroke_log, "exact", 500.0)
+    _, reuse = run(model, log, EstimatorConfig(observer=MomentumObserverConfig(keyframe_rad=0.0)))
+    assert reuse == 0.0
+    with pytest.raises(ValueError, match="keyframe_rad"):
+        MomentumObserverConfig(keyframe_rad=-1e-4)
