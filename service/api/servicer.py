@@ -236,8 +236,11 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
     @streaming
     async def SubscribeEvents(self, request, context):
         core = self._core()
-        subscription = core.subscribe(list(request.robot_ids), converters.event_kinds_from_proto(request.kinds))
+        kinds = converters.event_kinds_from_proto(request.kinds)
+        subscription = core.subscribe(list(request.robot_ids), kinds)
         try:
+            # The subscription is live from here: a client may start its robot's stream on this message.
+            yield converters.subscribed_to_proto(list(request.robot_ids), kinds)
             async for item in queue_items(subscription):
                 yield converters.event_to_proto(*item)
             if not context.done():
