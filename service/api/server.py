@@ -97,6 +97,11 @@ class DigiTactServer:
         self._server: grpc.aio.Server | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._loop_thread: threading.Thread | None = None
+        if self.config.chain_threads < 0 or (self.config.chain_threads == 0 and self.config.session_workers > 0):
+            raise ServerSetupError(
+                f"chain_threads: {self.config.chain_threads} (0 feeds on the event loop, which session workers' "
+                "blocking replies cannot share; give at least 1 with session_workers, never fewer than 0)"
+            )
         self.token = read_token(self.config.token_file)
         self.credentials = _credentials(self.config)
         if not is_loopback(self.config.address) and (self.credentials is None or not self.token):

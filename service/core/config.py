@@ -79,8 +79,10 @@ class ServerConfig:
     metrics_address: str = "127.0.0.1"
     """Interface for the metrics endpoint."""
     chain_threads: int = 4
-    """Threads that run the robots' chains, Classify and session closes off the event loop (streams
-    themselves hold no thread). More than the robots that feed at once gains nothing."""
+    """Threads that run the robots' chains and session opens/closes off the event loop (streams
+    themselves hold no thread). More than the robots that feed at once gains nothing. 0: feed on the
+    event loop (no thread hop, ~10 % less CPU per sample; a slow call delays every stream; not with
+    session_workers, whose replies block)."""
     grace_s: float = 5.0
     """On SIGTERM/SIGINT, how long open streams may take to finish [s]."""
     session_workers: int = 0
