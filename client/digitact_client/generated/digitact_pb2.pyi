@@ -208,12 +208,14 @@ class WrenchEstimate(_message.Message):
     def __init__(self, t: _Optional[float] = ..., wrench: _Optional[_Union[Wrench, _Mapping]] = ..., has_touch_point: _Optional[bool] = ..., touch_x: _Optional[float] = ..., touch_y: _Optional[float] = ..., residual: _Optional[float] = ..., tau_ext: _Optional[_Iterable[float]] = ..., place: _Optional[_Union[ContactPlace, str]] = ...) -> None: ...
 
 class SubscribeRequest(_message.Message):
-    __slots__ = ("robot_ids", "kinds")
+    __slots__ = ("robot_ids", "kinds", "resume_after")
     ROBOT_IDS_FIELD_NUMBER: _ClassVar[int]
     KINDS_FIELD_NUMBER: _ClassVar[int]
+    RESUME_AFTER_FIELD_NUMBER: _ClassVar[int]
     robot_ids: _containers.RepeatedScalarFieldContainer[str]
     kinds: _containers.RepeatedScalarFieldContainer[EventKind]
-    def __init__(self, robot_ids: _Optional[_Iterable[str]] = ..., kinds: _Optional[_Iterable[_Union[EventKind, str]]] = ...) -> None: ...
+    resume_after: str
+    def __init__(self, robot_ids: _Optional[_Iterable[str]] = ..., kinds: _Optional[_Iterable[_Union[EventKind, str]]] = ..., resume_after: _Optional[str] = ...) -> None: ...
 
 class DigitEvent(_message.Message):
     __slots__ = ("digit", "confidence", "probabilities", "t_start", "t_end", "rejected", "reject_reason")
@@ -296,12 +298,13 @@ class Subscribed(_message.Message):
     def __init__(self, robot_ids: _Optional[_Iterable[str]] = ..., kinds: _Optional[_Iterable[_Union[EventKind, str]]] = ...) -> None: ...
 
 class Event(_message.Message):
-    __slots__ = ("robot_id", "sequence", "dropped_before", "session_id", "published_at", "digit", "number", "touch", "command_status", "robot", "estimator_reset", "subscribed")
+    __slots__ = ("robot_id", "sequence", "dropped_before", "session_id", "published_at", "event_id", "digit", "number", "touch", "command_status", "robot", "estimator_reset", "subscribed")
     ROBOT_ID_FIELD_NUMBER: _ClassVar[int]
     SEQUENCE_FIELD_NUMBER: _ClassVar[int]
     DROPPED_BEFORE_FIELD_NUMBER: _ClassVar[int]
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     PUBLISHED_AT_FIELD_NUMBER: _ClassVar[int]
+    EVENT_ID_FIELD_NUMBER: _ClassVar[int]
     DIGIT_FIELD_NUMBER: _ClassVar[int]
     NUMBER_FIELD_NUMBER: _ClassVar[int]
     TOUCH_FIELD_NUMBER: _ClassVar[int]
@@ -314,6 +317,7 @@ class Event(_message.Message):
     dropped_before: int
     session_id: str
     published_at: _timestamp_pb2.Timestamp
+    event_id: str
     digit: DigitEvent
     number: NumberEvent
     touch: TouchEvent
@@ -321,7 +325,7 @@ class Event(_message.Message):
     robot: RobotEvent
     estimator_reset: EstimatorReset
     subscribed: Subscribed
-    def __init__(self, robot_id: _Optional[str] = ..., sequence: _Optional[int] = ..., dropped_before: _Optional[int] = ..., session_id: _Optional[str] = ..., published_at: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., digit: _Optional[_Union[DigitEvent, _Mapping]] = ..., number: _Optional[_Union[NumberEvent, _Mapping]] = ..., touch: _Optional[_Union[TouchEvent, _Mapping]] = ..., command_status: _Optional[_Union[CommandStatus, _Mapping]] = ..., robot: _Optional[_Union[RobotEvent, _Mapping]] = ..., estimator_reset: _Optional[_Union[EstimatorReset, _Mapping]] = ..., subscribed: _Optional[_Union[Subscribed, _Mapping]] = ...) -> None: ...
+    def __init__(self, robot_id: _Optional[str] = ..., sequence: _Optional[int] = ..., dropped_before: _Optional[int] = ..., session_id: _Optional[str] = ..., published_at: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., event_id: _Optional[str] = ..., digit: _Optional[_Union[DigitEvent, _Mapping]] = ..., number: _Optional[_Union[NumberEvent, _Mapping]] = ..., touch: _Optional[_Union[TouchEvent, _Mapping]] = ..., command_status: _Optional[_Union[CommandStatus, _Mapping]] = ..., robot: _Optional[_Union[RobotEvent, _Mapping]] = ..., estimator_reset: _Optional[_Union[EstimatorReset, _Mapping]] = ..., subscribed: _Optional[_Union[Subscribed, _Mapping]] = ...) -> None: ...
 
 class Segment(_message.Message):
     __slots__ = ("channels", "values", "t")
