@@ -232,8 +232,9 @@ def command_status_to_proto(status: CommandStatus) -> pb.CommandStatus:
     )
 
 
-def event_to_proto(event: PublishedEvent, dropped_before: int = 0) -> pb.Event:
-    """``event`` as an Event message; its ``kind`` says which payload it carries.
+def event_to_proto(event: PublishedEvent, dropped_before: int = 0, event_id: str = "") -> pb.Event:
+    """``event`` as an Event message; its ``kind`` says which payload it carries. ``event_id``: its id
+    in the servers' shared event log (a subscription of that backend hands it out with the event).
 
     The payload is read by its fields, not its class: any value with a DigitEvent's fields encodes as
     a digit (the server's recognizer makes its own)."""
@@ -243,6 +244,7 @@ def event_to_proto(event: PublishedEvent, dropped_before: int = 0) -> pb.Event:
         sequence=event.sequence,
         dropped_before=dropped_before,
         published_at=timestamp_of(event.published_at),
+        event_id=event_id,
     )
     payload, kind = event.payload, event.kind
     if kind == "digit":
