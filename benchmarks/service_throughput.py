@@ -171,7 +171,7 @@ def messages_for(log, batch: int, seconds: float, offset: int, layout: str = "bl
         if layout == "block":
             out.append(pb.RobotState(block=block_to_proto(rows)))
         else:
-            out.append(pb.RobotState(samples=samples_to_proto(rows)))
+            out.append(pb.RobotState(samples=pb.SampleList(samples=samples_to_proto(rows))))
     return out
 
 
@@ -183,7 +183,7 @@ def serialized(messages: list[pb.RobotState], robot_id: str) -> list[tuple[bytes
         if i == 0:
             message.robot_id = robot_id
             message.reply = pb.ESTIMATE_REPLY_LAST_SAMPLE
-        last_t = message.block.t[-1] if message.HasField("block") else message.samples[-1].t
+        last_t = message.block.t[-1] if message.WhichOneof("data") == "block" else message.samples.samples[-1].t
         out.append((message.SerializeToString(), last_t))
     return out
 

@@ -4,7 +4,15 @@ Existing code imports it from here; new code that runs away from the server shou
 ``digitact_client`` directly (it needs neither Drake nor PyTorch).
 """
 
-from digitact_client.client import DigiTactClient, ReceivedEvent
-from digitact_client.samples import RobotSampleBatch, block_to_proto, samples_to_proto
+from digitact_client.client import DigiTactClient, EventSubscription, ReceivedEvent
+from digitact_client.samples import RobotSampleBatch, block_to_proto, sample_list_to_proto, samples_to_proto
 
-__all__ = ["DigiTactClient", "ReceivedEvent", "RobotSampleBatch", "block_to_proto", "samples_to_proto"]
+__all__ = [
+    "DigiTactClient",
+    "EventSubscription",
+    "ReceivedEvent",
+    "RobotSampleBatch",
+    "block_to_proto",
+    "sample_list_to_proto",
+    "samples_to_proto",
+]

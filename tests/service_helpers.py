@@ -39,21 +39,30 @@ def fast_log(q_home: np.ndarray, digits: list[int], seed: int, *, noise_nm: floa
     return fast_session_log(q_home, digits, seed, noise_nm=noise_nm)[0]
 
 
+LIVE_TIMEOUT_S = 2.0
+"""How long an EventCollector waits for the server's ``subscribed`` (it returns as soon as that comes).
+A server that does not send it yet (the servicer before its grpc.aio rewrite) costs this long instead."""
+
+
 class EventCollector:
-    """Collects a client's events in a thread until told to stop (or ``until`` says enough)."""
+    """Collects a client's events in a thread until told to stop (or ``until`` says enough).
+
+    Returns once the subscription is live (the server's first message), so that nothing published
+    after it is missed; ``live`` says whether it came within LIVE_TIMEOUT_S."""
 
     def __init__(self, client: DigiTactClient, robot_ids=(), kinds=(), *, until=None) -> None:
         self.events = []
         self.error = None
         self.stop = threading.Event()
+        self._live = threading.Event()
         self._until = until
         self._thread = threading.Thread(target=self._run, args=(client, robot_ids, kinds), daemon=True)
         self._thread.start()
-        time.sleep(0.3)  # the subscription is open before anything is published
+        self.live = self._live.wait(LIVE_TIMEOUT_S)
 
     def _run(self, client, robot_ids, kinds) -> None:
         try:
-            for received in client.events(robot_ids, kinds, stop=self.stop):
+            for received in client.events(robot_ids, kinds, stop=self.stop, live=self._live):
                 self.events.append(received)
                 if self._until and self._until(self.events):
                     return

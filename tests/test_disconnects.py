@@ -7,7 +7,7 @@ import grpc
 import pytest
 from service_helpers import EventCollector, fast_log
 
-from digitact.clients.client import DigiTactClient, RobotSampleBatch, samples_to_proto
+from digitact.clients.client import DigiTactClient, RobotSampleBatch, sample_list_to_proto
 from digitact.clients.replay import log_batches
 from digitact.service.api.server import DigiTactServer
 from digitact.service.core.config import ServerConfig
@@ -57,7 +57,7 @@ def test_a_robot_cut_off_mid_digit(server, core, log):
         def messages():
             for i, batch in enumerate(log_batches(log, 10, speed=4.0)):
                 message = pb.RobotState(robot_id="cut" if i == 0 else "", reply=pb.ESTIMATE_REPLY_NONE)
-                message.samples.extend(samples_to_proto(batch))
+                message.samples.CopyFrom(sample_list_to_proto(batch))
                 yield message
                 if _contact_started(collector):
                     hang.wait(30)  # the robot's process hangs mid-digit ...

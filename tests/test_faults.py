@@ -29,7 +29,16 @@ MAX_BYTES = 16 * 1024
 
 def state(robot_id="fault", *, t=0.0, q=Q, v=(), tau=TAU, n=1, **kwargs) -> pb.RobotState:
     samples = [pb.RobotSample(t=t + k * 1e-3, q=q, v=v, tau_measured=tau) for k in range(n)]
-    return pb.RobotState(robot_id=robot_id, samples=samples, **kwargs)
+    return pb.RobotState(robot_id=robot_id, samples=pb.SampleList(samples=samples), **kwargs)
+
+
+def old_format_state() -> pb.RobotState:
+    """A message as a client before v1.0.0 built it: its samples in field 2 (now reserved), which this
+    server reads as an unknown field: the message carries no samples."""
+    sample = pb.RobotSample(t=0.0, q=Q, tau_measured=TAU).SerializeToString()
+    return pb.RobotState.FromString(
+        pb.RobotState(robot_id="fault").SerializeToString() + bytes([0x12, len(sample)]) + sample
+    )
 
 
 INVALID, EXISTS, EXHAUSTED, NOT_FOUND = (
@@ -41,26 +50,31 @@ INVALID, EXISTS, EXHAUSTED, NOT_FOUND = (
 
 # (name, messages of one robot stream, status, text the details must contain)
 BAD_STREAMS = [
-    ("q too short", [state(q=Q[:6])], INVALID, "samples[0].q: expected 7 values, got 6"),
-    ("q too long", [state(q=[*Q, 0.0])], INVALID, "samples[0].q: expected 7 values, got 8"),
-    ("v wrong length", [state(v=[0.0] * 3)], INVALID, "samples[0].v: expected 7 values, got 3"),
-    ("tau missing", [state(tau=[])], INVALID, "samples[0].tau_measured: required"),
-    ("tau NaN", [state(tau=[0, 0, 0, float("nan"), 0, 0, 0])], INVALID, "samples[0].tau_measured[3]: not a finite"),
-    ("q +Inf", [state(q=[float("inf")] * 7)], INVALID, "samples[0].q[0]: not a finite number (inf)"),
+    ("q too short", [state(q=Q[:6])], INVALID, "samples.samples[0].q: expected 7 values, got 6"),
+    ("q too long", [state(q=[*Q, 0.0])], INVALID, "samples.samples[0].q: expected 7 values, got 8"),
+    ("v wrong length", [state(v=[0.0] * 3)], INVALID, "samples.samples[0].v: expected 7 values, got 3"),
+    ("tau missing", [state(tau=[])], INVALID, "samples.samples[0].tau_measured: required"),
+    ("tau NaN", [state(tau=[0, 0, 0, float("nan"), 0, 0, 0])], INVALID,
+     "samples.samples[0].tau_measured[3]: not a finite"),
+    ("q +Inf", [state(q=[float("inf")] * 7)], INVALID, "samples.samples[0].q[0]: not a finite number (inf)"),
     ("q -Inf later in a batch", [state(n=3), state(t=1.0, q=[0, 0, -float("inf"), 0, 0, 0, 0])], INVALID,
-     "samples[0].q[2]"),
-    ("t NaN", [state(t=float("nan"))], INVALID, "samples[0].t: not a finite number"),
-    ("time backwards in a message", [pb.RobotState(robot_id="fault", samples=[
-        pb.RobotSample(t=1.0, q=Q, tau_measured=TAU), pb.RobotSample(t=0.9, q=Q, tau_measured=TAU)])],
-     INVALID, "samples[1].t: time went backwards"),
-    ("time backwards across messages", [state(t=5.0), state(t=4.0)], INVALID, "samples[0].t: time went backwards"),
+     "samples.samples[0].q[2]"),
+    ("t NaN", [state(t=float("nan"))], INVALID, "samples.samples[0].t: not a finite number"),
+    ("time backwards in a message", [pb.RobotState(robot_id="fault", samples=pb.SampleList(samples=[
+        pb.RobotSample(t=1.0, q=Q, tau_measured=TAU), pb.RobotSample(t=0.9, q=Q, tau_measured=TAU)]))],
+     INVALID, "samples.samples[1].t: time went backwards"),
+    ("time backwards across messages", [state(t=5.0), state(t=4.0)], INVALID,
+     "samples.samples[0].t: time went backwards"),
     ("time standing still", [state(t=5.0), state(t=5.0)], INVALID, "stood still"),
-    ("empty message", [pb.RobotState(robot_id="fault")], INVALID, "samples: empty"),
+    ("empty message", [pb.RobotState(robot_id="fault")], INVALID, "data: unset: a message carries samples or a block"),
+    ("samples in the pre-v1 field 2", [old_format_state()], INVALID, "data: unset"),
+    ("empty sample list", [pb.RobotState(robot_id="fault", samples=pb.SampleList())], INVALID,
+     "samples.samples: empty"),
     ("no robot id", [state("")], INVALID, "robot_id: required"),
     ("bad robot id", [state("robot one/../x")], INVALID, "robot_id: 'robot one/../x' is not"),
     ("robot id changes", [state(), state("other", t=1.0)], INVALID, "robot_id: 'other' on a stream opened as 'fault'"),
     ("duplicate robot id", [state("canary")], EXISTS, "'canary' is already streaming"),
-    ("too many samples", [state(n=51)], INVALID, "samples: 51 samples in one message, the limit is 50"),
+    ("too many samples", [state(n=51)], INVALID, "samples.samples: 51 samples in one message, the limit is 50"),
     ("oversized message", [state(n=150, v=Q)], EXHAUSTED, ""),
     ("unknown reply enum", [state(reply=12)], INVALID, "reply: unknown value 12"),
     ("block: q ragged", [pb.RobotState(robot_id="fault", block=pb.SampleBlock(t=[0.0, 0.001], q=Q * 2 + [0.0],
@@ -69,19 +83,17 @@ BAD_STREAMS = [
      tau_measured=[0, 0, 0, 0, 0, float("nan"), 0]))], INVALID, "block.tau_measured[5]: not a finite number"),
     ("block: time backwards", [pb.RobotState(robot_id="fault", block=pb.SampleBlock(t=[0.002, 0.001], q=Q * 2,
      tau_measured=TAU * 2))], INVALID, "block.t[1]: time went backwards"),
-    ("block and samples both", [pb.RobotState(robot_id="fault", samples=[pb.RobotSample(t=0.0, q=Q, tau_measured=TAU)],
-     block=pb.SampleBlock(t=[0.001], q=Q, tau_measured=TAU))], INVALID, "block: a message carries samples or a block"),
     ("block: no q", [pb.RobotState(robot_id="fault", block=pb.SampleBlock(t=[0.0], tau_measured=TAU))], INVALID,
      "block.q: required"),
     ("unknown command state", [pb.RobotState(robot_id="fault", command_status=[pb.CommandStatus(state=99)])],
      INVALID, "command_status[0].state: unknown value 99"),
     ("q 1e154", [state(n=3), state(t=1.0, q=[0.1, 1e154, 0.1, 0.1, 0.1, 0.1, 0.1])], INVALID,
-     "samples[0].q[1]: 1e+154 rad is outside [-2.29, 2.29] rad (joint limit ± 0.2)"),
+     "samples.samples[0].q[1]: 1e+154 rad is outside [-2.29, 2.29] rad (joint limit ± 0.2)"),
     ("tau 1e300", [state(tau=[0, 0, 0, 0, 0, 1e300, 0])], INVALID,
-     "samples[0].tau_measured[5]: 1e+300 N·m is outside [-120, 120] N·m (3 × the effort limit)"),
+     "samples.samples[0].tau_measured[5]: 1e+300 N·m is outside [-120, 120] N·m (3 × the effort limit)"),
     ("block: q 1e154", [pb.RobotState(robot_id="fault", block=pb.SampleBlock(t=[0.0, 0.001], q=Q + [1e154] * 7,
      tau_measured=TAU * 2))], INVALID, "block.q[7]: 1e+154 rad is outside [-3.17, 3.17] rad"),
-    ("t 1e300", [state(t=1e300)], INVALID, "samples[0].t: 1e+300 s is outside (-1e+10, 1e+10) s"),
+    ("t 1e300", [state(t=1e300)], INVALID, "samples.samples[0].t: 1e+300 s is outside (-1e+10, 1e+10) s"),
 ]  # fmt: skip
 
 
@@ -137,7 +149,7 @@ def test_after_an_absurd_sample_the_robot_streams_again_and_gets_its_digits(clie
     robot's next stream is a fresh session that finds its digits."""
     with pytest.raises(grpc.RpcError) as error:
         list(client.raw_stream([state("comeback", n=3), state("comeback", t=1.0, q=[1e154] * 7)]))
-    assert error.value.code() == INVALID and "samples[0].q[0]: 1e+154 rad" in error.value.details()
+    assert error.value.code() == INVALID and "samples.samples[0].q[0]: 1e+154 rad" in error.value.details()
     log = fast_log(q_home, [7], seed=5)
     collector = EventCollector(client, ["comeback"], ["digit"])
     replay_log(client, "comeback", log, speed=0.0)
@@ -149,7 +161,7 @@ def test_unknown_fields_are_ignored_as_protobuf_intends(client, canary):
     message = state("newer-client", n=2)
     wire = message.SerializeToString() + bytes([0xA8, 0x06, 0x01])  # field 101, varint 1: unknown here
     parsed = pb.RobotState.FromString(wire)
-    assert len(parsed.samples) == 2
+    assert len(parsed.samples.samples) == 2
     assert len(list(client.raw_stream([parsed]))) == 2
 
 

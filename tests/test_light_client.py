@@ -29,25 +29,22 @@ NETWORK_ERRORS = re.compile(
     r"|No matching distribution found|Could not find a version that satisfies"
 )
 
-# The subscriber of the README, run in the fresh venv: the first digit from any robot, as JSON.
+# The subscriber of the README, run in the fresh venv: says when its subscription is live (the server's
+# first message), then prints the first digit from any robot, as JSON.
 SUBSCRIBER = textwrap.dedent(
     """
-    import json, sys, threading
+    import json, sys
     from digitact_client import DigiTactClient, DigitEvent
 
-    stop = threading.Event()
-    timer = threading.Timer(float(sys.argv[2]), stop.set)  # give up rather than hang the test
-    timer.daemon = True
-    timer.start()
     with DigiTactClient(sys.argv[1]) as client:
         client.wait_until_serving(timeout_s=30)
-        print("serving", flush=True)
-        for received in client.events(kinds=["digit"], stop=stop):
+        with client.subscribe(kinds=["digit"]) as events:
+            print("live" if events.wait_live(timeout_s=30) else "not live", flush=True)
+            received = events.get(timeout_s=float(sys.argv[2]))  # give up rather than hang the test
             payload = received.payload
             assert isinstance(payload, DigitEvent), type(payload)
             print(json.dumps({"robot_id": received.robot_id, "digit": payload.digit,
                               "confidence": payload.confidence}), flush=True)
-            break
     heavy = [name for name in ("torch", "pydrake", "scipy") if name in sys.modules]
     print(json.dumps({"heavy_modules": heavy}), flush=True)
     """
@@ -172,11 +169,8 @@ def test_a_subscriber_in_the_light_venv_receives_a_digit_from_a_live_server(ligh
         cwd=light_python.parents[2],
     )
     try:
-        assert subscriber.stdout.readline().strip() == "serving", subscriber.stderr.read()
-        # The digit is streamed only once the subscription is open on the server.
-        deadline = time.monotonic() + 20
-        while core.hub.num_subscribers == 0 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        # The digit is streamed once the server said the subscription is live: no polling, no sleep.
+        assert subscriber.stdout.readline().strip() == "live", subscriber.stderr.read()
         assert core.hub.num_subscribers == 1
         with DigiTactClient(server.target) as robot:
             replay_log(robot, "far-arm", fast_log(q_home, [2, 5, 8], seed=11), speed=0)
@@ -187,3 +181,21 @@ def test_a_subscriber_in_the_light_venv_receives_a_digit_from_a_live_server(ligh
     first, last = (json.loads(line) for line in out.splitlines())
     assert first["robot_id"] == "far-arm" and first["digit"] == 2 and first["confidence"] > 0.6
     assert last == {"heavy_modules": []}
+
+
+def test_a_subscription_says_when_it_is_live_and_its_events_skip_that_message(server, core, q_home):
+    """``subscribe`` returns at once; ``wait_live`` returns when the server's first message (subscribed)
+    came, and iterating starts with the first real event: a robot that streams after it is seen from its
+    connection on. Needs the servicer to send Subscribed first."""
+    import numpy as np
+
+    from digitact_client import RobotConnection, RobotSampleBatch
+
+    tau = -core.robot_model.plant.CalcGravityGeneralizedForces(core.robot_model.create_context())
+    batch = RobotSampleBatch(np.arange(10) * 1e-3, np.tile(q_home, (10, 1)), tau_measured=np.tile(tau, (10, 1)))
+    with DigiTactClient(server.target) as client, client.subscribe(["live-arm"], ["robot"]) as events:
+        assert events.wait_live(timeout_s=10), "the server sent no subscribed message"
+        assert len(list(client.stream_robot_state("live-arm", [batch]))) == 10
+        first, second = events.get(timeout_s=10), events.get(timeout_s=10)
+    assert (first.kind, first.event.sequence, first.payload) == ("robot", 1, RobotConnection(True))
+    assert second.payload.connected is False

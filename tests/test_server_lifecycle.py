@@ -80,7 +80,7 @@ def test_sigterm_stops_serve_gracefully(tmp_path):
     try:
         with DigiTactClient(f"127.0.0.1:{port}", timeout_s=2) as client:
             client.wait_until_serving(timeout_s=90)
-            assert '"max_robots": 4' in client.info().config_json
+            assert client.info().config.limits.max_robots == 4
             _send_absurd_input(client)
         started = time.monotonic()
         process.send_signal(signal.SIGTERM)
@@ -101,7 +101,9 @@ def _send_absurd_input(client: DigiTactClient) -> None:
 
     tau = [0.0] * 7
     for q, tau_measured in (([1e154] * 7, tau), ([0.1] * 7, [1e300] * 7)):
-        message = pb.RobotState(robot_id="absurd", samples=[pb.RobotSample(t=0.0, q=q, tau_measured=tau_measured)])
+        message = pb.RobotState(
+            robot_id="absurd", samples=pb.SampleList(samples=[pb.RobotSample(t=0.0, q=q, tau_measured=tau_measured)])
+        )
         with pytest.raises(grpc.RpcError) as error:
             list(client.raw_stream([message]))
         assert error.value.code() == grpc.StatusCode.INVALID_ARGUMENT

@@ -300,6 +300,7 @@ def _poison_once(observer, method: str, from_row: int = 0):
 def test_a_non_finite_estimate_is_never_sent_and_the_estimator_restarts(core, q_home, caplog):
     tau = -core.robot_model.plant.CalcGravityGeneralizedForces(core.robot_model.create_context())
     session = core.open_session("poisoned")
+    published = core.subscribe(["poisoned"], ["estimator_reset"])
     observer = session.recognizer.pipeline.estimator.observer
     resets = []
     real_reset = observer.reset
@@ -323,5 +324,10 @@ def test_a_non_finite_estimate_is_never_sent_and_the_estimator_restarts(core, q_
         estimates = session.feed([sample(t=next(t), q=q_home, tau_measured=tau) for _ in range(100)])
         assert len(estimates) == 100 and all(e.is_finite() for e in estimates)  # it goes on
         assert session.estimator_resets == 3
+        # Each reset is an event, with when it happened (the first non-finite sample) and why.
+        resets = [item[0].payload for item in iter(lambda: published.get(0.1), None)]
+        assert [(r.count, round(r.t, 6)) for r in resets] == [(1, 0.053), (2, 0.06), (3, 0.07)]
+        assert all("not finite" in r.reason for r in resets)
     finally:
+        core.unsubscribe(published)
         core.close_session(session)

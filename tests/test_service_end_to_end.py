@@ -65,7 +65,8 @@ def test_health_info_and_reflection(server, client):
     assert list(info.model.channels) == ["Fx", "Fy", "Fz", "Mx", "My", "Mz"]
     assert list(info.model.classes) == [str(d) for d in range(10)] and info.model.architecture == "bilstm"
     assert info.robot_model.pad_frame == "touchpad_surface" and len(info.robot_model.joint_names) == 7
-    assert '"report_contacts": true' in info.config_json
+    assert info.config.recognizer.report_contacts and info.config.limits.max_robots > 0
+    assert info.model.training.cases > 0 and 0 < info.model.training.offline_test_accuracy <= 1
     with grpc.insecure_channel(server.target) as channel:
         services = ProtoReflectionDescriptorDatabase(channel).get_services()
     assert "digitact.v1.DigiTact" in services and "grpc.health.v1.Health" in services
@@ -126,12 +127,15 @@ def test_a_bad_stream_ends_alone_while_a_good_one_goes_on(client, logs):
     q7, tau7 = [0.1] * 7, [0.0] * 7
 
     def state(robot_id="", t=0.0, q=q7, tau=tau7, **kwargs):
-        return pb.RobotState(robot_id=robot_id, samples=[pb.RobotSample(t=t, q=q, tau_measured=tau)], **kwargs)
+        return pb.RobotState(
+            robot_id=robot_id, samples=pb.SampleList(samples=[pb.RobotSample(t=t, q=q, tau_measured=tau)]), **kwargs
+        )
 
+    invalid = grpc.StatusCode.INVALID_ARGUMENT
     bad_streams = [
-        ([state("bad", q=[0.1] * 6)], grpc.StatusCode.INVALID_ARGUMENT, "samples[0].q: expected 7 values, got 6"),
-        ([state("bad", tau=[float("nan")] * 7)], grpc.StatusCode.INVALID_ARGUMENT, "samples[0].tau_measured[0]"),
-        ([state("bad", t=1.0), state(t=0.5)], grpc.StatusCode.INVALID_ARGUMENT, "samples[0].t: time went backwards"),
+        ([state("bad", q=[0.1] * 6)], invalid, "samples.samples[0].q: expected 7 values, got 6"),
+        ([state("bad", tau=[float("nan")] * 7)], invalid, "samples.samples[0].tau_measured[0]"),
+        ([state("bad", t=1.0), state(t=0.5)], invalid, "samples.samples[0].t: time went backwards"),
         ([state("")], grpc.StatusCode.INVALID_ARGUMENT, "robot_id: required"),
         ([state("bad"), state("other", t=1.0)], grpc.StatusCode.INVALID_ARGUMENT, "robot_id: 'other' on a stream"),
         ([pb.RobotState(robot_id="bad")], grpc.StatusCode.INVALID_ARGUMENT, "samples: empty"),
@@ -338,13 +342,32 @@ def test_sessions_in_worker_processes_behave_the_same(logs):
                 thread.start()
             time.sleep(0.5)
             with pytest.raises(grpc.RpcError) as error:  # a duplicate while "a" streams
-                list(client.raw_stream([pb.RobotState(robot_id="a", samples=[pb.RobotSample(t=0.0, q=[0.0] * 7)])]))
+                list(
+                    client.raw_stream(
+                        [
+                            pb.RobotState(
+                                robot_id="a", samples=pb.SampleList(samples=[pb.RobotSample(t=0.0, q=[0.0] * 7)])
+                            )
+                        ]
+                    )
+                )
             assert error.value.code() == grpc.StatusCode.ALREADY_EXISTS
             for thread in threads:
                 thread.join(60)
             with pytest.raises(grpc.RpcError) as error:
-                list(client.raw_stream([pb.RobotState(robot_id="c", samples=[pb.RobotSample(t=0.0, q=[0.0] * 6)])]))
-            assert error.value.code() == grpc.StatusCode.INVALID_ARGUMENT and "samples[0].q" in error.value.details()
+                list(
+                    client.raw_stream(
+                        [
+                            pb.RobotState(
+                                robot_id="c", samples=pb.SampleList(samples=[pb.RobotSample(t=0.0, q=[0.0] * 6)])
+                            )
+                        ]
+                    )
+                )
+            assert (
+                error.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+                and "samples.samples[0].q" in error.value.details()
+            )
             estimates = list(client.stream_robot_state("d", [next(iter(log_batches(logs["a"], 7, speed=0)))]))
             assert len(estimates) == 7 and estimates[-1].t == pytest.approx(logs["a"].t[6])
             events = collector.finish(1.0)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from digitact_client.commands import CommandStatus
 
 __all__ = [
+    "ARM_LINKS",
     "EVENT_KINDS",
     "NO_CONTACT",
     "PAD_CONTACT",
@@ -37,6 +38,7 @@ UNKNOWN_CONTACT = 0
 PAD_CONTACT = 8
 """Link number of a touch on the pad; arm links are 1..7 (iiwa_link_j), so the pad is one past the last."""
 ARM_LINKS = range(1, 8)
+"""Link numbers of the arm's links (iiwa_link_1 .. iiwa_link_7)."""
 
 
 def place_name(link: int) -> str:

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from digitact_client.commands import Command, CommandStatus
-from digitact_client.events import PAD_CONTACT, DigitEvent, TouchEvent
+from digitact_client.events import ARM_LINKS, DigitEvent, TouchEvent
 
 __all__ = [
     "FRUITS",
@@ -156,8 +156,9 @@ class FruitDeliveryTask:
             self._deadline = now + config.digit_window_s
             return [self._go(1, State.DIGIT_DETECTION, now)]
         if self.state == State.DIGIT_DETECTION and self._candidate is not None:
-            # The confirming touch: any touch on the arm (or a short one on the pad) once it ends.
-            confirms = (touch.kind == "contact_end" and touch.link not in (PAD_CONTACT, -1)) or touch.kind == "pad_tap"
+            # The confirming touch: any touch on an arm link (or a short one on the pad) once it ends; one
+            # whose place the torques could not tell confirms nothing.
+            confirms = (touch.kind == "contact_end" and touch.link in ARM_LINKS) or touch.kind == "pad_tap"
             if confirms:
                 return self._start_task(now)
         if self.state == State.MOTION and touch.kind == "contact_start":

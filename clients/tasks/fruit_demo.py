@@ -39,6 +39,8 @@ class FruitDemo:
         self.speaker = speaker or Speaker(printer=printer)
         self.print = printer
         self.stop = threading.Event()
+        self.live = threading.Event()
+        """Set once the task's event subscription is live (start the robot after it)."""
         self._events: queue.Queue = queue.Queue()
         self._started = time.monotonic()
 
@@ -84,7 +86,8 @@ class FruitDemo:
     def _listen(self) -> None:
         robot = self.task.config.robot_id
         try:
-            events = self.client.events([robot], ["digit", "touch", "command_status", "robot"], stop=self.stop)
+            kinds = ["digit", "touch", "command_status", "robot"]
+            events = self.client.events([robot], kinds, stop=self.stop, live=self.live)
             for received in events:
                 self._events.put(received)
         except grpc.RpcError as error:

@@ -72,7 +72,9 @@ def run(args: argparse.Namespace) -> int:
             outcome = {}
             task_thread = threading.Thread(target=lambda: outcome.update(result=demo.run()), daemon=True)
             task_thread.start()
-            time.sleep(0.5)  # the task's subscription is open before the robot's first sample
+            # The task's subscription is live before the robot's first sample (the server says so at once;
+            # one that does not costs the wait).
+            demo.live.wait(5.0)
             if args.lcm:
                 print(f"sim-robot: {scenario.robot_id} on LCM {args.lcm}, bridged, playing {args.scenario!r}")
                 on_lcm = run_lcm_robot(scenario, robot_client, url=args.lcm, realtime=realtime, meshcat=meshcat)

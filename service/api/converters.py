@@ -11,6 +11,7 @@ from typing import Any, Protocol
 from google.protobuf.struct_pb2 import Struct
 
 from digitact.service.core.core import Classification
+from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.estimation.estimator import ContactEstimate
 from digitact_client.converters import (
     COMMAND_KINDS,
@@ -120,7 +121,10 @@ class _Feedable(Protocol):
 
 
 def feed_message(session: _Feedable, message: pb.RobotState) -> list[pb.WrenchEstimate]:
-    """Feeds one RobotState's samples (either form of its ``data``) to ``session``; its replies as messages."""
+    """Feeds one RobotState's samples (either form of its ``data``) to ``session``; its replies as messages.
+    InvalidArgumentError when ``data`` is unset (a message with only command_status is not fed)."""
+    if message.WhichOneof("data") is None:
+        raise InvalidArgumentError("data", "unset: a message carries samples or a block (or only command_status)")
     return [estimate_to_proto(e) for e in session.feed(samples_of(message), block=block_of(message))]
 
 
