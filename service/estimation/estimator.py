@@ -206,18 +206,24 @@ class ContactEstimator:
             wrench, residual = self.wrench_solver.solve(q, tau_ext)
         else:
             tau_ext = self.observer.step(t, q, v, tau_measured)
-            wrench, residual = self.wrench_solver.solve(q, tau_ext, self.observer.context)
+            wrench, residual = self.wrench_solver.solve(q, tau_ext, self.observer.sample_context)
         return ContactEstimate(t, tau_ext, wrench, residual, source=self, motion=self.motion_weight)
 
     @property
-    def keyframe_reuse(self) -> float:
-        """The fraction of the observer's samples since it was made that reused a keyframe's dynamics
-        instead of calling Drake (``MomentumObserverConfig.keyframe_rad``); 0 in passthrough mode."""
+    def keyframe_counts(self) -> tuple[int, int]:
+        """(samples, of which reused a keyframe's dynamics instead of calling Drake) since the estimator
+        was made (``MomentumObserverConfig.keyframe_rad``), over its observers' keyframes (``auto``
+        runs two while it learns the stream's noise); (0, 0) in passthrough mode."""
         if self._passthrough:
-            return 0.0
+            return 0, 0
         keyframes = getattr(self.observer, "keyframes", None) or [self.observer.keyframe]
-        samples = sum(key.samples for key in keyframes)
-        return sum(key.reused for key in keyframes) / samples if samples else 0.0
+        return sum(key.samples for key in keyframes), sum(key.reused for key in keyframes)
+
+    @property
+    def keyframe_reuse(self) -> float:
+        """The fraction of ``keyframe_counts``' samples that reused a keyframe (0 before any)."""
+        samples, reused = self.keyframe_counts
+        return reused / samples if samples else 0.0
 
     @property
     def motion_weight(self) -> float:

@@ -25,12 +25,15 @@ class Keyframe:
     lazily there (``mass_matrix``): a moving arm, whose every sample is a keyframe, never pays it.
     """
 
-    __slots__ = ("_tolerance2", "gravity", "mass", "q", "reused", "samples")
+    __slots__ = ("_off", "_speed2", "_tolerance2", "gravity", "mass", "q", "reused", "samples")
 
-    def __init__(self, bound_rad: float) -> None:
-        # Compare squared Euclidean distances (no square root per sample); a negative tolerance
-        # (bound 0) never matches, so every sample is evaluated exactly.
-        self._tolerance2 = bound_rad * bound_rad if bound_rad > 0 else -1.0
+    def __init__(self, bound_rad: float, speed_rad_s: float = float("inf")) -> None:
+        """``bound_rad``: how far q may be from the keyframe [rad] (0: never reused); ``speed_rad_s``:
+        how fast the arm may move while reusing [rad/s] (|v|, for callers that pass v to ``near``)."""
+        # Squared Euclidean norms: no square root per sample.
+        self._tolerance2 = bound_rad * bound_rad
+        self._speed2 = speed_rad_s * speed_rad_s
+        self._off = not bound_rad > 0
         self.samples = 0
         """Samples asked about since the observer was made (``near`` calls)."""
         self.reused = 0
@@ -46,12 +49,13 @@ class Keyframe:
         self.mass: np.ndarray | None = None
         """(7, 7) M(q_key) [kg m²], once evaluated (see ``mass_matrix``)."""
 
-    def near(self, q: np.ndarray, still: bool = True) -> bool:
+    def near(self, q: np.ndarray, v: np.ndarray | None = None, still: bool = True) -> bool:
         """Whether the dynamics of the keyframe may be reused at ``q``: the arm is ``still`` (the
-        caller's word) and ``q`` is within the bound of the keyframe."""
+        caller's word), |v| within the speed bound (if v is given) and ``q`` within the bound of the
+        keyframe. The cheap tests first: a moving arm's samples cost little here."""
         self.samples += 1
         key = self.q
-        if key is None or not still:
+        if key is None or not still or self._off or (v is not None and v @ v > self._speed2):
             return False
         moved = q - key
         if moved @ moved <= self._tolerance2:

@@ -253,17 +253,23 @@ class MomentumObserver:
         self._velocity = FirstOrderFilter(self.config.velocity_cutoff_hz)
         self._bias = FirstOrderFilter(self.config.velocity_cutoff_hz)
         self._no_forces = MultibodyForces(self._plant)  # applied forces for inverse dynamics: none
-        self.keyframe = Keyframe(self.config.keyframe_rad)
+        # Reused only while |v| stays below the motion threshold: C v, left out then, is quadratic in v.
+        self.keyframe = Keyframe(self.config.keyframe_rad, self.config.motion_velocity_rad_s)
         """Where the dynamics were last evaluated (``keyframes``); the context holds its positions."""
-        # Keyframes are reused only while |v| stays below this (C v, left out then, is quadratic in v).
-        self._still_speed2 = self.config.motion_velocity_rad_s**2
         self.reset()
 
     @property
     def context(self):
-        """The plant context at the last sample (positions and velocities set); shared with callers
-        that need more of the model at the same state, so Drake's caches are reused."""
+        """The plant context at the last sample (positions and velocities set), or at the keyframe the
+        sample stayed near (``keyframe``); shared with callers that need more of the model at the
+        same state, so Drake's caches are reused."""
         return self._context
+
+    @property
+    def sample_context(self):
+        """``context`` if it holds the last sample's positions exactly, else None (it holds the
+        keyframe's): for the wrench fit, which evaluates the pad Jacobian there."""
+        return None if self._reuse else self._context
 
     def reset(self) -> None:
         """Forgets the history (e.g. after a gap in the stream); the next sample restarts at τ̂ = 0."""
@@ -274,7 +280,7 @@ class MomentumObserver:
         self._h_prev = np.zeros(NUM_JOINTS)
         self._tau_prev = np.zeros(NUM_JOINTS)
         self._fast_path: bool | None = None  # which update ran last (they keep different history)
-        self._reuse = False  # the fast path's last sample stayed near the keyframe
+        self._reuse = False  # the last sample stayed near the keyframe: the context holds the keyframe's q
         self.keyframe.clear()
         self._r = np.zeros(NUM_JOINTS)
         self._velocity.reset()
@@ -304,7 +310,8 @@ class MomentumObserver:
             v = self._velocity.step(dt, difference)
             self._q_prev = q
         plant, context, key = self._plant, self._context, self.keyframe
-        if key.near(q, v @ v <= self._still_speed2):
+        self._reuse = key.near(q, v)
+        if self._reuse:
             # Holding still: the keyframe's M and τ_g; C(q, v) v, quadratic in a tiny v, left out.
             M = key.mass
             h = -tau_measured - key.gravity
@@ -351,7 +358,7 @@ class MomentumObserver:
                 innovation = plant.CalcInverseDynamics(context, (v - self._v_prev) / dt, self._no_forces) - gravity
             innovation -= self._tau_prev
             self._r = self._r + smoothing_factor(self.config.gain, dt) * (innovation - self._r)
-        self._reuse = key.near(q, v @ v <= self._still_speed2)
+        self._reuse = key.near(q, v)
         if not self._reuse:
             plant.SetPositions(context, q)
             plant.SetVelocities(context, v)
@@ -383,7 +390,7 @@ class MomentumObserver:
         innovation = np.empty((n - first, NUM_JOINTS))
         acceleration = np.diff(np.vstack([self._v_prev[None], v]), axis=0)[first:] / dt[:, None]
         state = np.hstack([q, v])
-        reuse, still_speed2 = self._reuse, self._still_speed2
+        reuse = self._reuse
         for k in range(n):
             if k >= first:
                 # As ``_step_inverse_dynamics``: the keyframe's M and τ_g while the arm held still, else
@@ -395,8 +402,7 @@ class MomentumObserver:
                     key.gravity = gravity
                     inverse_dynamics = plant.CalcInverseDynamics(context, acceleration[k - first], no_forces)
                     innovation[k - first] = inverse_dynamics - gravity
-            velocity = v[k]
-            reuse = key.near(q[k], velocity @ velocity <= still_speed2)
+            reuse = key.near(q[k], v[k])
             if not reuse:
                 plant.SetPositionsAndVelocities(context, state[k])
                 key.move_to(q[k])

@@ -179,6 +179,14 @@ class SplitObserver:
         return self._momentum.context if self._use_momentum else self._context
 
     @property
+    def sample_context(self):
+        """``context`` if it holds the last sample's raw positions exactly, else None (it holds the
+        keyframe's): for the wrench fit, which evaluates the pad Jacobian there."""
+        if self._use_momentum:
+            return self._momentum.sample_context
+        return None if self._reuse else self._context
+
+    @property
     def keyframes(self) -> list[Keyframe]:
         """The keyframes of the estimators in use (this one's, and the momentum observer's beside it)."""
         return [self.keyframe] if self._momentum is None else [self.keyframe, self._momentum.keyframe]
@@ -331,7 +339,7 @@ class SplitObserver:
         self._t_prev = t
         key = self.keyframe
         # Reused only while β (the last sample's) says the arm holds still: C v is left out then.
-        self._reuse = reuse = key.near(q, self._beta == 0.0)
+        self._reuse = reuse = key.near(q, still=self._beta == 0.0)
         if reuse:
             gravity = key.gravity  # holding still: the keyframe's (the context stays there)
         else:

@@ -126,9 +126,8 @@ class PadWrenchSolver:
     def solve(self, q: np.ndarray, tau_ext: np.ndarray, context: Context | None = None) -> tuple[np.ndarray, float]:
         """(F_P (6,), residual [N·m]) for external torques ``tau_ext`` (7,) at positions ``q``.
 
-        ``context``, if given, is used for a refresh when it holds the positions ``q`` exactly (its
-        kinematics are then reused; an observer's context may hold a nearby keyframe instead, and
-        then a context of our own is set to ``q``, as ``solve_block`` does). The residual
+        ``context``, if given, must hold the positions ``q`` (its kinematics are reused when the fit
+        is refreshed; None: a context of our own is set to ``q``, as ``solve_block`` does). The residual
         |τ_ext − Aᵀ F_P| is the part of τ_ext that no pad wrench explains (a touch elsewhere on the arm).
         """
         self._refresh_if_moved(q, context)
@@ -157,15 +156,13 @@ class PadWrenchSolver:
 
     def _refresh_if_moved(self, q: np.ndarray, context: Context | None = None) -> None:
         """Refreshes the fit at ``q`` when there is none yet or the joints moved beyond the tolerance
-        (with ``context`` if it holds ``q``)."""
+        (``context``, if given, holds ``q``)."""
         cached = self._q_cached
         if cached is not None:
             moved = q - cached
             if moved @ moved <= self._refresh_tolerance2:
                 return
-        if context is None or not np.array_equal(self.model.plant.GetPositions(context), q):
-            context = self._context_at(q)
-        self._refresh(q, context)
+        self._refresh(q, context or self._context_at(q))
 
     def _context_at(self, q: np.ndarray) -> Context:
         if self._scratch is None:
