@@ -6,6 +6,9 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# buf (proto lint and breaking-change checks), pinned in tools/buf/package.json, installed by npm ci.
+BUF_DIR := tools/buf
+BUF := $(BUF_DIR)/node_modules/.bin/buf
 
 .PHONY: demo test lint benchmarks models clean
 
@@ -15,11 +18,19 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
-lint: $(STAMP)
+# Python lint and format, generated files current, buf lint, and buf breaking against the last release's
+# committed snapshot (proto/README.md says how a release is cut).
+lint: $(STAMP) $(BUF)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python tools/make_model_files.py --check
 	$(BIN)/python tools/make_proto.py --check
+	$(BUF) lint
+	$(BUF) breaking --against proto/releases/$$($(BIN)/python tools/proto_release.py latest)
+
+$(BUF): $(BUF_DIR)/package.json $(BUF_DIR)/package-lock.json
+	cd $(BUF_DIR) && npm ci --no-audit --no-fund
+	touch $(BUF)
 
 # Every benchmark (about 20 minutes), then the README's figures summary rewritten from their results.
 benchmarks: $(STAMP)
