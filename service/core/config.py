@@ -8,7 +8,7 @@ from digitact.service.config_files import load_config_file
 from digitact.service.models import RobotModelConfig
 from digitact.service.recognition.recognizer import RecognizerConfig
 
-__all__ = ["LimitsConfig", "ServerConfig", "ServiceConfig", "load_service_config"]
+__all__ = ["EVENT_BACKENDS", "EventsConfig", "LimitsConfig", "ServerConfig", "ServiceConfig", "load_service_config"]
 
 
 def _recognizer_for_service() -> RecognizerConfig:
@@ -38,6 +38,25 @@ class LimitsConfig:
     """Samples in one Classify request."""
 
 
+EVENT_BACKENDS = ("embedded", "redis")
+
+
+@dataclass
+class EventsConfig:
+    """Where published events go: this process's own fan-out, or a Redis stream every replica shares."""
+
+    backend: str = "embedded"
+    """``embedded``: in-process fan-out (one machine; subscribers see this server's robots only). ``redis``:
+    every event is added to a Redis stream and subscriptions read from it, so any replica serves any
+    subscription and a subscriber resumes after its last event id (needs the ``fleet`` extra)."""
+    redis_url: str = "redis://127.0.0.1:6379/0"
+    """The Redis server (backend redis)."""
+    stream: str = "digitact:events"
+    """The stream's key: one for all robots, so an event id is one position for every subscription."""
+    max_len: int = 100_000
+    """Events the stream keeps (trimmed approximately, ``MAXLEN ~``): how far back a resume reaches."""
+
+
 @dataclass
 class ServiceConfig:
     """The core's settings: models, event rules and limits."""
@@ -49,6 +68,8 @@ class ServiceConfig:
     recognizer: RecognizerConfig = field(default_factory=_recognizer_for_service)
     """Estimator, baseline, segmentation and event rules, per robot stream."""
     limits: LimitsConfig = field(default_factory=LimitsConfig)
+    events: EventsConfig = field(default_factory=EventsConfig)
+    """The event backend (embedded fan-out by default)."""
     classifier_threads: int = 1
     """Torch threads for classifying digits (process-wide). One: a digit at a time takes well under a
     millisecond, and with more, torch's workers contend with the streams' threads (1 s stalls seen)."""

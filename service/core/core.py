@@ -12,9 +12,10 @@ import torch
 
 from digitact import __version__
 from digitact.service.core.commands import Command, CommandInbox, CommandRouter
-from digitact.service.core.config import ServiceConfig
+from digitact.service.core.config import EVENT_BACKENDS, EventsConfig, LimitsConfig, ServiceConfig
 from digitact.service.core.errors import AlreadyExistsError, InvalidArgumentError, ResourceExhaustedError
 from digitact.service.core.fanout import EventHub, Subscription
+from digitact.service.core.redis_events import RedisEventHub, parse_event_id
 from digitact.service.core.samples import PhysicalRanges, check_channels
 from digitact.service.core.session import REPLY_MODES, RobotSession
 from digitact.service.models import JOINT_NAMES, PAD_SURFACE_FRAME, RobotModel
@@ -35,6 +36,15 @@ class Classification:
     confidence: float
     probabilities: tuple[float, ...]
     rejected: bool
+
+
+def _event_hub(config: EventsConfig, limits: LimitsConfig):
+    """The hub of the configured backend (``events.backend``); ValueError naming the field otherwise."""
+    if config.backend == "embedded":
+        return EventHub(queue_size=limits.event_queue_size, max_subscribers=limits.max_subscribers)
+    if config.backend == "redis":
+        return RedisEventHub(config, queue_size=limits.event_queue_size, max_subscribers=limits.max_subscribers)
+    raise ValueError(f"events.backend: {config.backend!r} is none of {', '.join(EVENT_BACKENDS)}")
 
 
 def check_robot_id(robot_id: str, field: str = "robot_id") -> str:
@@ -67,7 +77,7 @@ class DigiTactCore:
         # not on a robot's first digit.
         self.digit_model.predict(np.zeros((1, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32))
         limits = self.config.limits
-        self.hub = EventHub(queue_size=limits.event_queue_size, max_subscribers=limits.max_subscribers)
+        self.hub = _event_hub(self.config.events, limits)
         self.commands = CommandRouter(
             queue_size=limits.command_queue_size, max_inboxes=limits.max_command_subscriptions
         )
@@ -127,10 +137,16 @@ class DigiTactCore:
 
     # --- events and commands -------------------------------------------------------------------
 
-    def subscribe(self, robot_ids=(), kinds=()) -> Subscription:
+    def subscribe(self, robot_ids=(), kinds=(), resume_after: str = "") -> Subscription:
+        """A subscription; ``resume_after`` (an event id) resumes after it where the backend keeps a log
+        (redis); the embedded hub keeps none and starts from now. InvalidArgumentError names a bad field."""
         for i, robot_id in enumerate(robot_ids):
             check_robot_id(robot_id, f"robot_ids[{i}]")
-        return self.hub.subscribe(robot_ids, kinds)
+        if resume_after:
+            parse_event_id(resume_after)
+        if isinstance(self.hub, EventHub):
+            return self.hub.subscribe(robot_ids, kinds)
+        return self.hub.subscribe(robot_ids, kinds, after=resume_after)
 
     def unsubscribe(self, subscription: Subscription) -> None:
         self.hub.unsubscribe(subscription)

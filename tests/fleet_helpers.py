@@ -1,0 +1,80 @@
+"""Helpers of the fleet tests: a throwaway redis-server (and haproxy) on free loopback ports, as subprocesses."""
+
+import contextlib
+import shutil
+import socket
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+HAPROXY_CONFIG = REPO / "deploy" / "haproxy.cfg"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def need(program: str) -> str:
+    """The program's path; skips the test, saying how to get it, where it is not installed."""
+    path = shutil.which(program) or (f"/usr/sbin/{program}" if Path(f"/usr/sbin/{program}").exists() else None)
+    if path is None:
+        pytest.skip(f"{program} is not installed (apt-get install haproxy redis-server; .ci/run does)")
+    return path
+
+
+def wait_for_port(port: int, process: subprocess.Popen, what: str, timeout_s: float = 10.0) -> None:
+    """Waits until something accepts on loopback ``port``; fails naming ``what`` if it exits or times out."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise RuntimeError(f"{what} exited with {process.returncode} before listening on {port}")
+        with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), 0.2):
+            return
+        time.sleep(0.05)
+    raise RuntimeError(f"{what} did not listen on {port} within {timeout_s} s")
+
+
+def stop(process: subprocess.Popen) -> None:
+    """Ends a process this test started (SIGTERM, then SIGKILL)."""
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(5)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(5)
+
+
+@contextlib.contextmanager
+def redis_server(tmp: Path) -> Iterator[str]:
+    """A redis-server on a free loopback port, no persistence, its files in ``tmp``; yields its URL."""
+    program = need("redis-server")
+    port = free_port()
+    args = [program, "--port", str(port), "--bind", "127.0.0.1", "--dir", str(tmp), "--save", "", "--appendonly", "no"]
+    process = subprocess.Popen(args, stdout=(tmp / "redis.log").open("w"), stderr=subprocess.STDOUT)
+    try:
+        wait_for_port(port, process, "redis-server")
+        yield f"redis://127.0.0.1:{port}/0"
+    finally:
+        stop(process)
+
+
+def haproxy_config(frontend_port: int, replicas: list[int], *, stats_port: int = 0) -> str:
+    """deploy/haproxy.cfg with its frontend port and replica list for loopback (the compose file's
+    ``digitact-N:50051`` servers replaced by ``127.0.0.1:<port>``)."""
+    text = HAPROXY_CONFIG.read_text()
+    begin, end = "# BEGIN replicas", "# END replicas"
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    servers = "".join(
+        f"    server replica-{i} 127.0.0.1:{port} proto h2 check inter 500ms fall 2 rise 1\n"
+        for i, port in enumerate(replicas)
+    )
+    text = f"{head}{begin}\n{servers}    {end}{tail}"
+    return text.replace("bind :50051", f"bind 127.0.0.1:{frontend_port}")
