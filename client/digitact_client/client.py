@@ -45,6 +45,8 @@ class ReceivedEvent:
 
     event: PublishedEvent
     dropped_before: int
+    event_id: str = ""
+    """Its id in the servers' shared event log (empty from a server with the embedded hub)."""
 
     @property
     def robot_id(self) -> str:
@@ -142,6 +144,8 @@ class DigiTactClient:
 
         ``columnar``: batches go as one SampleBlock (default), else as per-sample RobotSample messages.
         Raises grpc.RpcError with the server's status (e.g. INVALID_ARGUMENT naming the field).
+        The call carries ``x-robot-id`` metadata: a proxy in front of a fleet routes each robot to
+        one replica by it (consistent hashing, docs/deployment.md).
         """
         reply_value = converters.reply_mode_to_proto(reply)
 
@@ -156,7 +160,8 @@ class DigiTactClient:
                     message.command_status.extend(converters.command_status_to_proto(s) for s in item)
                 yield message
 
-        yield from self._stub.StreamRobotState(requests(), metadata=self._metadata)
+        metadata = (*self._metadata, ("x-robot-id", robot_id))
+        yield from self._stub.StreamRobotState(requests(), metadata=metadata)
 
     def raw_stream(self, messages: Iterable[pb.RobotState]):
         """StreamRobotState with hand-made messages (bridges that build their own; tests)."""
@@ -178,7 +183,8 @@ class DigiTactClient:
         message, ``subscribed``, which is not yielded) and cleared while the stream is lost. Ends
         when ``stop`` is set (checked between events and while reconnecting), or on an error that
         retrying cannot fix (INVALID_ARGUMENT, UNAUTHENTICATED, ...). ``subscribe`` wraps this
-        with a ``wait_live``.
+        with a ``wait_live``. On reconnecting it asks to resume after the last event it got (when the
+        server gave event ids: a fleet's shared log), so a replica's death loses nothing.
         """
         request = pb.SubscribeRequest(robot_ids=list(robot_ids), kinds=converters.event_kinds_to_proto(kinds))
         seen: deque[tuple[str, str, int]] = deque(maxlen=4096)
@@ -203,7 +209,9 @@ class DigiTactClient:
                         seen_set.discard(seen[0])
                     seen.append(key)
                     seen_set.add(key)
-                    yield ReceivedEvent(converters.event_from_proto(message), message.dropped_before)
+                    if message.event_id:
+                        request.resume_after = message.event_id
+                    yield ReceivedEvent(converters.event_from_proto(message), message.dropped_before, message.event_id)
                 if not reconnect or stop.is_set():
                     return
             except grpc.RpcError as error:
