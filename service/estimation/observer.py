@@ -121,11 +121,12 @@ class MomentumObserverConfig:
 
     1e-4 rad: well above what 2 µrad encoder noise alone does to a held arm's q (it moves the
     keyframe on 10 % of samples at 1e-5, on hardly any from 1.5e-5). On a simulated stroke with the
-    sensors' noise (500 Hz and 1 kHz; exact, noisy or no v) 90–96 % of the samples then reuse the
-    keyframe and the pad wrench differs from per-sample exact evaluation by 0.09–0.11 % RMS of the
-    touch's (5e-5: 0.05 %, 81–92 % reused; 2e-4: 0.2 %, 95–98 %; 5e-4: 0.5 %, the budget), 0.14 %
-    with the pad Jacobian's own refresh (``PadWrenchConfig.jacobian_refresh_rad``) beside. On a free
-    swing 99 % of the samples are exact and τ_ext differs by at most 0.8 mN·m.
+    sensors' noise (two poses; exact, noisy or no v) at 500 Hz and 1 kHz 90–96 % of the samples then
+    reuse the keyframe and the pad wrench differs from per-sample exact evaluation by 0.09–0.11 % RMS
+    of the touch's (5e-5: 0.05 %, 81–92 % reused; 2e-4: 0.2 %, 95–98 %; 5e-4: 0.5 %), 0.14 % with the
+    pad Jacobian's own refresh (``PadWrenchConfig.jacobian_refresh_rad``) beside; at 100 and 200 Hz
+    61–82 % reuse it, within 0.27 % (2e-4: 0.56 %, beyond a budget of 0.5 %). On a free swing 99 % of
+    the samples are exact and τ_ext differs by at most 0.8 mN·m.
     tests/test_keyframes.py checks these bounds."""
 
     def __post_init__(self) -> None:
