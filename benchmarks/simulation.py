@@ -13,10 +13,10 @@ import time
 
 import numpy as np
 
-from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
 from digitact.clients.simulation.scenarios import home_pose
 from digitact.clients.simulation.sessions import SessionConfig, plan_session, simulate_session
 from digitact.clients.simulation.writers import Variant, Writer
+from digitact.learning.datasets import DatasetSpec, generate_dataset
 from digitact.service.models import RobotModel
 
 

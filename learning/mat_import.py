@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from digitact.service.recognition.augmented_copies import find_augmented_copies
+from digitact.learning.augmented_copies import find_augmented_copies
 from digitact.service.recognition.online import CHANNEL_NAMES
 from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
 

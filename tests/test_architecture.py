@@ -2,8 +2,8 @@
 
 Every import counts, at module level or inside a function (a lazy import is still a dependency), and
 relative imports are resolved. The folders map onto import packages as pyproject.toml says: service/ is
-`digitact.service`, clients/ is `digitact.clients`, digitact/ is `digitact`, drake_models/ is
-`digitact.drake_models`, and client/digitact_client/ is the light client `digitact_client`.
+`digitact.service`, clients/ is `digitact.clients`, learning/ is `digitact.learning`, digitact/ is `digitact`,
+drake_models/ is `digitact.drake_models`, and client/digitact_client/ is the light client `digitact_client`.
 """
 
 import ast
@@ -19,6 +19,7 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGES = {
     "service": "digitact.service",
     "clients": "digitact.clients",
+    "learning": "digitact.learning",
     "digitact": "digitact",
     "drake_models": "digitact.drake_models",
     "client/digitact_client": "digitact_client",
@@ -69,11 +70,6 @@ ALLOWED = {
     ("clients/simulation/sessions.py", "digitact.service.models"),  # sessions are simulated on RobotModel
     ("clients/simulation/sessions.py", "digitact.service.logs"),  # a session is written as a robot log
     ("clients/simulation/sessions.py", "digitact.service.estimation.wrench"),  # pad Jacobian for the truth τ_ext
-    ("clients/simulation/dataset.py", "digitact.service.models"),  # datasets are simulated on RobotModel
-    ("clients/simulation/dataset.py", "digitact.service.logs"),  # validates and saves robot logs
-    # Datasets are cut by the online chain: training code, for issue 17's `learning` package to take out of clients/
-    ("clients/simulation/dataset.py", "digitact.service.recognition.online"),
-    ("clients/simulation/dataset.py", "digitact.service.recognition.resampling"),  # same: resampled as online
 }
 
 
@@ -118,17 +114,18 @@ def imports_of(path: Path, module: str) -> list[tuple[int, str]]:
 
 
 def part(module: str) -> str:
-    """Which part of the project a module is: client, clients, service, cli, root, drake_models or other."""
+    """Which part of the project a module is: client, clients, service, learning, cli, root, drake_models or
+    other."""
     if module == "digitact_client" or module.startswith("digitact_client."):
         return "client"
     if module == "digitact":
         return "root"  # digitact/__init__.py: the version, nothing else (checked below)
     for prefix, name in (("digitact.clients", "clients"), ("digitact.service", "service"),
-                         ("digitact.drake_models", "drake_models")):  # fmt: skip
+                         ("digitact.learning", "learning"), ("digitact.drake_models", "drake_models")):  # fmt: skip
         if module == prefix or module.startswith(prefix + "."):
             return name
     if module.startswith("digitact."):
-        return "cli"  # the command line, its commands and the paper's experiments (digitact/)
+        return "cli"  # the command line and its commands (digitact/)
     return "other"
 
 
@@ -151,10 +148,14 @@ def rule_broken(importer: str, imported: str) -> str | None:
         return None
     if src == "client" and dst != "client":
         return "the light client imports nothing of the digitact distribution"
-    if src == "clients" and dst in ("service", "cli"):
-        return f"clients never import the {'service' if dst == 'service' else 'command line'}"
-    if src == "service" and dst in ("clients", "cli"):
-        return f"the service never imports {'clients/' if dst == 'clients' else 'the command line (digitact/)'}"
+    if src == "clients" and dst in ("service", "cli", "learning"):
+        return f"clients never import {dict(service='the service', cli='the command line', learning='learning/')[dst]}"
+    if src == "service" and dst in ("clients", "cli", "learning"):
+        # A server runs the trained model; training, datasets and experiments stay out of its imports.
+        what = {"clients": "clients/", "cli": "the command line (digitact/)", "learning": "learning/"}[dst]
+        return f"the service never imports {what}"
+    if src == "learning" and dst == "cli":
+        return "learning/ never imports the command line (the commands call learning, not the reverse)"
     if src == "drake_models" and dst != "drake_models":
         return "drake_models/ is data and imports nothing of the project"
     if src == "root" and dst != "root":
@@ -208,6 +209,10 @@ def test_the_rules_catch_a_new_violation():
         ("digitact_client.client", "digitact.clients.client"),
         ("digitact_client.client", "torch"),
         ("digitact_client.samples", "pydrake.all"),
+        ("digitact.service.recognition.model", "digitact.learning.training"),
+        ("digitact.service.core.core", "digitact.learning.datasets"),
+        ("digitact.clients.simulation.sessions", "digitact.learning.datasets"),
+        ("digitact.learning.recipes", "digitact.commands.train"),
     ]
     for importer, imported in against:
         assert rule_broken(importer, imported), (importer, imported)
@@ -220,6 +225,9 @@ def test_the_rules_catch_a_new_violation():
         ("digitact.clients.tasks.fruit_delivery", "digitact_client.events"),
         ("digitact.service.core.core", "digitact"),
         ("digitact_client.client", "grpc"),
+        ("digitact.learning.datasets", "digitact.service.recognition.online"),
+        ("digitact.learning.datasets", "digitact.clients.simulation.sessions"),
+        ("digitact.commands.train", "digitact.learning.recipes"),
     ]
     for importer, imported in allowed:
         assert rule_broken(importer, imported) is None, (importer, imported)

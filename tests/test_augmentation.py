@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
 from digitact.clients.simulation.writers import Variant
+from digitact.learning.datasets import DatasetSpec, generate_dataset
 from digitact.service.recognition.augmentation import (
     centre_of_pressure,
     reverse_paper,

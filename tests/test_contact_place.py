@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from digitact.clients.simulation.sessions import fast_session_log
-from digitact.evaluation.contact_places import place_sessions, settled_places
+from digitact.learning.evaluation.contact_places import place_sessions, settled_places
 from digitact.service.recognition.default_model import default_model_dir
 from digitact.service.recognition.model import DigitModel
 from digitact.service.recognition.recognizer import DigitRecognizer, RecognizerConfig

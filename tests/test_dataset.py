@@ -14,7 +14,8 @@ import pytest
 
 from digitact.cli import main
 from digitact.clients.simulation import dataset as dataset_module
-from digitact.clients.simulation.dataset import (
+from digitact.clients.simulation.writers import Variant
+from digitact.learning.datasets import (
     FEATURES,
     DatasetSpec,
     cached_dataset,
@@ -22,7 +23,6 @@ from digitact.clients.simulation.dataset import (
     generate_dataset,
     match_touches,
 )
-from digitact.clients.simulation.writers import Variant
 from digitact.service.logs import load_robot_log
 from digitact.service.recognition.online import CHANNEL_NAMES, Touch
 from digitact.service.recognition.segmentation import Segment
@@ -170,7 +170,7 @@ def _children(pid: int) -> list[int]:
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 def test_workers_end_when_their_parent_is_killed(tmp_path):
     script = (
-        "from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset\n"
+        "from digitact.learning.datasets import DatasetSpec, generate_dataset\n"
         f"generate_dataset(DatasetSpec(users=4, per_digit=2, physics='fast'), {str(tmp_path)!r}, workers=2)\n"
     )
     parent = subprocess.Popen([sys.executable, "-c", script])

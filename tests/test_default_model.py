@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from digitact.cli import main
-from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
 from digitact.clients.simulation.sensors import SensorConfig
+from digitact.learning.datasets import DatasetSpec, generate_dataset
 from digitact.service.recognition.default_model import default_model_dir, load_default_model
 
 

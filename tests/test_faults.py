@@ -13,12 +13,12 @@ from service_helpers import EventCollector, fast_log
 
 from digitact.clients.client import DigiTactClient
 from digitact.clients.replay import replay_log
+from digitact.learning.mat_import import MatImportError, import_mat
 from digitact.service.api.server import DigiTactServer
 from digitact.service.core.config import ServerConfig
 from digitact.service.core.core import DigiTactCore
 from digitact.service.logs import RobotLogError, load_robot_log, save_npz_atomic
 from digitact.service.recognition.default_model import default_model_dir
-from digitact.service.recognition.mat_import import MatImportError, import_mat
 from digitact.service.recognition.model import DigitModel, ModelFileError
 from digitact_client.generated import digitact_pb2 as pb
 

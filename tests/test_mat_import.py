@@ -8,7 +8,7 @@ import pytest
 import scipy.io
 
 from digitact.cli import main
-from digitact.service.recognition.mat_import import MatImportError, import_mat
+from digitact.learning.mat_import import MatImportError, import_mat
 
 N = 30
 RNG = np.random.default_rng(0)
@@ -227,7 +227,7 @@ def test_a_rotated_file_without_copies_keeps_its_name(tmp_path):
 
 
 def test_finding_copies_refuses_bad_input():
-    from digitact.service.recognition.augmented_copies import find_augmented_copies
+    from digitact.learning.augmented_copies import find_augmented_copies
 
     with pytest.raises(ValueError, match="file_variant must be 'reversed' or 'rotated'"):
         find_augmented_copies(np.zeros((3, 100, 6)), "standard")

@@ -13,10 +13,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from digitact.learning.mat_import import MatImportError, import_mat
 from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.core.samples import validate_samples
 from digitact.service.logs import RobotLogError, load_robot_log
-from digitact.service.recognition.mat_import import MatImportError, import_mat
 from digitact.service.recognition.segmentation import Segmenter, SegmenterConfig
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])

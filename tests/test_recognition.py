@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from digitact.cli import main
-from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
+from digitact.learning.datasets import DatasetSpec, generate_dataset
 from digitact.service.recognition.augmentation import rotate_physical
 from digitact.service.recognition.baseline import SlidingBaseline
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network, select_channels

@@ -6,14 +6,14 @@
 Each session draws three random digits on the pad (their place is the pad) and taps three different
 random arm links (their place is the link), at the home pose and random ones, through the simulator's
 realistic sensors; the recognizer runs with ``report_contacts`` and every ``contact_place`` event is
-matched to the simulated touch it falls in (digitact/evaluation/contact_places.py).
+matched to the simulated touch it falls in (learning/evaluation/contact_places.py).
 """
 
 import argparse
 import statistics
 import sys
 
-from digitact.evaluation.contact_places import place_sessions, settled_places
+from digitact.learning.evaluation.contact_places import place_sessions, settled_places
 from digitact.service.recognition.recognizer import RecognizerConfig
 
 

@@ -55,11 +55,11 @@ import numpy as np
 import torch
 from novelty_report import fit_novelty, novelty_section
 
-from digitact.clients.simulation.dataset import FEATURES, DatasetSpec, cached_dataset
 from digitact.clients.simulation.digits import HELD_OUT_FAMILY
 from digitact.clients.simulation.sensors import STREAM_KINDS
 from digitact.clients.simulation.writers import parse_variant
-from digitact.evaluation.figures import confusion_matrix_png
+from digitact.learning.datasets import FEATURES, DatasetSpec, cached_dataset
+from digitact.learning.evaluation.figures import confusion_matrix_png
 from digitact.service.atomic_files import write_atomically
 from digitact.service.recognition.classifiers import ARCHITECTURES, ClassifierConfig
 from digitact.service.recognition.default_model import default_model_dir

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from digitact.clients.simulation.dataset import load_session, match_touches
+from digitact.learning.datasets import load_session, match_touches
 from digitact.service.logs import validate_robot_log
 from digitact.service.models import RobotModel
 from digitact.service.recognition.online import PipelineConfig, Touch, touches_in_log

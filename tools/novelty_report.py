@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from scipy.special import logsumexp
 
-from digitact.evaluation.non_digits import non_digits
+from digitact.learning.evaluation.non_digits import non_digits
 from digitact.service.recognition.augmentation import reverse_physical, rotate_physical
 from digitact.service.recognition.model import WRENCH_NAMES, DigitModel
 from digitact.service.recognition.novelty import NoveltyScorer, roughness
@@ -228,7 +228,7 @@ def novelty_section(
         f"{'were' if scorer.uses_features else 'was'} chosen on the validation writers' real digits alone "
         f"({len(validation_X)}: "
         f"{summary['validation writers/real digits'] * 100:.2f} % turned away as no digit); the touches below "
-        "are made (`digitact/evaluation/non_digits.py`) from the held-out writers' and the unseen style's digits "
+        "are made (`learning/evaluation/non_digits.py`) from the held-out writers' and the unseen style's digits "
         "and were never used to choose anything.",
         "",
         *table,

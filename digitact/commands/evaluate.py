@@ -18,9 +18,9 @@ import numpy as np
 
 from digitact.commands.common import CommandError, add_workers_argument, check_workers
 from digitact.commands.train import load_dataset
-from digitact.evaluation.dataset_report import evaluate_datasets, write_dataset_report
-from digitact.evaluation.experiments import SCALES, run_experiments
-from digitact.evaluation.report import write_report
+from digitact.learning.evaluation.dataset_report import evaluate_datasets, write_dataset_report
+from digitact.learning.evaluation.experiments import SCALES, run_experiments
+from digitact.learning.evaluation.report import write_report
 
 __all__ = ["register", "run"]
 

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from digitact.commands.common import CommandError
+from digitact.learning.mat_import import MatImportError, import_mat
 from digitact.service.logs import save_npz_atomic
-from digitact.service.recognition.mat_import import MatImportError, import_mat
 from digitact.service.recognition.resampling import RESAMPLING
 
 __all__ = ["register", "run"]

@@ -14,11 +14,11 @@ import time
 
 from tqdm import tqdm
 
-from digitact.clients.simulation.dataset import DatasetSpec, generate_dataset
 from digitact.clients.simulation.model_error import ModelErrorConfig
 from digitact.clients.simulation.sensors import STREAM_KINDS, SensorConfig
 from digitact.clients.simulation.writers import parse_variant
 from digitact.commands.common import CommandError, add_workers_argument, check_workers
+from digitact.learning.datasets import DatasetSpec, generate_dataset
 
 __all__ = ["register", "run"]
 

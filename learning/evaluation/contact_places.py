@@ -9,7 +9,6 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from digitact.clients.simulation.dataset import pose_set
 from digitact.clients.simulation.sensors import SensorConfig, SensorModel
 from digitact.clients.simulation.sessions import (
     SessionConfig,
@@ -19,6 +18,7 @@ from digitact.clients.simulation.sessions import (
     simulate_session,
 )
 from digitact.clients.simulation.writers import Variant, Writer
+from digitact.learning.datasets import pose_set
 from digitact.service.logs import validate_robot_log
 from digitact.service.models import NUM_JOINTS, RobotModel
 from digitact.service.recognition.default_model import default_model_dir

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from digitact.evaluation.figures import confusion_matrix_png, training_set_figures
+from digitact.learning.evaluation.figures import confusion_matrix_png, training_set_figures
 from digitact.service.atomic_files import write_atomically
 from digitact.service.recognition.classifiers import ClassifierConfig, select_channels
 from digitact.service.recognition.model import DigitModel, TrainingConfig, split_cases

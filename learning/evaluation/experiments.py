@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import binomtest
 
-from digitact.clients.simulation.dataset import DatasetSpec, cached_dataset
 from digitact.clients.simulation.digits import HELD_OUT_FAMILY
 from digitact.clients.simulation.sensors import STREAM_KINDS
 from digitact.clients.simulation.writers import Variant, parse_variant
+from digitact.learning.datasets import DatasetSpec, cached_dataset
 from digitact.service.recognition.classifiers import ClassifierConfig
 from digitact.service.recognition.model import DigitModel, TrainingConfig
 

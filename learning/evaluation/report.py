@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from digitact.evaluation.figures import confusion_matrix_png, touch_paths_png, training_set_figures
+from digitact.learning.evaluation.figures import confusion_matrix_png, touch_paths_png, training_set_figures
 from digitact.service.atomic_files import write_atomically
 from digitact.service.logs import load_robot_log
 from digitact.service.recognition.classifiers import select_channels
