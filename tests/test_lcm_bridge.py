@@ -93,7 +93,7 @@ def test_the_demo_over_lcm_takes_the_same_transitions_and_commands_stay_within_t
             outcome = {}
             task = threading.Thread(target=lambda: outcome.update(result=demo.run(timeout_s=120)))
             task.start()
-            time.sleep(0.5)
+            assert demo.live.wait(10)  # the task's subscription is live before the robot streams
             scenario = load_scenario(resolve_scenario("fruit_delivery"))
             on_lcm = run_lcm_robot(scenario, robot_client, realtime=False, bridge_hook=record)
             task.join(30)
@@ -180,20 +180,14 @@ def test_the_bridge_holds_the_arm_when_the_service_goes_away_and_reconnects(q_ho
         server.start()
         with DigiTactClient(f"127.0.0.1:{port}") as watcher:
             statuses = []
-            stop = threading.Event()
-
-            def watch():
-                for e in watcher.events(["bridged"], ["command_status"], stop=stop):
-                    statuses.append(e.payload)
-
-            threading.Thread(target=watch, daemon=True).start()
-            hub, limit = server.servicer.core.hub, time.monotonic() + 10
-            while hub.num_subscribers == 0 and time.monotonic() < limit:
-                time.sleep(0.05)  # the subscription is open before the statuses flow (the arm runs)
-            deadline = time.monotonic() + 15
-            while not statuses and time.monotonic() < deadline:
-                arm.run(0.1)
-            stop.set()
+            with watcher.subscribe(["bridged"], ["command_status"]) as events:
+                # Live before the statuses flow (the arm runs): the server says so, no polling.
+                assert events.wait_live(timeout_s=10)
+                deadline = time.monotonic() + 15
+                while not statuses and time.monotonic() < deadline:
+                    arm.run(0.1)
+                    while (received := events.get(timeout_s=0)) is not None:
+                        statuses.append(received.payload)
         assert [(s.command_id, s.state) for s in statuses[:1]] == [("m", "failed")]
         assert "lost the service" in statuses[0].detail
         assert np.ptp(np.array(arm.commands[-100:]), axis=0).max() == 0.0  # still holding

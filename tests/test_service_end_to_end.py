@@ -97,7 +97,7 @@ def test_the_fruit_demo_stops_on_contact_and_resumes_on_a_double_tap(client, q_h
         outcome = {}
         task = threading.Thread(target=lambda: outcome.update(result=demo.run(timeout_s=120)))
         task.start()
-        time.sleep(0.5)
+        assert demo.live.wait(10)  # the task's subscription is live before the robot streams
         sim = SimRobot(scenario, client, robot_id="fruit-robot", realtime=False).run()
         task.join(30)
     result = outcome["result"]
@@ -138,7 +138,7 @@ def test_a_bad_stream_ends_alone_while_a_good_one_goes_on(client, logs):
         ([state("bad", t=1.0), state(t=0.5)], invalid, "samples.samples[0].t: time went backwards"),
         ([state("")], grpc.StatusCode.INVALID_ARGUMENT, "robot_id: required"),
         ([state("bad"), state("other", t=1.0)], grpc.StatusCode.INVALID_ARGUMENT, "robot_id: 'other' on a stream"),
-        ([pb.RobotState(robot_id="bad")], grpc.StatusCode.INVALID_ARGUMENT, "samples: empty"),
+        ([pb.RobotState(robot_id="bad")], grpc.StatusCode.INVALID_ARGUMENT, "data: unset"),
         ([state("bad", reply=7)], grpc.StatusCode.INVALID_ARGUMENT, "reply: unknown value 7"),
         ([state("good")], grpc.StatusCode.ALREADY_EXISTS, "'good' is already streaming"),
     ]
