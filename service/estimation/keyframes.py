@@ -9,7 +9,7 @@ q strays further, or the arm moves, they evaluate exactly again. Velocity terms 
 out while reusing, which is why the arm must be still as well as near: q alone does not bound v (two
 samples a jittered clock puts 0.1 ms apart on a swing at 1 rad/s are 1e-4 rad apart, and C v there
 is ~1 N·m). Still means |v| ≤ ``motion_velocity_rad_s`` for the momentum observer (C v ≤ 1.3 mN·m
-there on the iiwa) and β = 0 for the split estimator (``SplitObserver.motion_weight``).
+there on the iiwa), the filtered joint speeds within it for the split estimator.
 """
 
 import numpy as np

@@ -225,6 +225,7 @@ class SplitObserver:
         self._v_prev: np.ndarray | None = None  # the momentum observer's stream: for telling motion
         self._fast: np.ndarray | None = None
         self._beta = 0.0
+        self._slow = True  # the last sample's filtered joint speeds within motion_velocity_rad_s
         self._last_motion_t = -math.inf
         self._set_chain(ChainFilter(self.config.kinematic_order, self.config.kinematic_bandwidth_hz))
         self._use_momentum = False
@@ -251,6 +252,7 @@ class SplitObserver:
         self._chain.reset(np.concatenate([q, s]))
         self._fast = s.copy()
         self._beta = 0.0
+        self._slow = True
         self._last_motion_t = -math.inf
         self._learning = [(t, q, s, v)] if self.config.adapt_bandwidth or self._momentum is not None else None
 
@@ -338,8 +340,9 @@ class SplitObserver:
             self.reset()
         self._t_prev = t
         key = self.keyframe
-        # Reused only while β (the last sample's) says the arm holds still: C v is left out then.
-        self._reuse = reuse = key.near(q, still=self._beta == 0.0)
+        # Reused only while the last sample's filtered speeds were below the motion threshold: C v is
+        # left out then. Not β: it stays up for motion_hold_s after a motion, while the arm is still.
+        self._reuse = reuse = key.near(q, still=self._slow)
         if reuse:
             gravity = key.gravity  # holding still: the keyframe's (the context stays there)
         else:
@@ -415,27 +418,30 @@ class SplitObserver:
         """β: 1 at once when the filtered kinematics show motion; fades to 0 after a still spell."""
         plain = self._readout[1:3] @ self._chain.state[:, :NUM_JOINTS]  # v̂, â with the lead: motion seen soonest
         speed, acceleration = float(np.abs(plain[0]).max()), float(np.abs(plain[1]).max())
+        self._slow = speed * self._inverse_velocity <= 1.0
         self._set_motion(t, dt, speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0)
 
     def state_size(self) -> int:
         """Length of ``state_vector`` (for a Drake system's discrete state)."""
-        return 4 + NUM_JOINTS + (self._chain.order + 1) * 2 * NUM_JOINTS + 1 + 2 * NUM_JOINTS
+        return 4 + NUM_JOINTS + (self._chain.order + 1) * 2 * NUM_JOINTS + 2 + 2 * NUM_JOINTS
 
     def state_vector(self) -> np.ndarray:
         """The filters' memory as one vector: [started, t_prev, β, last motion t, fast path (7),
-        chain state (order × 14), chain input (14), keyframe known, keyframe q (7), its τ_g (7)].
+        chain state (order × 14), chain input (14), slow, keyframe known, keyframe q (7), its τ_g (7)].
         Only for a fixed bandwidth and ``split``: the noise learning of ``adapt_bandwidth`` and
         ``auto`` keeps lists, not a vector."""
         if self._t_prev is None:
             return np.zeros(self.state_size())
         chain, key = self._chain, self.keyframe
         keyframe = np.zeros(1 + 2 * NUM_JOINTS) if key.q is None else np.concatenate([[1.0], key.q, key.gravity])
+        slow = [1.0 if self._slow else 0.0]
         return np.concatenate(
             [
                 [1.0, self._t_prev, self._beta, max(self._last_motion_t, -1e300)],
                 self._fast,
                 chain.state.ravel(),
                 chain.last_input,
+                slow,
                 keyframe,
             ]
         )
@@ -455,6 +461,8 @@ class SplitObserver:
         # The keyframe is part of the memory (a Drake system keeps nothing else): the context goes
         # back there, and M there is evaluated again if needed (the same numbers: a function of q).
         start += n * m + m
+        self._slow = bool(x[start] > 0.5)
+        start += 1
         if x[start] < 0.5:
             self.keyframe.clear()
         else:
