@@ -43,22 +43,34 @@ with DigiTactClient(sys.argv[1]) as client:
     client.wait_until_serving(120)
     print("ready", flush=True)
     for event in client.events(kinds=["digit"]):
-        arrived = time.perf_counter()
-        print(json.dumps([event.robot_id, event.payload.t_end, event.payload.digit, arrived]), flush=True)
+        arrived = time.time()
+        line = [event.robot_id, event.payload.t_end, event.payload.digit, arrived, event.event.published_at]
+        print(json.dumps(line), flush=True)
 """
 
 
-def start_subscriber(target: str) -> tuple[subprocess.Popen, list[tuple[str, float, int, float]]]:
-    """A subscriber in its own process; its (robot, t_end, digit, arrival) lines land in the returned list."""
+STAGES = {
+    "from lift-off": "lift_off",
+    "finger off until the touch's end is known": "detection_and_hold",
+    "batching: that sample waits for its message": "batching",
+    "server: transport in, chain, classification": "server",
+    "fan-out and transport to the subscriber": "fan_out",
+}
+"""The stages a digit's latency is reported in: the first is the whole, from the send of the lift-off
+sample to the event at the subscriber; the other four follow one another from the finger's lift-off."""
+
+
+def start_subscriber(target: str) -> tuple[subprocess.Popen, list[tuple[str, float, int, float, float]]]:
+    """A subscriber in its own process; its (robot, t_end, digit, arrival, published_at) lines (wall clock,
+    the same in every process here) land in the returned list."""
     process = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, target], stdout=subprocess.PIPE, text=True)
-    received: list[tuple[str, float, int, float]] = []
+    received: list[tuple[str, float, int, float, float]] = []
     if process.stdout.readline().strip() != "ready":
         raise RuntimeError("the subscriber process did not start")
 
     def read() -> None:
         for line in process.stdout:
-            robot, t_end, digit, arrived = json.loads(line)
-            received.append((robot, t_end, digit, arrived))
+            received.append(tuple(json.loads(line)))
 
     threading.Thread(target=read, daemon=True).start()
     return process, received
@@ -75,13 +87,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", type=int, default=5, help="robots streaming at once (default %(default)s)")
     parser.add_argument("--digits", type=int, default=40, help="digits per robot (default %(default)s)")
+    parser.add_argument(
+        "--no-flush-hint",
+        dest="flush_hint",
+        action="store_false",
+        help="send blocks of 10 throughout, ignoring the replies' flush hint",
+    )
     args = parser.parse_args()
     q = home_pose(RobotModel())
     sessions = [session(q, args.digits, seed=200 + r) for r in range(args.robots)]
     port = free_port()
     server = start_server("--port", str(port))
     target = f"127.0.0.1:{port}"
-    sent: dict[str, list[tuple[float, float]]] = {}
+    sent: dict[str, list[tuple[float, float]]] = {}  # per robot: (last sample's t, wall time sent)
+    started_at: dict[str, float] = {}  # per robot: wall time its first sample was due
     subscriber = probe = None
     try:
         with DigiTactClient(target) as client:
@@ -92,14 +111,25 @@ def main() -> None:
 
             def stream(name, log):
                 record = sent[name] = []
+                whole = next(iter(log_batches(log, log.num_samples, speed=0)))
+                hint = [False]  # the last reply's flush hint
 
                 def batches():
-                    for batch in log_batches(log, 10, speed=1.0):
-                        record.append((float(batch.t[-1]), time.perf_counter()))
-                        yield batch
+                    # Blocks of 10, each sent when its last sample is due; after a flush hint (a touch may
+                    # be ending) one sample at a time, as a bridge that follows the hint does.
+                    started, k, n = time.time(), 0, log.num_samples
+                    started_at[name] = started - float(log.t[0])
+                    while k < n:
+                        k1 = min(k + (1 if args.flush_hint and hint[0] else 10), n)
+                        delay = float(log.t[k1 - 1] - log.t[0]) - (time.time() - started)
+                        if delay > 0:
+                            time.sleep(delay)
+                        record.append((float(log.t[k1 - 1]), time.time()))
+                        yield whole.rows(k, k1)
+                        k = k1
 
-                for _ in client.stream_robot_state(name, batches(), reply="none"):
-                    pass
+                for reply in client.stream_robot_state(name, batches(), reply="last_sample"):
+                    hint[0] = reply.flush
 
             threads = [
                 threading.Thread(target=stream, args=(f"robot-{r}", log)) for r, (log, _, _) in enumerate(sessions)
@@ -116,46 +146,63 @@ def main() -> None:
                 process.terminate()
                 process.wait(30)
     hold = SegmenterConfig().merge_gap_s
-    from_lift_off, from_hold, right, matched = [], [], 0, 0
-    for r, (_, t_end, digit) in enumerate(sessions):
+    stages = {name: [] for name in STAGES}
+    right = matched = 0
+    for r, (_, t_lift, digit) in enumerate(sessions):
         name = f"robot-{r}"
         t_sent = np.array([t for t, _ in sent[name]])
         wall = np.array([w for _, w in sent[name]])
 
-        def wall_at(t, t_sent=t_sent, wall=wall):
-            # When the sample at robot time t left here: the send time of the batch that carried it.
-            return wall[min(int(np.searchsorted(t_sent, t)), wall.size - 1)]
+        def sent_at(t, t_sent=t_sent, wall=wall):
+            # When the sample at robot time t left here: the send time of the message that carried it.
+            return wall[min(int(np.searchsorted(t_sent, t - 1e-9)), wall.size - 1)]
 
-        for robot, event_t_end, event_digit, arrived in received:
+        for robot, event_t_end, event_digit, arrived, published in received:
             if robot != name:
                 continue
-            k = int(np.argmin(np.abs(t_end - event_t_end)))
-            if abs(t_end[k] - event_t_end) > 0.3:
+            k = int(np.argmin(np.abs(t_lift - event_t_end)))
+            if abs(t_lift[k] - event_t_end) > 0.3:
                 continue
             matched += 1
             right += int(event_digit == digit[k])
-            from_lift_off.append((arrived - wall_at(t_end[k])) * 1e3)
-            from_hold.append((arrived - wall_at(event_t_end + hold)) * 1e3)
+            settle = event_t_end + hold  # the sample that shows the finger stayed off for the merge gap
+            due = started_at[name]  # + t: when the robot measured the sample at t
+            for stage, seconds in (
+                ("from lift-off", arrived - sent_at(t_lift[k])),
+                ("finger off until the touch's end is known", settle - t_lift[k]),
+                ("batching: that sample waits for its message", sent_at(settle) - (due + settle)),
+                ("server: transport in, chain, classification", published - sent_at(settle)),
+                ("fan-out and transport to the subscriber", arrived - published),
+            ):
+                stages[stage].append(seconds * 1e3)
     drawn = args.robots * args.digits
-    lift, held = np.array(from_lift_off), np.array(from_hold)
-    print(f"{drawn} digits drawn by {args.robots} robots streaming at 1 kHz in real time; {matched} events matched")
-    print(f"{'from':<34} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7}")
-    name = "lift-off (finger leaves the pad)"
-    print(f"{name:<34} {np.median(lift):7.1f} {np.percentile(lift, 99):7.1f} {lift.max():7.1f}")
-    print(f"{f'end of the {hold * 1e3:.0f} ms hold':<34} {np.median(held):7.1f} {np.percentile(held, 99):7.1f} "
-          f"{held.max():7.1f}")  # fmt: skip
+    hint = "following the replies' flush hint" if args.flush_hint else "blocks of 10 throughout"
+    print(f"{drawn} digits drawn by {args.robots} robots streaming at 1 kHz in real time ({hint}); {matched} matched")
+    print(f"{'stage':<46} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7}")
+    figures = {}
+    for stage, values in stages.items():
+        values = np.array(values)
+        p50, p99 = float(np.median(values)), float(np.percentile(values, 99))
+        figures[STAGES[stage]] = {"p50_ms": p50, "p99_ms": p99}
+        print(f"{stage:<46} {p50:7.1f} {p99:7.1f} {values.max():7.1f}")
     print(f"digits right: {right}/{matched}; this machine woke a sleeping probe up to {probe_p99:.1f} ms late (p99)")
+    lift = np.array(stages["from lift-off"])
+    after_hold = np.array(stages["server: transport in, chain, classification"]) + np.array(
+        stages["fan-out and transport to the subscriber"]
+    )
     result = {
         "benchmark": "digit_latency",
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "date": time.strftime("%Y-%m-%d"),
         "robots": args.robots,
         "digits": matched,
+        "flush_hint": args.flush_hint,
         "hold_ms": hold * 1e3,
         "lift_off_p50_ms": float(np.median(lift)),
         "lift_off_p99_ms": float(np.percentile(lift, 99)),
-        "after_hold_p50_ms": float(np.median(held)),
-        "after_hold_p99_ms": float(np.percentile(held, 99)),
+        "after_hold_p50_ms": float(np.median(after_hold)),
+        "after_hold_p99_ms": float(np.percentile(after_hold, 99)),
+        "stages": figures,
         "accuracy": right / max(matched, 1),
         "probe_p99_ms": probe_p99,
     }

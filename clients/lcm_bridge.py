@@ -98,6 +98,8 @@ class LcmBridge:
         self._unsent: list[CommandStatus] = []  # statuses made while the service was away
         self._lock = threading.Lock()
         self._messages = self._new_block()
+        self._flush_hint = False
+        """The last reply's flush hint: send samples one by one until a reply comes without it."""
         self._t0_ns: int | None = None
         self._last_stamp_ns = -1
         self._last_status_at = time.monotonic()
@@ -196,7 +198,9 @@ class LcmBridge:
         if not self.connected.is_set():
             return
         self._messages.add(msg, stamp_ns)
-        if len(self._messages.rows) >= self.block:
+        # After a reply's flush hint (a touch may be ending), each sample goes at once: the digit is
+        # known as soon as the samples that settle the touch's end are in, not a block later.
+        if len(self._messages.rows) >= self.block or self._flush_hint:
             batch, self._messages = self._to_batch(self._messages), self._new_block()
             try:
                 self._outbox.put_nowait(batch)
@@ -292,8 +296,10 @@ class LcmBridge:
         listener.start()
         log.info("connected to the service at %s: streaming robot %s", self.client.target, self.robot_id)
         try:
-            for _ in self.client.stream_robot_state(self.robot_id, self._outgoing(stop, pending), reply="none"):
-                pass
+            for reply in self.client.stream_robot_state(
+                self.robot_id, self._outgoing(stop, pending), reply="last_sample"
+            ):
+                self._flush_hint = reply.flush
         except grpc.RpcError as error:
             failure.append(error)
         finally:

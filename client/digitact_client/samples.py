@@ -19,6 +19,16 @@ class RobotSampleBatch:
     tau_measured: np.ndarray | None = None
     tau_ext: np.ndarray | None = None
 
+    def rows(self, start: int, stop: int) -> "RobotSampleBatch":
+        """Rows ``start:stop`` as a batch of their own (e.g. to send them one by one after a flush hint)."""
+
+        def part(column: np.ndarray | None) -> np.ndarray | None:
+            return None if column is None else column[start:stop]
+
+        return RobotSampleBatch(
+            self.t[start:stop], self.q[start:stop], *map(part, (self.v, self.tau_measured, self.tau_ext))
+        )
+
 
 def block_to_proto(batch: RobotSampleBatch) -> pb.SampleBlock:
     """The batch as one columnar SampleBlock (cheaper to build and to read than per-sample messages)."""

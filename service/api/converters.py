@@ -117,6 +117,8 @@ def classification_to_proto(result: Classification) -> pb.Classification:
 
 
 class _Feedable(Protocol):
+    touch_ending: bool
+
     def feed(self, samples, block=None) -> list[ContactEstimate]: ...
 
 
@@ -125,7 +127,10 @@ def feed_message(session: _Feedable, message: pb.RobotState) -> list[pb.WrenchEs
     InvalidArgumentError when ``data`` is unset (a message with only command_status is not fed)."""
     if message.WhichOneof("data") is None:
         raise InvalidArgumentError("data", "unset: a message carries samples or a block (or only command_status)")
-    return [estimate_to_proto(e) for e in session.feed(samples_of(message), block=block_of(message))]
+    replies = [estimate_to_proto(e) for e in session.feed(samples_of(message), block=block_of(message))]
+    if replies and session.touch_ending:
+        replies[-1].flush = True
+    return replies
 
 
 def _struct(value: dict) -> Struct:

@@ -106,6 +106,12 @@ class RobotSession:
         return []
 
     @property
+    def touch_ending(self) -> bool:
+        """Whether the stream's touch may be ending: its digit waits for the next samples (the replies'
+        ``flush`` hint)."""
+        return self.recognizer.pipeline.segmenter.ending
+
+    @property
     def estimator_resets(self) -> int:
         """How often this stream's estimator went non-finite and was restarted."""
         return self.recognizer.pipeline.estimator_resets

@@ -214,6 +214,12 @@ class Segmenter:
         return self._active
 
     @property
+    def ending(self) -> bool:
+        """Whether a touch is on but its latest sample fell below the release level: it ends unless the
+        signal comes back within ``merge_gap_s``, which only the next samples can tell."""
+        return self._active and self._last_above is not None and self._last_above[1] < (self._t_prev or 0.0)
+
+    @property
     def learning_noise(self) -> bool:
         """Whether the learning period is on (since the (re)start or the last cut touch): no touch starts."""
         return self._learning

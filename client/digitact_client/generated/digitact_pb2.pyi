@@ -188,7 +188,7 @@ class Wrench(_message.Message):
     def __init__(self, fx: _Optional[float] = ..., fy: _Optional[float] = ..., fz: _Optional[float] = ..., mx: _Optional[float] = ..., my: _Optional[float] = ..., mz: _Optional[float] = ...) -> None: ...
 
 class WrenchEstimate(_message.Message):
-    __slots__ = ("t", "wrench", "has_touch_point", "touch_x", "touch_y", "residual", "tau_ext", "place")
+    __slots__ = ("t", "wrench", "has_touch_point", "touch_x", "touch_y", "residual", "tau_ext", "place", "flush")
     T_FIELD_NUMBER: _ClassVar[int]
     WRENCH_FIELD_NUMBER: _ClassVar[int]
     HAS_TOUCH_POINT_FIELD_NUMBER: _ClassVar[int]
@@ -197,6 +197,7 @@ class WrenchEstimate(_message.Message):
     RESIDUAL_FIELD_NUMBER: _ClassVar[int]
     TAU_EXT_FIELD_NUMBER: _ClassVar[int]
     PLACE_FIELD_NUMBER: _ClassVar[int]
+    FLUSH_FIELD_NUMBER: _ClassVar[int]
     t: float
     wrench: Wrench
     has_touch_point: bool
@@ -205,7 +206,8 @@ class WrenchEstimate(_message.Message):
     residual: float
     tau_ext: _containers.RepeatedScalarFieldContainer[float]
     place: ContactPlace
-    def __init__(self, t: _Optional[float] = ..., wrench: _Optional[_Union[Wrench, _Mapping]] = ..., has_touch_point: _Optional[bool] = ..., touch_x: _Optional[float] = ..., touch_y: _Optional[float] = ..., residual: _Optional[float] = ..., tau_ext: _Optional[_Iterable[float]] = ..., place: _Optional[_Union[ContactPlace, str]] = ...) -> None: ...
+    flush: bool
+    def __init__(self, t: _Optional[float] = ..., wrench: _Optional[_Union[Wrench, _Mapping]] = ..., has_touch_point: _Optional[bool] = ..., touch_x: _Optional[float] = ..., touch_y: _Optional[float] = ..., residual: _Optional[float] = ..., tau_ext: _Optional[_Iterable[float]] = ..., place: _Optional[_Union[ContactPlace, str]] = ..., flush: _Optional[bool] = ...) -> None: ...
 
 class SubscribeRequest(_message.Message):
     __slots__ = ("robot_ids", "kinds", "resume_after")
