@@ -116,8 +116,9 @@ class MomentumObserverConfig:
     keyframe_rad: float = 1e-4
     """Reuse M(q) and τ_g(q) from the last keyframe while the joints stay within this distance of it
     (Euclidean norm of q − q_key) [rad] and the arm is still (|v| ≤ ``motion_velocity_rad_s``; for
-    ``split``: the filtered joint speeds), leaving out C(q, v) v meanwhile; evaluate them exactly, and make a new
-    keyframe, once q strays further or the arm moves (``keyframes``). 0: every sample exact.
+    ``split``: the filtered joint speeds), leaving out C(q, v) v meanwhile; evaluate them exactly,
+    and make a new keyframe, once q strays further or the arm moves (``keyframes``). 0: every sample
+    exact.
 
     1e-4 rad: well above what 2 µrad encoder noise alone does to a held arm's q (it moves the
     keyframe on 10 % of samples at 1e-5, on hardly any from 1.5e-5). On a simulated stroke with the

@@ -175,7 +175,7 @@ class SplitObserver:
 
     @property
     def context(self):
-        """The plant context at the last sample's raw positions (shared with the wrench fit)."""
+        """The plant context at the last sample's raw positions, or at the keyframe it stayed near."""
         return self._momentum.context if self._use_momentum else self._context
 
     @property
