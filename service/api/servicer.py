@@ -244,7 +244,7 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
     async def SubscribeEvents(self, request, context):
         core = self._core()
         kinds = converters.event_kinds_from_proto(request.kinds)
-        subscription = core.subscribe(list(request.robot_ids), kinds)
+        subscription = core.subscribe(list(request.robot_ids), kinds, request.resume_after)
         try:
             # The subscription is live from here: a client may start its robot's stream on this message.
             yield converters.subscribed_to_proto(list(request.robot_ids), kinds)
