@@ -65,10 +65,11 @@ def redis_server(tmp: Path) -> Iterator[str]:
         stop(process)
 
 
-def haproxy_config(frontend_port: int, replicas: list[int], *, stats_port: int = 0) -> str:
+def haproxy_config(frontend_port: int, replicas: list[int], stats_socket: Path) -> str:
     """deploy/haproxy.cfg with its frontend port and replica list for loopback (the compose file's
-    ``digitact-N:50051`` servers replaced by ``127.0.0.1:<port>``)."""
-    text = HAPROXY_CONFIG.read_text()
+    ``digitact-N:50051`` servers replaced by ``127.0.0.1:<port>``), and a stats socket to ask it
+    which servers are up (``servers_up``)."""
+    text = HAPROXY_CONFIG.read_text().replace("global\n", f"global\n    stats socket {stats_socket} mode 600\n", 1)
     begin, end = "# BEGIN replicas", "# END replicas"
     head, rest = text.split(begin, 1)
     _, tail = rest.split(end, 1)
@@ -78,3 +79,19 @@ def haproxy_config(frontend_port: int, replicas: list[int], *, stats_port: int =
     )
     text = f"{head}{begin}\n{servers}    {end}{tail}"
     return text.replace("bind :50051", f"bind 127.0.0.1:{frontend_port}")
+
+
+def servers_up(stats_socket: Path) -> dict[str, bool]:
+    """Whether HAProxy takes each replica for up (its ``show stat``), by server name."""
+    with socket.socket(socket.AF_UNIX) as s:
+        s.settimeout(2)
+        s.connect(str(stats_socket))
+        s.sendall(b"show stat\n")
+        text = b"".join(iter(lambda: s.recv(65536), b"")).decode()
+    header, *rows = [line.split(",") for line in text.splitlines() if line]
+    column = {name: i for i, name in enumerate(header)}
+    return {
+        row[column["svname"]]: row[column["status"]].startswith("UP")
+        for row in rows
+        if row[column["svname"]] not in ("FRONTEND", "BACKEND")
+    }
