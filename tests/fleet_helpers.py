@@ -1,6 +1,7 @@
 """Helpers of the fleet tests: a throwaway redis-server (and haproxy) on free loopback ports, as subprocesses."""
 
 import contextlib
+import re
 import shutil
 import socket
 import subprocess
@@ -73,12 +74,11 @@ def haproxy_config(frontend_port: int, replicas: list[int], stats_socket: Path) 
     begin, end = "# BEGIN replicas", "# END replicas"
     head, rest = text.split(begin, 1)
     _, tail = rest.split(end, 1)
-    servers = "".join(
-        f"    server replica-{i} 127.0.0.1:{port} proto h2 check inter 500ms fall 2 rise 1\n"
-        for i, port in enumerate(replicas)
-    )
-    text = f"{head}{begin}\n{servers}    {end}{tail}"
-    return text.replace("bind :50051", f"bind 127.0.0.1:{frontend_port}")
+    servers = "".join(f"    server replica-{i} 127.0.0.1:{port}\n" for i, port in enumerate(replicas))
+    # Plain h2 on loopback: the TLS settings go, the rest (balance, hashing, checks, timeouts) stays.
+    head = re.sub(r"^(\s*)bind .*$", rf"\1bind 127.0.0.1:{frontend_port} proto h2", head, count=1, flags=re.M)
+    head = re.sub(r"^(\s*default-server proto h2) ssl alpn h2 verify required ca-file \S+", r"\1", head, flags=re.M)
+    return f"{head}{begin}\n{servers}    {end}{tail}"
 
 
 def servers_up(stats_socket: Path) -> dict[str, bool]:
