@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from digitact.learning.training import TrainingConfig, fit_model
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network
 from digitact.service.recognition.default_model import load_default_model
-from digitact.service.recognition.model import DigitModel, TrainingConfig
+from digitact.service.recognition.model import DigitModel
 
 
 def per_digit_ms(model: DigitModel, batch: int, repeats: int = 200) -> float:
@@ -64,7 +65,7 @@ def main() -> None:
     X[..., 9] -= 2.0  # a press, so the physical rotation finds a touch path
     y = np.arange(cases) % 10
     started = time.perf_counter()
-    DigitModel.fit(X, y, classifier=config, training=training)
+    fit_model(X, y, classifier=config, training=training)
     ten_epochs_s = time.perf_counter() - started
     torch.set_num_threads(1)
     as_drawn = load_default_model()

@@ -9,6 +9,7 @@ import torch
 
 from digitact.cli import main
 from digitact.learning.datasets import DatasetSpec, generate_dataset
+from digitact.learning.training import TrainingConfig, fit_model, random_crop, split_cases
 from digitact.service.recognition.augmentation import rotate_physical
 from digitact.service.recognition.baseline import SlidingBaseline
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network, select_channels
@@ -17,8 +18,6 @@ from digitact.service.recognition.model import (
     DigitModel,
     ModelFileError,
     Prediction,
-    TrainingConfig,
-    split_cases,
 )
 from digitact.service.recognition.online import CHANNEL_NAMES, Touch
 from digitact.service.recognition.recognizer import DigitEvent, DigitRecognizer, NumberEvent, TouchEvent
@@ -212,7 +211,7 @@ def test_rotation_averaging_makes_the_model_blind_to_its_own_rotation_steps(tmp_
     with pytest.raises(ValueError, match="'wrench' or 'touch' model"):
         DigitModel(joint, build_network(joint), np.zeros(13), np.ones(13), inference_rotations=4)
     with pytest.raises(ValueError, match="'wrench' or 'touch' model"):
-        DigitModel.fit(X, np.arange(4) % 2, classifier=joint, training=TrainingConfig(epochs=1, inference_rotations=4))
+        fit_model(X, np.arange(4) % 2, classifier=joint, training=TrainingConfig(epochs=1, inference_rotations=4))
 
 
 def wrench_drawing(path: np.ndarray, press: np.ndarray) -> np.ndarray:
@@ -319,7 +318,7 @@ def test_train_and_recognize_refuse_bad_input(tmp_path, capsys):
     assert main([*small, "--test-fraction", "1.5"]) == 2
     assert "test_fraction within [0, 1)" in capsys.readouterr().err
     assert main([*small, "--test-fraction", "0", "--lr-schedule", "cosine"]) == 0
-    assert "no cases held out (--test-fraction 0)" in capsys.readouterr().out
+    assert "no cases held out (test_fraction 0" in capsys.readouterr().out
     np.savez(tmp_path / "log.npz", t=np.arange(3.0), q=np.zeros((3, 7)), tau_measured=np.zeros((3, 7)))
     capsys.readouterr()
     assert (
@@ -343,8 +342,8 @@ def test_training_is_deterministic_for_a_seed():
     X = rng.normal(size=(40, 100, 13)).astype(np.float32)
     y = np.repeat(np.arange(10), 4)
     config = ClassifierConfig(hidden=4)
-    a = DigitModel.fit(X, y, classifier=config, training=TrainingConfig(epochs=3, seed=7))
-    b = DigitModel.fit(X, y, classifier=config, training=TrainingConfig(epochs=3, seed=7))
+    a = fit_model(X, y, classifier=config, training=TrainingConfig(epochs=3, seed=7))
+    b = fit_model(X, y, classifier=config, training=TrainingConfig(epochs=3, seed=7))
     np.testing.assert_array_equal(a.predict_proba(X), b.predict_proba(X))
 
 
@@ -365,7 +364,7 @@ def test_learning_rate_schedule_is_what_the_config_says(monkeypatch, schedule):
     X = np.random.default_rng(1).normal(size=(20, 100, 13)).astype(np.float32)
     y = np.repeat(np.arange(10), 2)
     training = TrainingConfig(epochs=4, batch_size=14, test_fraction=0.0, lr_schedule=schedule)
-    model = DigitModel.fit(X, y, classifier=ClassifierConfig(hidden=4), training=training)
+    model = fit_model(X, y, classifier=ClassifierConfig(hidden=4), training=training)
     # 20 cases, all trained on (no offline split), batches of 14: two steps per epoch.
     assert model.summary["test_cases"] == 0 and model.summary["train_cases"] == 20
     per_epoch = np.array(_RecordingAdam.rates).reshape(4, 2)
@@ -381,8 +380,6 @@ def test_unknown_learning_rate_schedule_is_refused():
 
 
 def test_random_crop_trims_ends_and_stretches_back():
-    from digitact.service.recognition.model import TrainingConfig, random_crop
-
     ramp = np.tile(np.linspace(0.0, 1.0, 100)[None, :, None], (400, 1, 3)).astype(np.float32)
     cropped = random_crop(ramp, 0.2, np.random.default_rng(3))
     assert cropped.shape == ramp.shape and cropped.dtype == ramp.dtype

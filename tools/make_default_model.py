@@ -1,72 +1,63 @@
-"""Train the shipped default digit model on realistic streams and write its report.
+"""Score digit models on realistic streams: the shipped model's report, and the comparison of candidates.
 
-Every dataset here is simulated as a real robot would stream it: link-side joint torques with noise,
-offsets, drift and the gear's ripple; joints streamed in turn as exact (q, v as simulated), with a
-controller's noisy v, or without v (KUKA FRI), at rates drawn from 100–1000 Hz; each session's robot
-a little off the estimator's model (link masses ±3 %, pad mass ±10 %, its centre of mass ±5 mm). The
-writers come from the wider writer model (style families, shape wobble, 0.8–4 s, pauses and
-pressure drops); one style family is never trained on and is scored as the "unseen style".
+The shipped model is trained by its recipe, ``digitact train --recipe recipes/default_model.yaml`` (the
+network, the training and the three training sets: 60 writers × 5 of each digit at 6 random poses, fast
+physics; 40 others × 3 at 3 poses in full contact; 40 more × 2 drawn reversed, full contact). This tool
+reads models against the sets that are never trained on, every one simulated as a real robot streams it
+(link-side torques with noise, offsets, drift and the gear's ripple; v exact, noisy or absent; 100–1000 Hz;
+each session's robot a little off the model; writers of the wider writer model, one style family never
+trained on and scored as the "unseen style"):
 
-1. Training data, standard digits unless said: 60 writers × 5 of each digit at 6 random poses, fast
-   physics (quasi-static); 40 others × 3 at 3 poses in the full Drake world with real contact; 40
-   more × 2 drawn reversed, full contact.
-2. Validation (chooses settings, ``--compare``): 8 writers × 2 of each digit in every variant below,
-   fast physics; 8 × 1 in full contact. The rule: the mean of the 12 cells (6 variants × 2 sets).
-3. Scored only: held-out writers of the training families (16 × 3, fast; 12 × 1, full contact) and
+1. Validation (chooses settings, ``--compare``): 8 writers × 2 of each digit in every variant below,
+   fast physics; 8 × 1 in full contact. The rule: the mean of the 12 cells (6 variants × 2 sets). The
+   style-validation writers (the ``loopy`` family) stand in for unseen styles for candidates trained
+   without their family (a recipe with ``exclude_styles: [loopy]``, compared with ``--exclude-styles loopy``).
+2. Scored only: held-out writers of the training families (16 × 3, fast; 12 × 1, full contact) and
    writers of the unseen style family (12 × 2, fast; 8 × 1, full contact), every variant drawn for
    real, at poses never trained on. The report gives, for each, the matrix of kinds of stream ×
    variants, what segmentation found (digits, spurious ones, hands on the arm found and on the right
    link, digits during a hand on the arm or a motion).
-4. Train: Bi-LSTM, 64 hidden per direction, on the wrench and the touch path recovered from it
-   (``wrench+touch``), Adam from 0.002 decaying to 0 along a cosine over 200 epochs, the paper's 70/30
-   split, physical augmentation (a reversed copy of half the cases, a fresh random rotation ±180° of
-   every case each epoch) and a random crop of up to 15 % of half the cases' starts and half their ends
-   each epoch (``--crop-fraction``); classify at 3 rotations 120° apart and average: the recipe the
-   previous default model was chosen with (on noise-free streams), plus the crop. The crop was chosen
-   by training both without the ``loopy`` family's writers (``--exclude-styles loopy``) and scoring
-   them on validation writers and on loopy writers (the style-validation sets), so that a setting for
-   unseen styles was chosen without reading the unseen-style sets: 95.43 + 98.39 against 95.80 + 97.29
-   (the declared rule: the mean of the two; the crop wins by 0.36 points).
-
-Datasets are cached in out/default_model_work/ (delete it to simulate again: about an hour on two
-cores). ``--evaluate-only`` keeps the network (the shipped one, or ``--model``) and rewrites the
-report into ``--out``. ``--compare DIR …`` scores models on the validation writers alone.
-
-5. Touches that are no digit (``tools/novelty_report.py``): the model's novelty scorer (``novelty.pt``)
-   is fitted on the training sets' digits and its thresholds chosen on the validation writers' digits
-   (1 % of them turned away) after training, or with ``--fit-novelty`` for a kept network
-   (``--evaluate-only --fit-novelty``); the report tells what it rejects of touches made from the
+3. Touches that are no digit (``tools/novelty_report.py``): ``--fit-novelty`` fits the model's novelty
+   scorer (``novelty.pt``) on the recipe's training sets and chooses its thresholds on the validation
+   writers' digits (1 % of them turned away); the report tells what it rejects of touches made from the
    held-out and unseen-style digits.
 
-    python tools/make_default_model.py [--epochs 200] [--inference-rotations 3] [--hidden 64]
-    python tools/make_default_model.py --evaluate-only --model out/cand/A --out out/cand/A
-    python tools/make_default_model.py --evaluate-only --fit-novelty
-    python tools/make_default_model.py --compare service/recognition/default_model out/cand/B
+How the shipped recipe was chosen: the crop by training candidates without the ``loopy`` writers and
+scoring them on validation and on loopy writers, so that a setting for unseen styles was chosen without
+reading the unseen-style sets: 95.43 + 98.39 against 95.80 + 97.29 (the declared rule: the mean of the
+two; the crop wins by 0.36 points).
+
+Datasets are cached in out/default_model_work/ (the recipe's cache too; delete it to simulate again:
+about an hour on two cores).
+
+    digitact train --recipe recipes/default_model.yaml -o out/cand/A          # a model (or a candidate's recipe)
+    python tools/make_default_model.py --model out/cand/A --fit-novelty       # its novelty scorer and REPORT.md
+    python tools/make_default_model.py --compare service/recognition/default_model out/cand/A
+    python tools/make_default_model.py --fit-novelty                          # the shipped model's report
 """
 
 import argparse
 import json
 import os
-import time
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
-import torch
 from novelty_report import fit_novelty, novelty_section
 
 from digitact.clients.simulation.digits import HELD_OUT_FAMILY
 from digitact.clients.simulation.sensors import STREAM_KINDS
 from digitact.clients.simulation.writers import parse_variant
-from digitact.learning.datasets import FEATURES, DatasetSpec, cached_dataset
+from digitact.learning.datasets import DatasetSpec, cached_dataset
 from digitact.learning.evaluation.figures import confusion_matrix_png
+from digitact.learning.recipes import build_datasets, load_recipe, weights_digest
 from digitact.service.atomic_files import write_atomically
-from digitact.service.recognition.classifiers import ARCHITECTURES, ClassifierConfig
 from digitact.service.recognition.default_model import default_model_dir
-from digitact.service.recognition.model import LR_SCHEDULES, DigitModel, TrainingConfig
+from digitact.service.recognition.model import DigitModel
 
 REPO = Path(__file__).resolve().parents[1]
 WORK = REPO / "out" / "default_model_work"
+RECIPE = REPO / "recipes" / "default_model.yaml"
 TEST_VARIANTS = "standard,reversed,rot+90,rot-90,rot:45,rot:135"
 # Issue 15's targets per variant (unseen writers and the unseen style family, every kind of stream).
 TARGETS = {"standard": 0.98, "reversed": 0.97, "rot+90": 0.97, "rot-90": 0.97, "rot+45": 0.95, "rot+135": 0.95}
@@ -88,22 +79,8 @@ def every_variant(users: int, per_digit: int, poses: str, physics: str, *, seed:
 
 
 UNSEEN_STYLE = [HELD_OUT_FAMILY]
+# The sets never trained on (the training sets are the recipe's).
 DATASETS = {
-    "train, fast physics": DatasetSpec(
-        users=60, per_digit=5, poses="random:6", physics="fast", seed=1000, first_user=1
-    ),
-    "train, full physics": DatasetSpec(
-        users=40, per_digit=3, poses="random:3", physics="full", seed=5000, first_user=401
-    ),
-    "train, full physics, reversed": DatasetSpec(
-        users=40,
-        per_digit=2,
-        variants=[parse_variant("reversed")],
-        poses="random:3",
-        physics="full",
-        seed=5100,
-        first_user=441,
-    ),
     "validation, fast physics": every_variant(8, 2, "random:3", "fast", seed=4000, first_user=301),
     "validation, full physics": every_variant(8, 1, "random:3", "full", seed=4100, first_user=321),
     # Style validation: writers of a training family (loopy) for candidates trained without it
@@ -124,10 +101,15 @@ DATASETS = {
         8, 1, "random:3", "full", seed=3500, first_user=521, styles=UNSEEN_STYLE
     ),
 }
-TRAINING_SETS = [name for name in DATASETS if name.startswith("train")]
 VALIDATION_SETS = [name for name in DATASETS if name.startswith("validation")]
 STYLE_VALIDATION_SETS = [name for name in DATASETS if name.startswith("style validation")]
 SCORED_SETS = [name for name in DATASETS if name.startswith(("held-out", "unseen"))]
+
+
+def training_sets(recipe_path: Path) -> list[dict]:
+    """The arrays of the recipe's training sets (from its cache, simulated first if not there)."""
+    recipe = load_recipe(recipe_path)
+    return build_datasets(recipe, cache_dir=REPO / recipe.cache_dir, progress=print)
 
 
 def dataset(name: str) -> tuple[dict, dict]:
@@ -190,38 +172,6 @@ def only(data: dict, keep: np.ndarray) -> dict:
     """The cases of a dataset where ``keep`` (n,) holds (the per-case arrays only)."""
     n = len(data["digit"])
     return {key: value[keep] if np.ndim(value) and len(value) == n else value for key, value in data.items()}
-
-
-def report_progress(epoch: int, loss: float) -> None:
-    if epoch % 50 == 0:
-        print(f"epoch {epoch} loss {loss:.4f}", flush=True)
-
-
-def train_model(train: dict, args: argparse.Namespace) -> DigitModel:
-    """The network of the module docstring, trained on ``train``."""
-    training = TrainingConfig(
-        epochs=args.epochs,
-        lr_schedule=args.lr_schedule,
-        test_fraction=args.test_fraction,
-        augment="physical",
-        reversed_copies=True,
-        random_rotation=True,
-        rotation_range_deg=180.0,
-        crop_fraction=args.crop_fraction,
-        seed=0,
-    )
-    classifier = ClassifierConfig(architecture=args.architecture, channels=args.channels, hidden=args.hidden)
-    started = time.perf_counter()
-    model = DigitModel.fit(
-        train["X"],
-        train["digit"],
-        source_channels=tuple(train["channels"]),
-        classifier=classifier,
-        training=training,
-        progress=report_progress,
-    )
-    print(f"trained in {time.perf_counter() - started:.0f} s", flush=True)
-    return model
 
 
 def matrix_lines(name: str, data: dict, predicted: np.ndarray) -> list[str]:
@@ -305,12 +255,14 @@ def reject_table(model: DigitModel, data: dict, digits: np.ndarray, confidence: 
     return [*lines, ""]
 
 
-def novelty_lines(model: DigitModel, readings: dict, refit: bool, feature_check: bool = False) -> list[str]:
-    """The section "Touches that are no digit" (after fitting the model's novelty scorer on the training
-    sets and the validation writers if ``refit``); none for a model without a scorer."""
+def novelty_lines(
+    model: DigitModel, readings: dict, recipe: Path, refit: bool, feature_check: bool = False
+) -> list[str]:
+    """The section "Touches that are no digit" (after fitting the model's novelty scorer on the recipe's
+    training sets and the validation writers if ``refit``); none for a model without a scorer."""
     if not refit and model.novelty is None:
         return []
-    train = stacked([dataset(name)[0] for name in TRAINING_SETS], ("X", "digit"))
+    train = stacked(training_sets(recipe), ("X", "digit"))
     validation_X = stacked([readings[name][0] for name in VALIDATION_SETS], ("X",))["X"]
     if refit:
         model.novelty = fit_novelty(model, train["X"], validation_X, feature_check=feature_check)
@@ -324,28 +276,39 @@ def novelty_lines(model: DigitModel, readings: dict, refit: bool, feature_check:
     return lines
 
 
+def rebuild_lines(folder: Path) -> list[str]:
+    """The section "Rebuilding it": the commands, and the hash of the weights the report is about."""
+    return [
+        "## Rebuilding it",
+        "",
+        "```",
+        "digitact train --recipe recipes/default_model.yaml -o out/rebuilt        # weights.pt, model.json",
+        "python tools/make_default_model.py --model out/rebuilt --fit-novelty    # novelty.pt, this report",
+        "digitact train --recipe recipes/default_model.yaml --check               # rebuild, compare the weights",
+        "```",
+        "",
+        "The check trains the recipe on its cached datasets (out/default_model_work/; simulated first when",
+        "missing, about an hour on two cores) and prints the rebuilt weights' hash beside the shipped one's;",
+        "it exits 1 when they differ and says whether the training data did. The hash is SHA-256 over every",
+        "tensor of weights.pt (name, dtype, shape, bytes) in name order (`digitact.learning.recipes.weights_digest`):",
+        "",
+        f"- these weights: `{weights_digest(folder)}`",
+        "",
+    ]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--epochs", type=int, default=200)
-    parser.add_argument("--inference-rotations", type=int, default=3)
-    parser.add_argument("--architecture", choices=ARCHITECTURES, default="bilstm")
-    parser.add_argument("--hidden", type=int, default=64, help="Bi-LSTM hidden units per direction (CNN: width ÷ 2)")
-    parser.add_argument("--channels", choices=("wrench", "wrench+touch"), default="wrench+touch")
-    parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="cosine", help="Adam's rate over the epochs")
+    parser.add_argument("--model", type=Path, help="the model to score (default: the shipped one)")
+    parser.add_argument("--out", type=Path, default=None, help="where model and REPORT.md go (default: --model's)")
+    parser.add_argument("--recipe", type=Path, default=RECIPE, help="its training sets (for the novelty scorer)")
     parser.add_argument(
-        "--crop-fraction", type=float, default=0.15, help="random crop of each case's start/end per epoch"
+        "--inference-rotations", type=int, default=None, help="read at this many rotations (default: the model's)"
     )
     parser.add_argument(
-        "--exclude-styles", default="", help="comma-separated style families whose training writers are left out"
+        "--exclude-styles", default="", help="with --compare: comma-separated style families left out of validation"
     )
-    parser.add_argument("--test-fraction", type=float, default=TrainingConfig.test_fraction)
-    parser.add_argument("--model", type=Path, help="with --evaluate-only: the network to score (default: shipped)")
-    parser.add_argument("--threads", type=int, default=2, help="torch threads for training")
-    parser.add_argument("--out", type=Path, default=None, help="model folder (default: the shipped one)")
-    parser.add_argument("--evaluate-only", action="store_true", help="keep the network, rewrite the report")
-    parser.add_argument(
-        "--fit-novelty", action="store_true", help="with --evaluate-only: fit the novelty scorer (novelty.pt) again"
-    )
+    parser.add_argument("--fit-novelty", action="store_true", help="fit the novelty scorer (novelty.pt) again")
     parser.add_argument(
         "--feature-check", action="store_true", help="the novelty scorer also checks the network's features"
     )
@@ -360,34 +323,17 @@ def main() -> None:
         return
     exclude = [name for name in args.exclude_styles.split(",") if name]
     if args.compare:
-        compare_on_validation(args.compare, args.inference_rotations, exclude)
+        compare_on_validation(args.compare, args.inference_rotations or 3, exclude)
         return
-    torch.set_num_threads(args.threads)
-    out = args.out or default_model_dir()
+    source = args.model or default_model_dir()
+    out = args.out or source
     out.mkdir(parents=True, exist_ok=True)
-    if args.evaluate_only:
-        model = DigitModel.load(args.model or default_model_dir())
-    else:
-        parts = [dataset(name)[0] for name in TRAINING_SETS]
-        if exclude:
-            parts = [only(part, ~np.isin(part["style"], exclude)) for part in parts]
-        train = stacked(parts, ("X", "digit"))
-        model = train_model(train, args)
-        model.summary["training_sets"] = {
-            name: {
-                **{key: getattr(DATASETS[name], key) for key in ("users", "per_digit", "poses", "physics")},
-                "variants": [variant.name for variant in DATASETS[name].variants],
-                "streams": list(DATASETS[name].streams),
-                "rates_hz": list(DATASETS[name].rates_hz or []),
-            }
-            for name in TRAINING_SETS
-        }
-        model.summary["resampling"] = FEATURES["resampling"]
-        model.summary["excluded_styles"] = exclude
-        model.save(out, extra={"dataset": "tools/make_default_model.py"})  # kept even if the report fails
-    model.inference_rotations = args.inference_rotations
-    model.summary["training"]["inference_rotations"] = args.inference_rotations
+    model = DigitModel.load(source)
+    if args.inference_rotations is not None:
+        model.inference_rotations = args.inference_rotations
+        model.summary["training"]["inference_rotations"] = args.inference_rotations
     summary, training = model.summary, model.summary["training"]
+    trained_on = list(summary.get("training_sets", {}))
 
     readings, errors, scores = {}, [], {}
     segmentation = ["| set | digits segmented | spurious digits | hands on the arm found | on the right link |"
@@ -408,19 +354,20 @@ def main() -> None:
     lines = [
         "# The default digit model",
         "",
-        "Written by `python tools/make_default_model.py` (its docstring gives the recipe and the datasets).",
+        "Trained by `digitact train --recipe recipes/default_model.yaml`, scored by",
+        "`python tools/make_default_model.py` (its docstring gives the scored sets).",
         "Every digit here was simulated as a real robot streams it (link-side torques with noise, offsets, drift",
         "and the gear's ripple; encoder noise; v exact, noisy or absent; 100–1000 Hz; a robot a little off the",
         "model) and read by the service's own chain. Writers and poses of the scored sets were never trained on;",
         f"the unseen-style writers draw in a style family ({HELD_OUT_FAMILY!r}) no training writer used.",
         "",
-        f"- training data: {summary['cases']} digits of {len(TRAINING_SETS)} sets ({', '.join(TRAINING_SETS)});",
+        f"- training data: {summary['cases']} digits of {len(trained_on)} sets ({', '.join(trained_on)});",
         f"  offline accuracy on the held-out {training.get('test_fraction', 0.3) * 100:.0f} %: "
         f"{summary['offline_test_accuracy'] * 100:.1f} %",
         f"- network: Bi-LSTM, {model.config.hidden} hidden per direction, {model.config.channels} input; "
         f"{training['epochs']} epochs, Adam {training['learning_rate']:g} ({training.get('lr_schedule', 'constant')})",
         f"- training time: {summary['training_seconds']:.0f} s on this machine (2 cores)",
-        f"- inference: the mean of the class probabilities at {args.inference_rotations} rotations",
+        f"- inference: the mean of the class probabilities at {model.inference_rotations} rotations",
         f"- validation mean (the rule's {sum(1 for k in scores if k.split('/')[0] in VALIDATION_SETS)} cells): "
         f"{validation_mean * 100:.2f} %",
         "",
@@ -437,7 +384,7 @@ def main() -> None:
         "## Validation sets (they choose settings)",
         "",
         "The style-validation writers (the `loopy` family) stand in for unseen styles when candidates are",
-        "trained without their family (`--exclude-styles loopy`); the shipped model is trained on it.",
+        "trained without their family (a recipe's `exclude_styles: [loopy]`); the shipped model is trained on it.",
         "",
         *validation_lines,
     ]
@@ -452,12 +399,13 @@ def main() -> None:
     validation = stacked([readings[name][0] for name in VALIDATION_SETS], ("X", "digit"))
     digits, confidence, *_ = model.predict(validation["X"], tuple(validation["channels"]))
     lines += reject_table(model, validation, digits, confidence)
-    lines += novelty_lines(
-        model, readings, refit=args.fit_novelty or not args.evaluate_only, feature_check=args.feature_check
-    )
+    lines += novelty_lines(model, readings, args.recipe, refit=args.fit_novelty, feature_check=args.feature_check)
     summary["accuracy_by_set"] = scores
     summary["validation_mean"] = float(validation_mean)
-    model.save(out, extra={"dataset": "tools/make_default_model.py"})
+    document = json.loads((source / "model.json").read_text())
+    # model.json's own keys beyond the model's (where it came from) are kept.
+    model.save(out, extra={key: document[key] for key in ("dataset", "recipe") if key in document})
+    lines += rebuild_lines(out)
     write_atomically(out / "REPORT.md", lambda handle: handle.write("\n".join(lines).encode()))
     print("\n".join(lines))
 

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from digitact.learning.evaluation.figures import confusion_matrix_png, training_set_figures
+from digitact.learning.training import TrainingConfig, fit_model, split_cases
 from digitact.service.atomic_files import write_atomically
 from digitact.service.recognition.classifiers import ClassifierConfig, select_channels
-from digitact.service.recognition.model import DigitModel, TrainingConfig, split_cases
 
 __all__ = ["MODEL_RECIPES", "evaluate_datasets", "write_dataset_report"]
 
@@ -60,7 +60,7 @@ def evaluate_datasets(
     for name, options in MODEL_RECIPES.items():
         progress(f"training {name}")
         training = TrainingConfig(epochs=epochs, seed=seed, **options)
-        model = DigitModel.fit(X, y, source_channels=channels, classifier=ClassifierConfig(), training=training)
+        model = fit_model(X, y, source_channels=channels, classifier=ClassifierConfig(), training=training)
         row = {"offline": model.summary["offline_test_accuracy"]}
         for test_name, test in tests.items():
             predicted = model.predict(test["X"], tuple(str(c) for c in test["channels"]))[0]

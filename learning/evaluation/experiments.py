@@ -19,8 +19,9 @@ from digitact.clients.simulation.digits import HELD_OUT_FAMILY
 from digitact.clients.simulation.sensors import STREAM_KINDS
 from digitact.clients.simulation.writers import Variant, parse_variant
 from digitact.learning.datasets import DatasetSpec, cached_dataset
+from digitact.learning.training import TrainingConfig, fit_model
 from digitact.service.recognition.classifiers import ClassifierConfig
-from digitact.service.recognition.model import DigitModel, TrainingConfig
+from digitact.service.recognition.model import DigitModel
 
 __all__ = ["SCALES", "ExperimentScale", "run_experiments"]
 
@@ -58,7 +59,7 @@ def _dataset(out: Path, name: str, spec: DatasetSpec, workers: int = 1) -> dict[
 
 
 def _fit(data: dict, classifier: ClassifierConfig, training: TrainingConfig) -> DigitModel:
-    return DigitModel.fit(
+    return fit_model(
         data["X"], data["digit"], source_channels=tuple(data["channels"]), classifier=classifier, training=training
     )
 

@@ -1,0 +1,45 @@
+# The shipped digit model (service/recognition/default_model/): Bi-LSTM, 64 hidden per direction, on the
+# wrench and the touch path recovered from it, Adam from 0.002 decaying to 0 along a cosine over 200
+# epochs, the paper's 70/30 split, physical augmentation (a reversed copy of half the cases and a fresh
+# random rotation within ±180° of every case each epoch), a random crop of up to 15 % of half the cases'
+# starts and half their ends each epoch; read at 3 rotations 120° apart, probabilities averaged.
+# How these settings were chosen: service/recognition/default_model/REPORT.md and tools/make_default_model.py.
+#
+#   digitact train --recipe recipes/default_model.yaml -o out/rebuilt           # train (datasets cached)
+#   digitact train --recipe recipes/default_model.yaml --check                  # rebuild, compare the weights
+#
+# Every dataset is simulated as a real robot streams it (link-side torques with noise, offsets, drift and
+# the gear's ripple; v exact, noisy or absent in turn; 100–1000 Hz; each session's robot a little off the
+# model): the DatasetSpec defaults, which tests/test_recipes.py checks against the shipped model.json.
+classifier:
+  architecture: bilstm
+  channels: wrench+touch
+  hidden: 64
+training:
+  epochs: 200
+  learning_rate: 0.002
+  lr_schedule: cosine
+  batch_size: 64
+  seed: 0
+  test_fraction: 0.3
+  augment: physical
+  reversed_copies: true
+  random_rotation: true
+  rotation_range_deg: 180.0
+  crop_fraction: 0.15
+  reject_threshold: 0.6
+  inference_rotations: 3
+threads: 2
+# The cache tools/make_default_model.py has always used: its validation and scored sets sit beside these.
+cache_dir: out/default_model_work
+datasets:
+  # 60 writers × 5 of each digit at 6 random poses, quasi-static contact.
+  - name: train, fast physics
+    spec: {users: 60, per_digit: 5, poses: "random:6", physics: fast, seed: 1000, first_user: 1}
+  # 40 other writers × 3 at 3 poses in the full Drake world with real contact.
+  - name: train, full physics
+    spec: {users: 40, per_digit: 3, poses: "random:3", physics: full, seed: 5000, first_user: 401}
+  # 40 more × 2 drawn reversed, full contact.
+  - name: train, full physics, reversed
+    variants: [reversed]
+    spec: {users: 40, per_digit: 2, poses: "random:3", physics: full, seed: 5100, first_user: 441}
