@@ -209,9 +209,11 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
             raise
         finally:
             if session is not None or opening is not None:
-                # Not awaited: a cancelled stream must not wait, and the pool runs it after this stream's
-                # last call (which it waits for), so nothing of the session runs twice at once.
-                self._chains.submit(self._end_stream, core, session, opening, last, reason)
+                # The pool runs the close after this stream's last call (which it waits for), so nothing of
+                # the session runs twice at once. Awaited before the stream's status goes out, so a robot
+                # that reconnects on it finds its id free; shielded, so a second cancel cannot stop it.
+                closing = self._chains.submit(self._end_stream, core, session, opening, last, reason)
+                await asyncio.shield(asyncio.wrap_future(closing))
 
     def _end_stream(
         self,
@@ -234,7 +236,10 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
                 return
         if session is None:
             return
-        core.close_session(session, reason)
+        try:
+            core.close_session(session, reason)
+        except Exception:  # the robot's id is free again either way (close_session's finally)
+            log.exception("closing the session of robot %s failed", session.robot_id)
         log.info(
             "robot disconnected",
             extra={"robot_id": session.robot_id, "samples": session.samples_in, "reason": reason or "done"},
