@@ -1,7 +1,7 @@
 """Digit classification cost: inference per digit (batch 1 and 32, one thread; at batch 1 also the thread's
 CPU time, which this VM's stalls do not stretch) for the shipped model and the
 CNN baseline of the same input, and the shipped model's training time: the recipe of
-``tools/make_default_model.py`` timed for 10 epochs on data of the same size (an epoch's cost does not
+``recipes/default_model.yaml`` timed for 10 epochs on data of the same size (an epoch's cost does not
 depend on the values) and scaled to its epochs, beside the time recorded in model.json when it was
 trained. ``--against MODEL_DIR`` also times another model (an earlier default, say) alone, in the same
 run, for a ratio that this machine's wander does not blur. Prints a table, then one JSON object on the
@@ -58,7 +58,7 @@ def main() -> None:
         architecture="cnn", channels=config.channels, hidden=32, per_case_scale=config.per_case_scale
     )
     cnn = DigitModel(cnn_config, build_network(cnn_config), np.zeros(config.n_inputs), np.ones(config.n_inputs))
-    torch.set_num_threads(2)  # training uses both cores, as tools/make_default_model.py does
+    torch.set_num_threads(2)  # training uses both cores, as the recipe says (threads: 2)
     cases = int(shipped.summary.get("cases", 1500))
     training = TrainingConfig(**{**shipped.summary["training"], "epochs": 10})
     X = np.random.default_rng(1).normal(size=(cases, 100, 13)).astype(np.float32)

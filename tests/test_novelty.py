@@ -98,7 +98,7 @@ def test_a_folder_without_novelty_loads_and_predicts_as_before(tmp_path):
 def shipped() -> DigitModel:
     torch.set_num_threads(1)
     if not (default_model_dir() / NOVELTY_FILE).is_file():
-        pytest.fail("the shipped model has no novelty.pt (tools/make_default_model.py --evaluate-only --fit-novelty)")
+        pytest.fail("the shipped model has no novelty.pt (python tools/make_default_model.py --fit-novelty)")
     return load_default_model()
 
 

@@ -79,7 +79,7 @@ TINY = """
 classifier: {hidden: 4, channels: wrench+touch}
 training: {epochs: 2, seed: SEED, augment: physical, reversed_copies: true, random_rotation: true,
            crop_fraction: 0.1, lr_schedule: cosine, test_fraction: 0.3, inference_rotations: 3}
-threads: 1
+threads: 2  # as the shipped recipe: float sums depend on the thread count
 datasets:
   - name: tiny, fast physics
     spec: {users: 1, per_digit: 1, poses: home, physics: fast, seed: 11, first_user: 950, digits_per_session: 10,

@@ -1,8 +1,8 @@
 """List the digits of a simulated dataset that the online chain did not find, and why.
 
 For every session log of the dataset folders (``…/sessions/session_NNNN.npz``, as ``digitact
-simulate`` and ``tools/make_default_model.py`` write them), runs the chain the service runs and
-prints each drawn digit that no digit touch matched: its writer, digit, variant and pose, the
+simulate``, ``digitact train --recipe`` and ``tools/make_default_model.py`` write them), runs the chain the
+service runs and prints each drawn digit that no digit touch matched: its writer, digit, variant and pose, the
 normal force Drake really applied meanwhile (median over the stroke), and the touch the chain made
 of it instead (its span and the link contact isolation gave it), if any.
 

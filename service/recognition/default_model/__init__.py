@@ -17,5 +17,6 @@ def load_default_model() -> DigitModel:
     """The shipped model; ModelFileError if this installation has none."""
     folder = default_model_dir()
     if not (folder / "model.json").is_file():
-        raise ModelFileError(f"{folder}: no default model shipped here; train one (tools/make_default_model.py)")
+        recipe = "digitact train --recipe recipes/default_model.yaml"
+        raise ModelFileError(f"{folder}: no default model shipped here; train one ({recipe})")
     return DigitModel.load(folder)
