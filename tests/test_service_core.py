@@ -167,6 +167,16 @@ def test_classify_checks_its_input(core):
     assert 0 <= result.digit <= 9 and len(result.probabilities) == 10
 
 
+def test_classify_says_why_it_rejects(core):
+    from digitact.service.api.converters import classification_to_proto
+    from digitact_client.generated import digitact_pb2 as pb
+
+    channels = ["Fx", "Fy", "Fz", "Mx", "My", "Mz"]
+    noise = core.classify(channels, np.random.default_rng(1).normal(scale=2.0, size=(200, 6)).ravel())
+    assert noise.rejected and noise.reject_reason == "not a digit"
+    assert classification_to_proto(noise).reject_reason == pb.REJECT_REASON_NOT_A_DIGIT
+
+
 def test_move_commands_are_checked(core):
     inbox = core.open_command_inbox("mover")
     with pytest.raises(InvalidArgumentError, match="q: expected 7 values"):

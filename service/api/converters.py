@@ -112,7 +112,7 @@ def classification_to_proto(result: Classification) -> pb.Classification:
         confidence=result.confidence,
         probabilities=list(result.probabilities),
         rejected=result.rejected,
-        reject_reason=reject_reason_to_proto(getattr(result, "reject_reason", None) if result.rejected else None),
+        reject_reason=reject_reason_to_proto(result.reject_reason if result.rejected else None),
     )
 
 

@@ -36,6 +36,8 @@ class Classification:
     confidence: float
     probabilities: tuple[float, ...]
     rejected: bool
+    reject_reason: str | None = None
+    """Why it is rejected ("not a digit" before "unsure"), None if it is not."""
 
 
 def _event_hub(config: EventsConfig, limits: LimitsConfig):
@@ -205,12 +207,17 @@ class DigiTactCore:
         columns = [channels.index(name) for name in needed]
         check_channels(values.reshape(n, c), channels, columns, self.ranges)
         series = resample_segment(times, values.reshape(n, c)[:, columns], SEGMENT_LENGTH)[None]
-        digits, confidence, rejected, probabilities = self.digit_model.predict(series, needed)
+        prediction = self.digit_model.classify(series, needed)
+        probabilities = prediction.probabilities
         if not np.isfinite(probabilities).all():
             # In-range input should never get here; a NaN confidence is never answered (INTERNAL, logged).
             raise RuntimeError("the digit model gave non-finite probabilities for an in-range series")
         return Classification(
-            int(digits[0]), float(confidence[0]), tuple(map(float, probabilities[0])), bool(rejected[0])
+            int(prediction.digits[0]),
+            float(prediction.confidence[0]),
+            tuple(map(float, probabilities[0])),
+            bool(prediction.rejected[0]),
+            prediction.reject_reason(0),
         )
 
     def info(self) -> dict:
