@@ -101,6 +101,8 @@ class Subscriber:
     """The connection (1, 2, ...) each event came on."""
     connections: int = 0
     resumed_after: list = field(default_factory=list)
+    cuts: list = field(default_factory=list)
+    """The status codes its streams ended with."""
     live: threading.Event = field(default_factory=threading.Event)
     stop: threading.Event = field(default_factory=threading.Event)
     error: BaseException | None = None
@@ -123,9 +125,10 @@ class Subscriber:
                             else:
                                 self.events.append((message.event_id, event_from_proto(message)))
                                 self.connection_of.append(self.connections)
-                    except grpc.RpcError:
+                    except grpc.RpcError as error:
                         if self.stop.is_set():
                             return
+                        self.cuts.append(error.code())
                     self.stop.wait(0.2)
         except BaseException as error:
             self.error = error
@@ -333,6 +336,9 @@ def run_fleet(target: str, replicas: list[Replica], logs: dict, store) -> None:
     assert before_kill > 0 and len(got_ids) > before_kill
     # Its stream was cut with the replica, and it resumed after the last event it had.
     assert subscriber.connections >= 2, "the subscriber's stream was not cut with its replica"
+    # HAProxy ends it UNKNOWN or UNAVAILABLE: both are what DigiTactClient.events reconnects on.
+    assert subscriber.cuts and set(subscriber.cuts) <= {grpc.StatusCode.UNKNOWN, grpc.StatusCode.UNAVAILABLE}
+    assert {code for robot in robots for code, _ in robot.cuts} == {grpc.StatusCode.UNAVAILABLE}
     first_resumed = subscriber.connection_of.index(2)
     assert subscriber.resumed_after[0] == got_ids[first_resumed - 1] != "", subscriber.resumed_after
     # Within each robot stream (session) the sequence has no gap and no repeat.

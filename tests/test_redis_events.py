@@ -158,3 +158,18 @@ def test_bad_settings_and_ids_are_refused_naming_the_field(config, tmp_path):
         _event_hub(EventsConfig(backend="kafka"), LimitsConfig())
     with pytest.raises(Exception, match=r"events\.redis_url: cannot reach Redis at redis://127\.0\.0\.1:1/0"):
         RedisEventHub(EventsConfig(backend="redis", redis_url="redis://127.0.0.1:1/0"), queue_size=4, max_subscribers=1)
+
+
+def test_an_entry_no_replica_can_read_is_passed_over_live_and_on_resume(config):
+    a = hub(config)
+    try:
+        live = a.subscribe()
+        a.publish("r", "s", 1, "digit", digit(1))
+        ((_, _, first_id),) = take(live, 1)
+        a._redis.xadd(config.stream, {"robot": "r", "kind": "digit", "event": b"\xff not a message"})
+        a.publish("r", "s", 2, "digit", digit(2))
+        assert [e.sequence for e, _, _ in take(live, 1)] == [2] and live.get(0.3) is None
+        resumed = a.subscribe(after=first_id)
+        assert [e.sequence for e, _, _ in take(resumed, 1)] == [2] and resumed.get(0.3) is None
+    finally:
+        a.close_all()

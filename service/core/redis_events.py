@@ -70,12 +70,13 @@ class StreamSubscription(Subscription):
         self.after = after
         """The last stream position this subscription has had (or skipped), as ``parse_event_id`` gives."""
 
-    def offer(self, event: PublishedEvent, event_id: str, position: tuple[int, int]) -> bool:
-        """Queues the entry if it is new to this subscription and wanted; True when an older one was dropped."""
+    def offer(self, event: PublishedEvent | None, event_id: str, position: tuple[int, int]) -> bool:
+        """Queues the entry if it is new to this subscription and wanted (None: unreadable, passed over);
+        True when an older one was dropped for it."""
         if position <= self.after:
             return False
         self.after = position
-        if not self.wants(event):
+        if event is None or not self.wants(event):
             return False
         return self.put((event, event_id))  # type: ignore[arg-type]  # the base queue holds any item
 
@@ -161,26 +162,29 @@ class RedisEventHub:
             raise ValueError(f"unknown event kind(s) {unknown}")
         position = parse_event_id(after) if after else None
         with self._lock:
-            if len(self._subscriptions) >= self._max:
-                raise ResourceExhaustedError(
-                    f"max_subscribers: {self._max} event subscriptions are open, the limit of this server"
-                )
+            self._check_room()
             start = self._last_id
-        subscription = StreamSubscription(robot_ids, kinds, self._queue_size, parse_event_id(start))
-        if position is None or position >= parse_event_id(start):
-            if position is not None:
-                subscription.after = position  # ahead of this replica's reader: skip up to it
-            with self._lock:
+            if position is None or position >= parse_event_id(start):
+                # Nothing to catch up: the reader delivers every entry after ``start`` (or after ``after``,
+                # when that is ahead of this replica's reader) from here.
+                subscription = StreamSubscription(robot_ids, kinds, self._queue_size, position or parse_event_id(start))
                 self._subscriptions.append(subscription)
-            return subscription
+                return subscription
         # Catch up without the lock (the backlog may be long), then the rest under it: the reader
         # delivers only entries after the id it had when it let go of the lock, so none is missed or twice.
-        subscription.after = position
+        subscription = StreamSubscription(robot_ids, kinds, self._queue_size, position)
         self._catch_up(subscription, start)
         with self._lock:
+            self._check_room()
             self._catch_up(subscription, self._last_id)
             self._subscriptions.append(subscription)
         return subscription
+
+    def _check_room(self) -> None:
+        if len(self._subscriptions) >= self._max:
+            raise ResourceExhaustedError(
+                f"max_subscribers: {self._max} event subscriptions are open, the limit of this server"
+            )
 
     def _catch_up(self, subscription: StreamSubscription, until: str) -> None:
         """Queues the stream's entries after the subscription's position up to ``until`` (inclusive)."""
@@ -197,7 +201,7 @@ class RedisEventHub:
 
     def _offer(self, subscription: StreamSubscription, entry_id: str, fields: dict) -> None:
         event = self._decode(entry_id, fields)
-        if event is not None and subscription.offer(event, entry_id, parse_event_id(entry_id)):
+        if subscription.offer(event, entry_id, parse_event_id(entry_id)):
             self.dropped_total += 1
 
     def _decode(self, entry_id: str, fields: dict) -> PublishedEvent | None:
