@@ -173,3 +173,31 @@ def test_an_entry_no_replica_can_read_is_passed_over_live_and_on_resume(config):
         assert [e.sequence for e, _, _ in take(resumed, 1)] == [2] and resumed.get(0.3) is None
     finally:
         a.close_all()
+
+
+def test_the_python_client_resumes_after_its_last_event_when_its_stream_is_cut(config, model):
+    """Through the real server: the client's reconnect asks for the events after the last one it got,
+    so the ones published while it was away still come, and none twice."""
+    from service_helpers import running_server
+
+    from digitact.clients.client import DigiTactClient
+    from digitact.service.core.config import ServiceConfig
+    from digitact.service.core.core import DigiTactCore
+
+    core = DigiTactCore(ServiceConfig(events=config), robot_model=model)
+    with running_server(core) as server, DigiTactClient(server.target) as client:
+        with client.subscribe(kinds=["digit"]) as events:
+            assert events.wait_live(10)
+            for k in range(1, 4):
+                core.hub.publish("r", "s", k, "digit", digit(k))
+            first = [events.get(5) for _ in range(3)]
+            assert all(first) and first[-1].event_id
+            # The server ends this stream (as a dying replica would); the client reconnects after 1/4 s.
+            (subscription,) = core.hub._subscriptions
+            subscription.close()
+            for k in range(4, 7):
+                core.hub.publish("r", "s", k, "digit", digit(k))  # while it is away
+            rest = [events.get(5) for _ in range(3)]
+            assert events.get(0.5) is None
+    assert [e.event.sequence for e in first + rest] == [1, 2, 3, 4, 5, 6]
+    assert len({e.event_id for e in first + rest}) == 6
