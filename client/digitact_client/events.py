@@ -122,7 +122,7 @@ class TouchEvent:
         return place_name(self.link)
 
     def as_dict(self) -> dict:
-        return {"t_start": self.t_start, "t_end": self.t_end, "kind": self.kind, "link": self.link}
+        return {"t_start": self.t_start, "t_end": self.t_end, "kind": self.kind, "place": self.place, "link": self.link}
 
 
 @dataclass(frozen=True)

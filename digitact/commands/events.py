@@ -42,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
                     "sequence": event.sequence,
                     "kind": event.kind,
                     "dropped_before": received.dropped_before,
-                    **asdict(event.payload),
+                    # as_dict where a payload has one: a touch's place by name, not only its link number
+                    **(event.payload.as_dict() if hasattr(event.payload, "as_dict") else asdict(event.payload)),
                 }
                 print(json.dumps(line), flush=True)
                 count += 1
