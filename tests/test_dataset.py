@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from digitact.cli import main
-from digitact.clients.simulation import dataset as dataset_module
 from digitact.clients.simulation.writers import Variant
+from digitact.learning import datasets as dataset_module
 from digitact.learning.datasets import (
     FEATURES,
     DatasetSpec,
