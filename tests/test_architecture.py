@@ -8,6 +8,7 @@ drake_models/ is `digitact.drake_models`, and client/digitact_client/ is the lig
 
 import ast
 import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -192,6 +193,20 @@ def test_imports_follow_the_architecture():
 def test_the_allowlist_holds_only_imports_that_still_occur():
     stale = sorted(set(ALLOWED) - set(violations()))
     assert stale == [], f"no longer imported (delete these ALLOWED entries): {stale}"
+
+
+def test_the_running_service_loads_no_learning_code():
+    """At run time too: a server with its sessions and the shipped model loaded has imported nothing of
+    learning/ (datasets, training, evaluation) nor the simulation's dataset code."""
+    code = (
+        "import sys\n"
+        "import digitact.service.api.server, digitact.service.core.core, digitact.service.api.workers\n"
+        "from digitact.service.recognition.default_model import load_default_model\n"
+        "load_default_model()\n"
+        "print(sorted(m for m in sys.modules if m.startswith('digitact.learning')))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert result.stdout.strip() == "[]", result.stdout
 
 
 def test_the_rules_catch_a_new_violation():
