@@ -7,13 +7,14 @@ gRPC, the event hub, commands and Classify; per message it passes the serialized
 robot's worker and gets the serialized estimates and the events that came due back.
 """
 
+import dataclasses
 import gc
 import logging
 import multiprocessing
 import threading
 
 from digitact.service.api.converters import feed_message, sample_count
-from digitact.service.core.config import ServiceConfig
+from digitact.service.core.config import EventsConfig, ServiceConfig
 from digitact.service.core.errors import DomainError, UnavailableError
 from digitact.service.core.fanout import EventHub
 from digitact_client.generated import digitact_pb2 as pb
@@ -27,7 +28,9 @@ def _worker_main(conn, config: ServiceConfig) -> None:
     """A worker: its own core (models loaded once), sessions by robot id, one request at a time."""
     from digitact.service.core.core import DigiTactCore  # in the child, after spawn
 
-    core = DigiTactCore(config)
+    # The worker's events go back to the server, which publishes them on its own hub (embedded or redis):
+    # a worker's own redis hub would read the whole fleet's events back and have them published again.
+    core = DigiTactCore(dataclasses.replace(config, events=EventsConfig()))
     outbox = core.hub.subscribe()  # every event the sessions here publish goes back to the server
     sessions = {}
     gc.collect()
