@@ -120,3 +120,9 @@ def test_a_tiny_recipe_trains_to_the_same_weights_twice(tmp_path, capsys):
     # One digit of each kind: nothing held out, so the seed changes the initial weights and the order alone.
     assert "DIFFERENT" in out and "the same data" in out
     assert weights_digest(tmp_path / "c") != weights_digest(tmp_path / "a")
+
+
+def test_the_shipped_report_names_the_rebuild_command_and_the_shipped_weights_hash():
+    report = (default_model_dir() / "REPORT.md").read_text()
+    assert "digitact train --recipe recipes/default_model.yaml --check" in report
+    assert f"- these weights: `{weights_digest(default_model_dir())}`" in report

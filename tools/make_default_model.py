@@ -278,6 +278,7 @@ def novelty_lines(
 
 def rebuild_lines(folder: Path) -> list[str]:
     """The section "Rebuilding it": the commands, and the hash of the weights the report is about."""
+    digest = weights_digest(folder)
     return [
         "## Rebuilding it",
         "",
@@ -292,9 +293,22 @@ def rebuild_lines(folder: Path) -> list[str]:
         "it exits 1 when they differ and says whether the training data did. The hash is SHA-256 over every",
         "tensor of weights.pt (name, dtype, shape, bytes) in name order (`digitact.learning.recipes.weights_digest`):",
         "",
-        f"- these weights: `{weights_digest(folder)}`",
+        f"- these weights: `{digest}`",
         "",
+        *last_check(folder / "REPORT.md", digest),
     ]
+
+
+LAST_CHECK = "### Last rebuild check"
+
+
+def last_check(report: Path, digest: str) -> list[str]:
+    """The report's "Last rebuild check" subsection, kept as it was written (by whoever ran the check:
+    this tool does not train) while it is about these weights (it names their ``digest``), or nothing."""
+    if not report.is_file() or LAST_CHECK not in (text := report.read_text()):
+        return []
+    section = text[text.index(LAST_CHECK) :].rstrip("\n")
+    return [*section.split("\n"), ""] if digest in section else []
 
 
 def main() -> None:
