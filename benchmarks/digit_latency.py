@@ -1,17 +1,19 @@
-"""Digit latency: from lift-off in a robot's stream to the digit event at a subscriber, p50/p99.
+"""Digit latency: from lift-off in a robot's stream to the digit event at a subscriber, p50/p99, by stage.
 
 The server, the robots (threads of this process) and a subscriber run in three processes: ``--robots``
-robots each replay, in real time at 1 kHz, a fast-physics session of ``--digits`` digits (batches of 10 samples, as
-a bridge would send), and a subscriber process stamps every digit event as it arrives (the monotonic
-clock is the same in every process). Lift-off is the simulated finger's (the session's labels); each
-sample's send time is recorded, so a digit's latency is its event's arrival minus the send time of
-the lift-off sample. That includes the detection window and the segmenter's hold (``merge_gap_s``:
-the touch must stay off that long before it is known to be over); from the end of the hold to the
-event (classification and transport) is also reported on its own. A probe process that only sleeps
-in 10 ms steps runs beside and reports how late this machine wakes it. Prints a table, then one
-JSON object.
+robots each replay, in real time at 1 kHz, a fast-physics session of ``--digits`` digits in blocks of 10
+samples, as a bridge sends them, following the replies' flush hint (after it, samples go one at a time;
+``--no-flush-hint``: blocks throughout), and a subscriber process stamps every digit event as it
+arrives. Times are wall clock (the same in every process here): each message's send time, the
+server's ``published_at`` and the arrival. Lift-off is the simulated finger's (the session's labels);
+the whole latency is the event's arrival minus the send time of the lift-off sample, and it is also
+reported in four stages that follow one another: the finger off until the sample that shows the touch
+over (the detection window and the segmenter's hold, ``merge_gap_s``: stream time); that sample's wait
+for its message (batching); from its send to the server's publish (transport in, the chain,
+classification); from the publish to the subscriber. A probe process that only sleeps in 10 ms steps
+runs beside and reports how late this machine wakes it. Prints a table, then one JSON object.
 
-    python benchmarks/digit_latency.py [--robots 5] [--digits 40]
+    python benchmarks/digit_latency.py [--robots 5] [--digits 40] [--no-flush-hint] [--chain-threads 4]
 """
 
 import argparse
@@ -60,6 +62,10 @@ STAGES = {
 sample to the event at the subscriber; the other four follow one another from the finger's lift-off."""
 
 
+WATCH_SAMPLES = 4
+"""Samples after each send during which a robot following the hint looks for it (its reply's time)."""
+
+
 def start_subscriber(target: str) -> tuple[subprocess.Popen, list[tuple[str, float, int, float, float]]]:
     """A subscriber in its own process; its (robot, t_end, digit, arrival, published_at) lines (wall clock,
     the same in every process here) land in the returned list."""
@@ -88,6 +94,9 @@ def main() -> None:
     parser.add_argument("--robots", type=int, default=5, help="robots streaming at once (default %(default)s)")
     parser.add_argument("--digits", type=int, default=40, help="digits per robot (default %(default)s)")
     parser.add_argument(
+        "--chain-threads", type=int, default=4, help="the server's chain_threads (0: on its event loop)"
+    )
+    parser.add_argument(
         "--no-flush-hint",
         dest="flush_hint",
         action="store_false",
@@ -97,7 +106,9 @@ def main() -> None:
     q = home_pose(RobotModel())
     sessions = [session(q, args.digits, seed=200 + r) for r in range(args.robots)]
     port = free_port()
-    server = start_server("--port", str(port))
+    config = Path(os.environ.get("TMPDIR", "/tmp")) / f"digitact-latency-{port}.yaml"
+    config.write_text(f"port: {port}\nchain_threads: {args.chain_threads}\n")
+    server = start_server("--config", str(config))
     target = f"127.0.0.1:{port}"
     sent: dict[str, list[tuple[float, float]]] = {}  # per robot: (last sample's t, wall time sent)
     started_at: dict[str, float] = {}  # per robot: wall time its first sample was due
@@ -114,16 +125,29 @@ def main() -> None:
                 whole = next(iter(log_batches(log, log.num_samples, speed=0)))
                 hint = [False]  # the last reply's flush hint
 
+                def wait_until(k, started):
+                    delay = float(log.t[k] - log.t[0]) - (time.time() - started)
+                    if delay > 0:
+                        time.sleep(delay)
+
                 def batches():
-                    # Blocks of 10, each sent when its last sample is due; after a flush hint (a touch may
-                    # be ending) one sample at a time, as a bridge that follows the hint does.
+                    # Blocks of 10, each sent when its last sample is due. Following the flush hint, as a
+                    # bridge does that checks it on every sample: the reply to the last message (and its
+                    # hint) arrives within the next few samples, so those are taken one at a time and the
+                    # block goes early once the hint is on (then each sample goes alone while it stays on).
                     started, k, n = time.time(), 0, log.num_samples
                     started_at[name] = started - float(log.t[0])
                     while k < n:
-                        k1 = min(k + (1 if args.flush_hint and hint[0] else 10), n)
-                        delay = float(log.t[k1 - 1] - log.t[0]) - (time.time() - started)
-                        if delay > 0:
-                            time.sleep(delay)
+                        end, k1 = min(k + 10, n), k
+                        while k1 < end:
+                            if args.flush_hint and k1 - k < WATCH_SAMPLES:
+                                wait_until(k1, started)
+                                k1 += 1
+                                if hint[0]:
+                                    break
+                            else:
+                                wait_until(end - 1, started)
+                                k1 = end
                         record.append((float(log.t[k1 - 1]), time.time()))
                         yield whole.rows(k, k1)
                         k = k1
@@ -145,11 +169,13 @@ def main() -> None:
             if process is not None and process.poll() is None:
                 process.terminate()
                 process.wait(30)
+        config.unlink(missing_ok=True)
     hold = SegmenterConfig().merge_gap_s
     stages = {name: [] for name in STAGES}
     right = matched = 0
-    for r, (_, t_lift, digit) in enumerate(sessions):
+    for r, (robot_log, t_lift, digit) in enumerate(sessions):
         name = f"robot-{r}"
+        log_t = robot_log.t
         t_sent = np.array([t for t, _ in sent[name]])
         wall = np.array([w for _, w in sent[name]])
 
@@ -165,7 +191,8 @@ def main() -> None:
                 continue
             matched += 1
             right += int(event_digit == digit[k])
-            settle = event_t_end + hold  # the sample that shows the finger stayed off for the merge gap
+            # The sample that shows the finger stayed off for the merge gap: the first one past it.
+            settle = float(log_t[min(int(np.searchsorted(log_t, event_t_end + hold, side="right")), log_t.size - 1)])
             due = started_at[name]  # + t: when the robot measured the sample at t
             for stage, seconds in (
                 ("from lift-off", arrived - sent_at(t_lift[k])),
@@ -197,6 +224,7 @@ def main() -> None:
         "robots": args.robots,
         "digits": matched,
         "flush_hint": args.flush_hint,
+        "chain_threads": args.chain_threads,
         "hold_ms": hold * 1e3,
         "lift_off_p50_ms": float(np.median(lift)),
         "lift_off_p99_ms": float(np.percentile(lift, 99)),
