@@ -1,0 +1,74 @@
+"""Where a robot-sample's server CPU goes before gRPC: parsing, checks and conversions, and the chain.
+
+One session of the service core (no gRPC) is fed a fast-physics session's RobotState messages (blocks of
+``--batch`` samples, serialized beforehand as a robot would send them), and separately the recognizer
+alone gets the same samples as arrays. Process CPU time per sample for both, and their difference: what
+parsing, the edge's checks, the conversions and the replies cost on top of the chain. What the server
+spends beyond this (``service_throughput.py``'s CPU per robot-sample) is gRPC's per-message work.
+
+    python benchmarks/feed_cost.py [--batch 10] [--seconds 12]
+"""
+
+import argparse
+import json
+import time
+
+import numpy as np
+from service_throughput import messages_for  # benchmarks/ is on sys.path when this script runs
+
+from digitact.clients.simulation.scenarios import home_pose
+from digitact.clients.simulation.sessions import fast_session_log
+from digitact.service.api.hosts import LocalSessionHost
+from digitact.service.core.config import ServiceConfig
+from digitact.service.core.core import DigiTactCore
+from digitact.service.models import RobotModel
+from digitact.service.recognition.recognizer import DigitRecognizer
+from digitact_client.generated import digitact_pb2 as pb
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--batch", type=int, default=10)
+    parser.add_argument("--seconds", type=float, default=12.0)
+    args = parser.parse_args()
+    model = RobotModel()
+    log = fast_session_log(home_pose(model), [1, 2, 3], seed=3)[0]
+    messages = messages_for(log, args.batch, args.seconds, 0)
+    data = [m.SerializeToString() for m in messages]
+    samples = sum(len(m.block.t) for m in messages)
+    core = DigiTactCore(ServiceConfig(), robot_model=model)
+
+    session = core.open_session("feed-cost", "last_sample", factory=LocalSessionHost(core).open)
+    started = time.process_time()
+    for raw in data:
+        session.feed_message(pb.RobotState.FromString(raw))
+    fed_us = (time.process_time() - started) / samples * 1e6
+    core.close_session(session)
+
+    recognizer = DigitRecognizer(model, core.digit_model, core.config.recognizer)
+    arrays = []
+    for message in messages:
+        # The same samples as the session's checks leave them: (n,) t and (n, 7) columns.
+        block = message.block
+        n = len(block.t)
+        arrays.append(tuple(columns(getattr(block, name), n) for name in ("t", "q", "v", "tau_measured")))
+    started = time.process_time()
+    for t, q, v, tau in arrays:
+        recognizer.step_block(t, q, v, tau)
+    chain_us = (time.process_time() - started) / samples * 1e6
+
+    print(f"{samples} samples in messages of {args.batch}, process CPU per sample:")
+    print(f"  parse + checks + conversions + chain + reply: {fed_us:6.1f} µs")
+    print(f"  the chain alone (recognizer.step_block):      {chain_us:6.1f} µs")
+    print(f"  on top of the chain:                          {fed_us - chain_us:6.1f} µs")
+    print(json.dumps({"batch": args.batch, "samples": samples, "feed_us": fed_us, "chain_us": chain_us}))
+
+
+def columns(values, n: int) -> np.ndarray:
+    """A repeated field as a float array: (n,) for one value per sample, else (n, values / n)."""
+    array = np.asarray(values, float)
+    return array if array.size == n else array.reshape(n, -1)
+
+
+if __name__ == "__main__":
+    main()
