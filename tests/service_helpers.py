@@ -39,16 +39,15 @@ def fast_log(q_home: np.ndarray, digits: list[int], seed: int, *, noise_nm: floa
     return fast_session_log(q_home, digits, seed, noise_nm=noise_nm)[0]
 
 
-LIVE_TIMEOUT_S = 2.0
-"""How long an EventCollector waits for the server's ``subscribed`` (it returns as soon as that comes).
-A server that does not send it yet (the servicer before its grpc.aio rewrite) costs this long instead."""
+LIVE_TIMEOUT_S = 10.0
+"""How long an EventCollector waits for the server's ``subscribed`` (it returns as soon as that comes)."""
 
 
 class EventCollector:
     """Collects a client's events in a thread until told to stop (or ``until`` says enough).
 
     Returns once the subscription is live (the server's first message), so that nothing published
-    after it is missed; ``live`` says whether it came within LIVE_TIMEOUT_S."""
+    after it is missed; AssertionError when that does not come within LIVE_TIMEOUT_S."""
 
     def __init__(self, client: DigiTactClient, robot_ids=(), kinds=(), *, until=None) -> None:
         self.events = []
@@ -58,7 +57,7 @@ class EventCollector:
         self._until = until
         self._thread = threading.Thread(target=self._run, args=(client, robot_ids, kinds), daemon=True)
         self._thread.start()
-        self.live = self._live.wait(LIVE_TIMEOUT_S)
+        assert self._live.wait(LIVE_TIMEOUT_S), f"the subscription was not live within {LIVE_TIMEOUT_S:g} s"
 
     def _run(self, client, robot_ids, kinds) -> None:
         try:
