@@ -1,0 +1,112 @@
+"""gRPC's own floor: server CPU per message of a bare grpc.aio bidirectional stream doing nothing.
+
+The server (its own process) takes each message of the stream as bytes and answers with one small reply
+(``--no-reply``: none), so its CPU is what grpc.aio in Python costs per message at this load, before
+any DigiTact code. The load is the service benchmark's: ``--streams`` robots each sending a message of
+``--bytes`` (a SampleBlock of 10 samples is ≈ 900 bytes) every 10 ms. Compare with
+``service_throughput.py``'s server CPU per robot-sample times the samples per message.
+
+    python benchmarks/grpc_floor.py [--streams 8] [--seconds 6] [--no-reply]
+"""
+
+import argparse
+import asyncio
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import grpc
+
+SERVICE, METHOD = "floor.Echo", "Stream"
+REPLY = b"r" * 120  # about a WrenchEstimate
+
+
+def serve(port: int, reply: bool) -> None:
+    """The bare server: reads every message, answers each with REPLY (or nothing)."""
+
+    async def stream(request_iterator, context):
+        async for _ in request_iterator:
+            if reply:
+                yield REPLY
+
+    async def run() -> None:
+        server = grpc.aio.server()
+        handler = grpc.stream_stream_rpc_method_handler(stream)
+        server.add_generic_rpc_handlers((grpc.method_handlers_generic_handler(SERVICE, {METHOD: handler}),))
+        server.add_insecure_port(f"127.0.0.1:{port}")
+        await server.start()
+        print("ready", flush=True)
+        await server.wait_for_termination()
+
+    asyncio.run(run())
+
+
+def process_cpu_seconds(pid: int) -> float:
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--streams", type=int, default=8)
+    parser.add_argument("--seconds", type=float, default=6.0)
+    parser.add_argument("--rate", type=float, default=100.0, help="messages per second per stream")
+    parser.add_argument("--bytes", type=int, default=900)
+    parser.add_argument("--no-reply", dest="reply", action="store_false")
+    parser.add_argument("--serve", type=int, help=argparse.SUPPRESS)  # the server process's own entry
+    args = parser.parse_args()
+    if args.serve:
+        serve(args.serve, args.reply)
+        return
+    port = free_port()
+    command = [sys.executable, __file__, "--serve", str(port), *([] if args.reply else ["--no-reply"])]
+    server = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
+    try:
+        if server.stdout.readline().strip() != "ready":
+            sys.exit("the bare server did not start")
+        channel = grpc.insecure_channel(f"127.0.0.1:{port}")
+        call = channel.stream_stream(f"/{SERVICE}/{METHOD}")
+        payload, count = b"s" * args.bytes, int(args.rate * args.seconds)
+
+        def robot() -> None:
+            def messages():
+                started = time.perf_counter()
+                for i in range(count):
+                    delay = started + i / args.rate - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
+                    yield payload
+
+            for _ in call(messages()):
+                pass
+
+        robots = [threading.Thread(target=robot) for _ in range(args.streams)]
+        before = process_cpu_seconds(server.pid)
+        for thread in robots:
+            thread.start()
+        for thread in robots:
+            thread.join()
+        used = process_cpu_seconds(server.pid) - before
+        channel.close()
+    finally:
+        server.terminate()
+        server.wait(10)
+    messages = args.streams * count
+    per_message_us = used / messages * 1e6
+    print(f"{args.streams} streams × {args.rate:g} messages/s of {args.bytes} bytes, reply: {args.reply}")
+    print(f"server CPU per message: {per_message_us:.0f} µs ({messages} messages, {used:.2f} s CPU)")
+    print(json.dumps({"streams": args.streams, "reply": args.reply, "server_cpu_us_per_message": per_message_us}))
+
+
+if __name__ == "__main__":
+    main()
