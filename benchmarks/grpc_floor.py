@@ -12,8 +12,6 @@ any DigiTact code. The load is the service benchmark's: ``--streams`` robots eac
 import argparse
 import asyncio
 import json
-import os
-import socket
 import subprocess
 import sys
 import threading
@@ -45,17 +43,6 @@ def serve(port: int, reply: bool) -> None:
     asyncio.run(run())
 
 
-def process_cpu_seconds(pid: int) -> float:
-    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--streams", type=int, default=8)
@@ -68,6 +55,9 @@ def main() -> None:
     if args.serve:
         serve(args.serve, args.reply)
         return
+    # Only here, not in the bare server process: service_throughput imports the project (Drake, ...).
+    from service_throughput import free_port, process_cpu_seconds  # benchmarks/ is on sys.path
+
     port = free_port()
     command = [sys.executable, __file__, "--serve", str(port), *([] if args.reply else ["--no-reply"])]
     server = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)

@@ -10,7 +10,7 @@ import asyncio
 import functools
 import logging
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import grpc
@@ -84,11 +84,12 @@ def streaming(method):
     return wrapper
 
 
-async def queue_items(queue) -> AsyncIterator:
+async def queue_items(queue, context: grpc.aio.ServicerContext) -> AsyncIterator:
     """What a core queue (event subscription, command inbox) hands out, awaited on the event loop.
 
-    The queue's ``on_ready`` hook, called from whichever thread puts or closes, wakes this reader; it
-    ends once the queue is closed and drained.
+    The queue's ``on_ready`` hook, called from whichever thread puts or closes, wakes this reader. Once
+    the queue is closed and drained it ends, with UnavailableError if the client is still there (the
+    server closed it: shutting down).
     """
     loop = asyncio.get_running_loop()
     ready = asyncio.Event()
@@ -108,6 +109,8 @@ async def queue_items(queue) -> AsyncIterator:
                 yield item
                 continue
             if queue.closed:
+                if not context.done():
+                    raise UnavailableError("the server is shutting down; reconnect to another or later")
                 return
             await ready.wait()
     finally:
@@ -143,9 +146,6 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
         if core is None:
             raise UnavailableError("the service is still loading its models; retry shortly")
         return core
-
-    async def _in_pool(self, pool: ThreadPoolExecutor, call: Callable, *args, **kwargs):
-        return await asyncio.wrap_future(pool.submit(call, *args, **kwargs))
 
     def _feed(self, session: HostedSession, message: pb.RobotState) -> list[pb.WrenchEstimate]:
         started = time.perf_counter()
@@ -253,17 +253,16 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
         try:
             # The subscription is live from here: a client may start its robot's stream on this message.
             yield converters.subscribed_to_proto(list(request.robot_ids), kinds)
-            async for item in queue_items(subscription):
+            async for item in queue_items(subscription, context):
                 yield converters.event_to_proto(*item)
-            if not context.done():
-                raise UnavailableError("the server is shutting down; reconnect to another or later")
         finally:
             core.unsubscribe(subscription)
 
     @unary
     async def Classify(self, request, context):
         core = self._core()
-        result = await self._in_pool(self._unary, core.classify, list(request.channels), request.values, request.t)
+        classified = self._unary.submit(core.classify, list(request.channels), request.values, request.t)
+        result = await asyncio.wrap_future(classified)
         return converters.classification_to_proto(result)
 
     @unary
@@ -280,9 +279,7 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
         core = self._core()
         inbox = core.open_command_inbox(request.robot_id)
         try:
-            async for command in queue_items(inbox):
+            async for command in queue_items(inbox, context):
                 yield converters.command_to_proto(command)
-            if not context.done():
-                raise UnavailableError("the server is shutting down; reconnect to another or later")
         finally:
             core.close_command_inbox(inbox)
