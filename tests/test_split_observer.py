@@ -204,3 +204,48 @@ def test_a_motion_from_rest_on_a_noisy_stream_is_no_contact(model, motion_from_r
     tau_ext = np.array(tau_ext)
     offset = tau_ext[(log.t > 0.5) & (log.t < 1.0)].mean(axis=0)
     assert np.abs(tau_ext[log.t > 1.1] - offset).max() < 0.25
+
+
+def _ripple_stream(motion_from_rest, harmonics, seed=5):
+    """``motion_from_rest`` at 500 Hz, noisy q and no v, with a ripple of several harmonics of the
+    motor angle (not the simulator's single one) added to the torques, and its true value."""
+    config = stream_sensor(SensorConfig(ripple_nm=[0.0] * 7), "no_v", 500.0)
+    log = SensorModel(config, seed=seed).apply(motion_from_rest)
+    rng = np.random.default_rng(seed)
+    motor = log["q"] * np.array([160.0, 160.0, 160.0, 160.0, 100.0, 160.0, 160.0])
+    ripple = sum(a * np.sin(k * motor + rng.uniform(0, 2 * np.pi, 7)) for k, a in harmonics)
+    log["tau_measured"] = log["tau_measured"] + ripple
+    return validate_robot_log(log), ripple
+
+
+def _error_against_still(model, log, config):
+    observer = SplitObserver(model, config)
+    tau = observer.step_block(log.t, log.q, None, log.tau_measured)
+    return tau - tau[(log.t > 0.5) & (log.t < 1.0)].mean(axis=0), observer
+
+
+def test_a_gear_ripple_of_several_harmonics_is_fitted_while_the_arm_moves(model, motion_from_rest):
+    """Harmonics 1–3 of the motor angle and a 6th the model does not have (the default fits 1–4):
+    against the still arm's level, the fit takes out most of what the ripple leaves on the swing."""
+    log, _ = _ripple_stream(motion_from_rest, [(1, 0.04), (2, 0.1), (3, 0.03), (6, 0.02)])
+    late = log.t > 1.6  # the first motion teaches it; judged once it has seen some
+    fitted, observer = _error_against_still(model, log, MomentumObserverConfig())
+    plain, _ = _error_against_still(model, log, MomentumObserverConfig(ripple_harmonics=[]))
+    rms_fitted = np.sqrt((fitted[late] ** 2).mean(axis=0)).max()
+    rms_plain = np.sqrt((plain[late] ** 2).mean(axis=0)).max()
+    assert rms_plain > 0.08
+    assert rms_fitted < 0.5 * rms_plain
+    amplitude = np.hypot(observer.ripple.coefficients[:, 1], observer.ripple.coefficients[:, 5])
+    np.testing.assert_allclose(amplitude[:4], 0.1, atol=0.03)  # the 2nd harmonic on joints 1–4
+
+
+def test_the_ripple_fit_leaves_a_still_arm_bit_for_bit_alone(model, stroke_log):
+    """A still arm's stroke (a press's own dynamics may make β rise) gives the same numbers with
+    and without the ripple model: the cached datasets segmented from still-arm writing stay valid."""
+    config = stream_sensor(SensorConfig(), "no_v", 1000.0)
+    log = validate_robot_log(SensorModel(config, seed=2).apply(stroke_log))
+    with_fit = SplitObserver(model, MomentumObserverConfig())
+    without = SplitObserver(model, MomentumObserverConfig(ripple_harmonics=[]))
+    a = with_fit.step_block(log.t, log.q, None, log.tau_measured)
+    b = without.step_block(log.t, log.q, None, log.tau_measured)
+    assert np.array_equal(a, b)

@@ -99,6 +99,32 @@ class MomentumObserverConfig:
     """``split``: the torque path stays matched to H this long after the last motion [s]."""
     motion_fade_s: float = 0.05
     """``split``: then it returns to the fast lag with this time constant [s]."""
+    ripple_harmonics: list[int] = field(default_factory=lambda: [1, 2, 3, 4])
+    """``split``: the harmonics (cycles per motor turn, motor angle = gear ratio · q) of the
+    transmission ripple fitted online while the arm moves and subtracted from the matched path
+    (``split_observer.RippleModel``); [] for none. Default [1, 2, 3, 4]: a strain-wave gear's wave
+    generator deflects it twice per motor turn, eccentricities add the first harmonic, and higher
+    ones than the fourth pass H only at speeds where the fit has little to see. Never used while
+    the arm holds still (a still joint's ripple is a constant, part of the offset)."""
+    ripple_prior_nm: float = 0.1
+    """``split``: prior std of each ripple coefficient [N·m] (the fit starts at 0 and moves from it
+    only as far as the motion's evidence carries it)."""
+    ripple_noise_nm: float = 0.06
+    """``split``: std of what the ripple model does not explain in the high-passed fast-path
+    estimate it is fitted on [N·m]: the torque sensors' noise after the 2 ms lag (0.034 N·m for
+    0.05 N·m at 500 Hz) and the remainder of the dynamic part's error; the fit's measurement noise,
+    residuals beyond 3× the predicted spread clipped there. 0.03 learns the first motion's ripple as
+    well but in steps that start per-sample contacts on a free swing (2 seeds of 6), 0.06 and 0.1
+    do not (``benchmarks/estimator_noise.py``, the same RMS)."""
+    ripple_highpass_hz: float = 2.0
+    """``split``: the ripple fit sees the fast-path estimate and its regressors high-passed at this
+    [Hz]: the model's error, the offsets and a contact change at the motion's pace (< 1 Hz), the
+    ripple at 2 · gear ratio · |q̇| / 2π (50 Hz at 1 rad/s)."""
+    ripple_fit_above: float = 3.0
+    """``split``: a joint's ripple is fitted only while its slowest harmonic turns at least this
+    many times ``ripple_highpass_hz`` (3: 6 Hz, 0.24 rad/s on a 160:1 joint for the first
+    harmonic): slower, the high-passed regressors vary at the pace of the model's error and would
+    take it up."""
     max_gap_s: float = 0.1
     """``split``: a longer pause in the stream restarts the filters at the next sample [s]."""
     quadrature: str = "hold"
@@ -153,6 +179,11 @@ class MomentumObserverConfig:
             "motion_fade_s",
             "max_gap_s",
         ):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if not all(isinstance(k, int) and k >= 1 for k in self.ripple_harmonics):
+            raise ValueError(f"ripple_harmonics must be positive integers, got {self.ripple_harmonics!r}")
+        for name in ("ripple_prior_nm", "ripple_noise_nm", "ripple_highpass_hz", "ripple_fit_above"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
         if not self.motion_hold_s >= 0:

@@ -34,9 +34,15 @@ split estimator while the noise is learnt, and hands over to it for good if
 the stream's v proves clean enough (its noise through the momentum observer
 within ``dynamic_noise_nm``): exact for clean kinematics, as our simulator's.
 
+While the arm moves, the gear's transmission ripple (periodic in the motor
+angle) is fitted online and taken out of the matched path (``RippleModel``,
+``ripple_harmonics``); never while it holds still.
+
 What the split estimator cannot do: a motion from rest shows its inertial
-torque until the filtered kinematics reveal it (~10 ms; 0.6 N·m on a
-vigorous swing), a trajectory whose acceleration jumps more so.
+torque until the filtered kinematics reveal it (~15 ms; 0.6 N·m on a
+vigorous swing), a trajectory whose acceleration jumps more so. A faster
+motion test would fire on writing: a finger's stroke on the compliant arm
+drives the filtered acceleration to 0.27–0.49 rad/s², the threshold's 0.3.
 """
 
 import math
@@ -48,9 +54,16 @@ from pydrake.multibody.tree import MultibodyForces
 from digitact.service.estimation.chain_filter import ChainFilter, readout_noise_gain
 from digitact.service.estimation.keyframes import Keyframe
 from digitact.service.estimation.observer import MomentumObserver, MomentumObserverConfig
-from digitact.service.models import NUM_JOINTS, RobotModel
+from digitact.service.models import JOINT_NAMES, NUM_JOINTS, RobotModel
 
-__all__ = ["SplitObserver", "choose_kinematic_bandwidth", "make_observer", "momentum_noise", "position_noise"]
+__all__ = [
+    "RippleModel",
+    "SplitObserver",
+    "choose_kinematic_bandwidth",
+    "make_observer",
+    "momentum_noise",
+    "position_noise",
+]
 
 # Third differences of white noise of std σ have std √20·σ; of a smooth motion, jerk·dt³ (≈ 0).
 _THIRD_DIFFERENCE_GAIN = math.sqrt(20.0)
@@ -140,6 +153,122 @@ def choose_kinematic_bandwidth(
     return low
 
 
+class RippleModel:
+    """The transmission ripple of each joint, fitted online while the arm moves (``ripple_harmonics``).
+
+    A strain-wave gear's torque ripple is periodic in its motor angle θ = gear_ratio · q (Chawda &
+    Niemeyer 2017 saw it on the iiwa), so per joint r(θ) = Σₖ aₖ sin kθ + bₖ cos kθ over the
+    configured harmonics k (cycles per motor turn): a still joint shows a constant r(θ₀), which the
+    chain's baseline takes as part of the offset; a moving one a ripple at k · gear_ratio · |q̇| / 2π
+    (25–100 Hz at 1 rad/s), which the matched path passes through H where it is slow (|q̇| ≲ 0.3
+    rad/s) and averages to 0 where it is fast, leaving −r(θ₀) against the baseline.
+
+    The fit: the fast-path estimate (static part through the lag K, dynamic part with the lead)
+    carries r(θ) almost unfiltered, at every speed; it and the regressors φ = [sin kθ, cos kθ]
+    (through the same lag) are high-passed at ``ripple_highpass_hz``, which removes what is slow in
+    time (the model's error, offsets, the dynamic part's remainder: none periodic in θ), and the
+    coefficients follow by recursive least squares, per joint, while the joint's slowest harmonic
+    runs above ``ripple_fit_above`` times that cut-off (from three time constants of the high-pass
+    after the motion's start, once the stream's noise is learnt: the onset's transient is no
+    ripple). Each coefficient starts at 0 with the prior
+    std ``ripple_prior_nm``; a residual beyond 3 σ counts only as 3 σ (a contact during the motion
+    cannot drag the fit far). The correction, subtracted from the matched path only (never while
+    the arm holds still), is the ripple's change since the motion began as H carries it,
+    x·(H[φ] − φ₀), with H's chain on φ started at rest where the motion starts: the baseline learnt
+    on the still arm stays valid through the motion.
+    """
+
+    def __init__(self, gear_ratios: np.ndarray, config: MomentumObserverConfig) -> None:
+        self.harmonics = np.asarray(config.ripple_harmonics, float)
+        self.gear_ratios = np.asarray(gear_ratios, float)
+        self._prior = config.ripple_prior_nm
+        self._noise2 = config.ripple_noise_nm**2
+        self._highpass = 2.0 * math.pi * config.ripple_highpass_hz
+        self._gain = config.gain
+        # The slowest harmonic's cycles per joint radian, and the least rate [rad/s] it must turn at.
+        self._lowest_cycles = min(config.ripple_harmonics) * self.gear_ratios
+        self._fit_rate = config.ripple_fit_above * self._highpass
+        size = 2 * len(self.harmonics)
+        self.size = size
+        self.coefficients = np.zeros((NUM_JOINTS, size))
+        """(7, 2h) per joint [a₁ … a_h, b₁ … b_h] [N·m] of sin kθ, cos kθ."""
+        self.covariance = np.tile(np.eye(size) * self._prior**2, (NUM_JOINTS, 1, 1))
+        self._chain: ChainFilter | None = None
+        self._start: np.ndarray | None = None
+        self._elapsed = 0.0  # since the motion began [s]
+        self._low: np.ndarray | None = None
+
+    def regressors(self, q: np.ndarray) -> np.ndarray:
+        """(7 · 2h,) φ at joint positions ``q``: [sin kθ | cos kθ] per joint, joint-major."""
+        angle = np.outer(self.gear_ratios * np.asarray(q, float), self.harmonics)
+        return np.concatenate([np.sin(angle), np.cos(angle)], axis=1).ravel()
+
+    def clear(self) -> None:
+        """Forgets the fit (a new stream: perhaps another robot's gears)."""
+        self.coefficients[:] = 0.0
+        self.covariance[:] = np.eye(self.size) * self._prior**2
+        self.stop()
+
+    def stop(self) -> None:
+        """The motion is over (or the stream restarts): the next one starts its chain afresh."""
+        self._chain = None
+
+    def step(
+        self,
+        chain: ChainFilter,
+        dt: float | None,
+        q: np.ndarray,
+        joint_speed: np.ndarray,
+        fast_estimate: np.ndarray,
+        learn: bool,
+    ) -> np.ndarray:
+        """The ripple's change since the motion began, as the matched path carries it (7,) [N·m].
+
+        ``chain``: the estimator's H (its bandwidth); ``dt``: the step [s] (None at the motion's first
+        sample: the filters start at rest there); ``joint_speed``: the filtered joint speeds (7,)
+        [rad/s]; ``fast_estimate``: τ̂ of the fast path (the static part through the lag K and the
+        dynamic part with the lead) (7,), on which the fit learns; ``learn``: fit on this sample
+        (the estimator's word: fully moving, its noise learnt), from three time constants of the
+        high-pass after the motion began."""
+        phi = self.regressors(q)
+        if self._chain is None or dt is None:
+            self._chain = ChainFilter(chain.order, chain.omega / (2.0 * math.pi))
+            self._chain.reset(phi)
+            self._start = phi.reshape(NUM_JOINTS, self.size)
+            self._lagged = phi.copy()
+            self._low = np.concatenate([fast_estimate, phi])
+            self._elapsed = 0.0
+            return np.zeros(NUM_JOINTS)
+        self._elapsed += dt
+        filtered = self._chain.step(dt, phi)[-1].reshape(NUM_JOINTS, self.size)
+        self._lagged += -math.expm1(-self._gain * dt) * (phi - self._lagged)
+        signal = np.concatenate([fast_estimate, self._lagged])
+        self._low += -math.expm1(-self._highpass * dt) * (signal - self._low)
+        if learn and self._elapsed >= 3.0 / self._highpass:
+            # Not before the high-pass has settled from the motion's onset (three of its time
+            # constants; the onset's inertial torque passes it meanwhile). Per joint, only while
+            # its slowest harmonic runs well above the high-pass: slower, the regressors vary at
+            # the pace of the model's error and would take it up.
+            rate = self._lowest_cycles * np.abs(joint_speed)
+            joints = np.flatnonzero(rate >= self._fit_rate)
+            if joints.size:
+                high = signal - self._low
+                self._fit(joints, high[joints], high[NUM_JOINTS:].reshape(NUM_JOINTS, self.size)[joints])
+        return np.einsum("jk,jk->j", self.coefficients, filtered - self._start)
+
+    def _fit(self, joints: np.ndarray, y: np.ndarray, h: np.ndarray) -> None:
+        """One recursive least-squares step for each of ``joints`` (m,): y (m,) ≈ hᵀ x with h (m, 2h)."""
+        P, x = self.covariance[joints], self.coefficients[joints]
+        Ph = np.einsum("jkl,jl->jk", P, h)
+        variance = np.einsum("jk,jk->j", h, Ph) + self._noise2
+        residual = y - np.einsum("jk,jk->j", h, x)
+        bound = 3.0 * np.sqrt(variance)
+        residual = np.clip(residual, -bound, bound)
+        gain = Ph / variance[:, None]
+        self.coefficients[joints] = x + gain * residual[:, None]
+        self.covariance[joints] = P - gain[:, :, None] * Ph[:, None, :]
+
+
 class SplitObserver:
     """τ̂_ext from q and the measured torques, sample by sample (one instance per robot stream).
 
@@ -168,6 +297,9 @@ class SplitObserver:
             MomentumObserver(model, replace(config, method="momentum")) if config.method == "auto" else None
         )
         self._motion_hint = False  # the robot's word: it outlives a reset of the filters
+        gear_ratios = [self._plant.GetJointActuatorByName(name).default_gear_ratio() for name in JOINT_NAMES]
+        self.ripple = RippleModel(np.array(gear_ratios), config) if config.ripple_harmonics else None
+        """The transmission ripple fitted while the arm moves (None without ``ripple_harmonics``)."""
         self.block_motion_weights: np.ndarray | None = None
         self._inverse_velocity = 1.0 / config.motion_velocity_rad_s
         self._inverse_acceleration = 1.0 / config.motion_acceleration_rad_s2
@@ -234,6 +366,8 @@ class SplitObserver:
         self._reuse = False
         if self._momentum is not None:
             self._momentum.reset()
+        if self.ripple is not None:
+            self.ripple.clear()
         self._learning: list[tuple[float, np.ndarray, np.ndarray]] | None = None
 
     def _set_chain(self, chain: ChainFilter) -> None:
@@ -245,12 +379,16 @@ class SplitObserver:
         self.lead_s = lead
         """The lead applied to H's outputs [s] (0 without ``kinematic_lead``)."""
         self._readout = readout_matrix(chain, lead)
+        if getattr(self, "ripple", None) is not None:
+            self.ripple.stop()  # its chain is H's, at the new bandwidth from the next sample
 
     def _restart(self, t: float, q: np.ndarray, s: np.ndarray, v: np.ndarray | None) -> None:
         if self._momentum is not None:
             self._momentum.reset()
         self._chain.reset(np.concatenate([q, s]))
         self._fast = s.copy()
+        if self.ripple is not None:
+            self.ripple.stop()
         self._beta = 0.0
         self._slow = True
         self._last_motion_t = -math.inf
@@ -352,6 +490,7 @@ class SplitObserver:
             key.move_to(q, gravity)
         s = -tau_measured - gravity
         restart = t_prev is None or t - t_prev > config.max_gap_s
+        dt = None
         if restart:
             # Stream start or a gap the filters should not bridge: start at rest at this sample.
             self._restart(t, q, s, v)
@@ -377,8 +516,17 @@ class SplitObserver:
         # through the plain H, in step. Between (a fade after a motion): the blend of the two.
         dynamic = self._dynamic(out[0:3, :NUM_JOINTS]) if beta < 1.0 else 0.0
         if beta == 0.0:
+            if self.ripple is not None:
+                self.ripple.stop()
             return self._fast + dynamic
         matched = out[3, NUM_JOINTS:] + self._dynamic(out[3:6, :NUM_JOINTS])
+        if self.ripple is not None:
+            # The gear's ripple through H, as fitted so far (learnt only while fully moving).
+            fast = self._fast + (dynamic if beta < 1.0 else self._dynamic(out[0:3, :NUM_JOINTS]))
+            correction = self.ripple.step(
+                self._chain, dt, q, out[4, :NUM_JOINTS], fast, learn=beta == 1.0 and self._learning is None
+            )
+            matched = matched - correction
         return (1.0 - beta) * (self._fast + dynamic) + beta * matched
 
     def _dynamic(self, kinematics: np.ndarray) -> np.ndarray:
@@ -458,6 +606,9 @@ class SplitObserver:
         self._chain.state = np.array(x[start : start + n * m]).reshape(n, m)
         self._chain.last_input = np.array(x[start + n * m : start + n * m + m])
         self._learning = None
+        if self.ripple is not None:
+            # Not part of the vector (a Drake system keeps nothing else): the system runs without it.
+            self.ripple.clear()
         # The keyframe is part of the memory (a Drake system keeps nothing else): the context goes
         # back there, and M there is evaluated again if needed (the same numbers: a function of q).
         start += n * m + m
