@@ -29,8 +29,9 @@ Figures:
   the touches the online chain segments (any is a false contact). The same
   with the robot's own word that the motion runs (``set_motion_hint``, as the
   simulated robot's command status gives it), with model error (link
-  masses +3 %, the pad 10 % heavier: what no estimator can remove), and without
-  the transmission ripple (whose amplitude is our assumption).
+  masses +3 %, the pad 10 % heavier: what no estimator can remove), without
+  the transmission ripple (whose amplitude is our assumption), and with the ripple
+  but without the estimator's online fit of it (``ripple_harmonics: []``).
 
 Prints a table, then one JSON object on the last line.
 
@@ -195,6 +196,9 @@ def main() -> None:
         free[f"auto, model error | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig())
         log = stream(clean["free"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=False)
         free[f"auto, no ripple | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig())
+        log = stream(clean["free"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
+        no_fit = MomentumObserverConfig(ripple_harmonics=[])
+        free[f"auto, fit off | {kind}"] = free_motion_figures(model, log, no_fit)
 
     header = (
         f"{'estimator | stream':28s} {'force %':>8s} {'moment %':>9s} {'F 20ms %':>9s} {'M 20ms %':>9s} "

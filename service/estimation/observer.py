@@ -103,9 +103,11 @@ class MomentumObserverConfig:
     """``split``: the harmonics (cycles per motor turn, motor angle = gear ratio · q) of the
     transmission ripple fitted online while the arm moves and subtracted from the matched path
     (``split_observer.RippleModel``); [] for none. Default [1, 2, 3, 4]: a strain-wave gear's wave
-    generator deflects it twice per motor turn, eccentricities add the first harmonic, and higher
-    ones than the fourth pass H only at speeds where the fit has little to see. Never used while
-    the arm holds still (a still joint's ripple is a constant, part of the offset)."""
+    generator deflects it twice per motor turn, eccentricities add the first harmonic and its
+    multiples; a harmonic k reaches the matched path through H (16–30 Hz) only below
+    |q̇| ≈ 2π·f_H / (k · gear ratio) (0.13 rad/s for k = 5 at 16 Hz, 160:1), where a motion spends
+    little time, and costs 2 coefficients per joint. Never used while the arm holds still (a still
+    joint's ripple is a constant, part of the offset)."""
     ripple_prior_nm: float = 0.1
     """``split``: prior std of each ripple coefficient [N·m] (the fit starts at 0 and moves from it
     only as far as the motion's evidence carries it)."""
@@ -113,9 +115,9 @@ class MomentumObserverConfig:
     """``split``: std of what the ripple model does not explain in the high-passed fast-path
     estimate it is fitted on [N·m]: the torque sensors' noise after the 2 ms lag (0.034 N·m for
     0.05 N·m at 500 Hz) and the remainder of the dynamic part's error; the fit's measurement noise,
-    residuals beyond 3× the predicted spread clipped there. 0.03 learns the first motion's ripple as
-    well but in steps that start per-sample contacts on a free swing (2 seeds of 6), 0.06 and 0.1
-    do not (``benchmarks/estimator_noise.py``, the same RMS)."""
+    residuals beyond 3× the predicted spread clipped there. On the free swing of
+    ``benchmarks/estimator_noise.py`` (6 noise seeds) 0.03 fits the ripple as well and follows the
+    model's error a little more (largest |τ_ext| with model error 0.70–0.76 N·m against 0.69–0.75)."""
     ripple_highpass_hz: float = 2.0
     """``split``: the ripple fit sees the fast-path estimate and its regressors high-passed at this
     [Hz]: the model's error, the offsets and a contact change at the motion's pace (< 1 Hz), the
@@ -125,6 +127,13 @@ class MomentumObserverConfig:
     many times ``ripple_highpass_hz`` (3: 6 Hz, 0.24 rad/s on a 160:1 joint for the first
     harmonic): slower, the high-passed regressors vary at the pace of the model's error and would
     take it up."""
+    ripple_follow_s: float = 0.1
+    """``split``: the ripple correction follows the fit's coefficients with this time constant [s],
+    so what a new fit changes reaches the estimate smoothly rather than as a step (a guard: on the
+    free swing of ``benchmarks/estimator_noise.py`` the figures are the same without it, 1e-4 s, but
+    with a fit at every sample instead of every ``split_observer.RIPPLE_FIT_INTERVAL_S`` the first
+    fit's steps started per-sample contacts there: 1 sample with the motion hint, 2–3 on 2 noise
+    seeds of 6)."""
     max_gap_s: float = 0.1
     """``split``: a longer pause in the stream restarts the filters at the next sample [s]."""
     quadrature: str = "hold"
@@ -183,7 +192,7 @@ class MomentumObserverConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
         if not all(isinstance(k, int) and k >= 1 for k in self.ripple_harmonics):
             raise ValueError(f"ripple_harmonics must be positive integers, got {self.ripple_harmonics!r}")
-        for name in ("ripple_prior_nm", "ripple_noise_nm", "ripple_highpass_hz", "ripple_fit_above"):
+        for name in ("ripple_prior_nm", "ripple_noise_nm", "ripple_highpass_hz", "ripple_fit_above", "ripple_follow_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
         if not self.motion_hold_s >= 0:

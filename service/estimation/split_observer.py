@@ -46,6 +46,7 @@ drives the filtered acceleration to 0.27–0.49 rad/s², the threshold's 0.3.
 """
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -153,6 +154,12 @@ def choose_kinematic_bandwidth(
     return low
 
 
+RIPPLE_FIT_INTERVAL_S = 0.004
+"""The ripple fit samples the motion at most this often [s] (every 2nd sample at 500 Hz, every 4th
+at 1 kHz): its evidence accumulates over seconds, and each instant costs an inverse dynamics and a
+least-squares step."""
+
+
 class RippleModel:
     """The transmission ripple of each joint, fitted online while the arm moves (``ripple_harmonics``).
 
@@ -170,12 +177,13 @@ class RippleModel:
     coefficients follow by recursive least squares, per joint, while the joint's slowest harmonic
     runs above ``ripple_fit_above`` times that cut-off (from three time constants of the high-pass
     after the motion's start, once the stream's noise is learnt: the onset's transient is no
-    ripple). Each coefficient starts at 0 with the prior
+    ripple), at most every ``RIPPLE_FIT_INTERVAL_S``. Each coefficient starts at 0 with the prior
     std ``ripple_prior_nm``; a residual beyond 3 σ counts only as 3 σ (a contact during the motion
     cannot drag the fit far). The correction, subtracted from the matched path only (never while
     the arm holds still), is the ripple's change since the motion began as H carries it,
     x·(H[φ] − φ₀), with H's chain on φ started at rest where the motion starts: the baseline learnt
-    on the still arm stays valid through the motion.
+    on the still arm stays valid through the motion. Its coefficients follow the fit's with the
+    time constant ``ripple_follow_s`` (a new fit's change arrives smoothly, not as a step).
     """
 
     def __init__(self, gear_ratios: np.ndarray, config: MomentumObserverConfig) -> None:
@@ -193,10 +201,13 @@ class RippleModel:
         self.coefficients = np.zeros((NUM_JOINTS, size))
         """(7, 2h) per joint [a₁ … a_h, b₁ … b_h] [N·m] of sin kθ, cos kθ."""
         self.covariance = np.tile(np.eye(size) * self._prior**2, (NUM_JOINTS, 1, 1))
+        self.applied = np.zeros((NUM_JOINTS, size))
+        """(7, 2h) the coefficients the correction uses: the fit's, followed with ``ripple_follow_s``."""
+        self._follow = config.ripple_follow_s
         self._chain: ChainFilter | None = None
         self._start: np.ndarray | None = None
         self._elapsed = 0.0  # since the motion began [s]
-        self._low: np.ndarray | None = None
+        self._since_fit = 0.0  # since the fit's last instant [s]
 
     def regressors(self, q: np.ndarray) -> np.ndarray:
         """(7 · 2h,) φ at joint positions ``q``: [sin kθ | cos kθ] per joint, joint-major."""
@@ -206,6 +217,7 @@ class RippleModel:
     def clear(self) -> None:
         """Forgets the fit (a new stream: perhaps another robot's gears)."""
         self.coefficients[:] = 0.0
+        self.applied[:] = 0.0
         self.covariance[:] = np.eye(self.size) * self._prior**2
         self.stop()
 
@@ -219,54 +231,71 @@ class RippleModel:
         dt: float | None,
         q: np.ndarray,
         joint_speed: np.ndarray,
-        fast_estimate: np.ndarray,
+        fast_estimate: Callable[[], np.ndarray],
         learn: bool,
     ) -> np.ndarray:
         """The ripple's change since the motion began, as the matched path carries it (7,) [N·m].
 
         ``chain``: the estimator's H (its bandwidth); ``dt``: the step [s] (None at the motion's first
         sample: the filters start at rest there); ``joint_speed``: the filtered joint speeds (7,)
-        [rad/s]; ``fast_estimate``: τ̂ of the fast path (the static part through the lag K and the
-        dynamic part with the lead) (7,), on which the fit learns; ``learn``: fit on this sample
-        (the estimator's word: fully moving, its noise learnt), from three time constants of the
-        high-pass after the motion began."""
+        [rad/s]; ``fast_estimate``: gives τ̂ of the fast path (the static part through the lag K and
+        the dynamic part with the lead) (7,), on which the fit learns, called at the fit's instants
+        (every ``RIPPLE_FIT_INTERVAL_S``); ``learn``: whether the estimator lets it fit (fully
+        moving, its noise learnt); it does so from three time constants of the high-pass after the
+        motion began."""
         phi = self.regressors(q)
         if self._chain is None or dt is None:
             self._chain = ChainFilter(chain.order, chain.omega / (2.0 * math.pi))
             self._chain.reset(phi)
             self._start = phi.reshape(NUM_JOINTS, self.size)
             self._lagged = phi.copy()
-            self._low = np.concatenate([fast_estimate, phi])
-            self._elapsed = 0.0
+            self._low_estimate = np.array(fast_estimate(), dtype=float)
+            self._low_regressors = phi.copy()
+            self._elapsed = self._since_fit = 0.0
             return np.zeros(NUM_JOINTS)
         self._elapsed += dt
+        self._since_fit += dt
         filtered = self._chain.step(dt, phi)[-1].reshape(NUM_JOINTS, self.size)
         self._lagged += -math.expm1(-self._gain * dt) * (phi - self._lagged)
-        signal = np.concatenate([fast_estimate, self._lagged])
-        self._low += -math.expm1(-self._highpass * dt) * (signal - self._low)
-        if learn and self._elapsed >= 3.0 / self._highpass:
+        if self._since_fit >= RIPPLE_FIT_INTERVAL_S:
+            # Both sides of the fit, sampled at the same instants, through the same high-pass.
+            weight = -math.expm1(-self._highpass * self._since_fit)
+            self._since_fit = 0.0
+            estimate = fast_estimate()
+            self._low_estimate += weight * (estimate - self._low_estimate)
+            self._low_regressors += weight * (self._lagged - self._low_regressors)
             # Not before the high-pass has settled from the motion's onset (three of its time
             # constants; the onset's inertial torque passes it meanwhile). Per joint, only while
             # its slowest harmonic runs well above the high-pass: slower, the regressors vary at
             # the pace of the model's error and would take it up.
-            rate = self._lowest_cycles * np.abs(joint_speed)
-            joints = np.flatnonzero(rate >= self._fit_rate)
-            if joints.size:
-                high = signal - self._low
-                self._fit(joints, high[joints], high[NUM_JOINTS:].reshape(NUM_JOINTS, self.size)[joints])
-        return np.einsum("jk,jk->j", self.coefficients, filtered - self._start)
+            fitted = self._lowest_cycles * np.abs(joint_speed) >= self._fit_rate
+            if learn and self._elapsed >= 3.0 / self._highpass and fitted.any():
+                y = estimate - self._low_estimate
+                h = (self._lagged - self._low_regressors).reshape(NUM_JOINTS, self.size)
+                self._fit(None if fitted.all() else np.flatnonzero(fitted), y, h)
+        # A new fit's change reaches the estimate smoothly, not as a step of a sample.
+        self.applied += -math.expm1(-dt / self._follow) * (self.coefficients - self.applied)
+        return (self.applied * (filtered - self._start)).sum(axis=1)
 
-    def _fit(self, joints: np.ndarray, y: np.ndarray, h: np.ndarray) -> None:
-        """One recursive least-squares step for each of ``joints`` (m,): y (m,) ≈ hᵀ x with h (m, 2h)."""
-        P, x = self.covariance[joints], self.coefficients[joints]
-        Ph = np.einsum("jkl,jl->jk", P, h)
-        variance = np.einsum("jk,jk->j", h, Ph) + self._noise2
-        residual = y - np.einsum("jk,jk->j", h, x)
+    def _fit(self, joints: np.ndarray | None, y: np.ndarray, h: np.ndarray) -> None:
+        """One recursive least-squares step for ``joints`` (indices; None: all): y (7,) ≈ hᵀ x per
+        joint, h (7, 2h)."""
+        if joints is not None:
+            y, h = y[joints], h[joints]
+            P, x = self.covariance[joints], self.coefficients[joints]
+        else:
+            P, x = self.covariance, self.coefficients
+        Ph = (P @ h[:, :, None])[:, :, 0]
+        variance = (h * Ph).sum(axis=1) + self._noise2
+        residual = y - (h * x).sum(axis=1)
         bound = 3.0 * np.sqrt(variance)
-        residual = np.clip(residual, -bound, bound)
         gain = Ph / variance[:, None]
-        self.coefficients[joints] = x + gain * residual[:, None]
-        self.covariance[joints] = P - gain[:, :, None] * Ph[:, None, :]
+        x = x + gain * np.clip(residual, -bound, bound)[:, None]
+        P = P - gain[:, :, None] * Ph[:, None, :]
+        if joints is None:
+            self.coefficients, self.covariance = x, P
+        else:
+            self.coefficients[joints], self.covariance[joints] = x, P
 
 
 class SplitObserver:
@@ -379,7 +408,7 @@ class SplitObserver:
         self.lead_s = lead
         """The lead applied to H's outputs [s] (0 without ``kinematic_lead``)."""
         self._readout = readout_matrix(chain, lead)
-        if getattr(self, "ripple", None) is not None:
+        if self.ripple is not None:
             self.ripple.stop()  # its chain is H's, at the new bandwidth from the next sample
 
     def _restart(self, t: float, q: np.ndarray, s: np.ndarray, v: np.ndarray | None) -> None:
@@ -522,7 +551,9 @@ class SplitObserver:
         matched = out[3, NUM_JOINTS:] + self._dynamic(out[3:6, :NUM_JOINTS])
         if self.ripple is not None:
             # The gear's ripple through H, as fitted so far (learnt only while fully moving).
-            fast = self._fast + (dynamic if beta < 1.0 else self._dynamic(out[0:3, :NUM_JOINTS]))
+            def fast() -> np.ndarray:  # the fast path's τ̂, which the fit learns on (when it does)
+                return self._fast + (dynamic if beta < 1.0 else self._dynamic(out[0:3, :NUM_JOINTS]))
+
             correction = self.ripple.step(
                 self._chain, dt, q, out[4, :NUM_JOINTS], fast, learn=beta == 1.0 and self._learning is None
             )
