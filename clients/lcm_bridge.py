@@ -5,7 +5,8 @@ Each ``lcmt_iiwa_status`` on ``IIWA_STATUS`` is answered at once with one
 5 ms on a real arm): the joint positions ``CommandedMotion`` makes of the
 service's motion commands, always within the joint limits. The statuses go
 to the service in blocks (fields mapped as ``service.recordings`` maps an LCM
-log), with the commands' progress.
+log), with the commands' progress. The statuses' commanded positions go along
+(``q_commanded``): the service reads a commanded motion from them, before the arm moves.
 
 When the service goes away the bridge keeps commanding: the arm brakes within
 its acceleration limit to rest and holds there, the motion is reported failed
@@ -222,10 +223,13 @@ class LcmBridge:
 
     def _to_batch(self, messages: Messages) -> RobotSampleBatch:
         """A block as the service takes it; the columns are service.recordings' mapping of lcmt_iiwa_status."""
-        q, v, tau, tau_ext = (np.asarray([row[k] for row in messages.rows], float) for k in range(4))
+        q, v, tau, tau_ext, q_commanded = (np.asarray([row[k] for row in messages.rows], float) for k in range(5))
         t = (np.asarray(messages.stamp_ns, np.int64) - self._t0_ns) * 1e-9
-        # The driver's joint_torque_external (KUKA's own estimate) goes along for passthrough mode.
-        return RobotSampleBatch(t, q, None if self.no_velocity else v, tau, tau_ext)
+        # The driver's joint_torque_external (KUKA's own estimate) goes along for passthrough mode, and
+        # its joint_position_commanded tells the service a motion runs before the arm shows it (a copy
+        # of the measured position, from a driver with no command to report, would tell nothing).
+        commanded = None if np.array_equal(q_commanded, q) else q_commanded
+        return RobotSampleBatch(t, q, None if self.no_velocity else v, tau, tau_ext, commanded)
 
     # --- watching the LCM side -----------------------------------------------------------------
 

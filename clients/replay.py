@@ -35,6 +35,7 @@ def log_batches(log: RobotLog, batch: int, *, speed: float = 1.0) -> Iterator[Ro
             v=None if log.v is None else log.v[k0:k1],
             tau_measured=None if log.tau_measured is None else log.tau_measured[k0:k1],
             tau_ext=None if log.tau_ext is None else log.tau_ext[k0:k1],
+            q_commanded=None if log.q_commanded is None else log.q_commanded[k0:k1],
         )
 
 

@@ -31,7 +31,10 @@ def main(argv: list[str] | None = None) -> None:
 
     def on_state(msg) -> None:  # LBRState carries no velocity: the service takes it from q
         t = msg.time_stamp_sec + 1e-9 * msg.time_stamp_nano_sec
-        samples.put((t, np.array(msg.measured_joint_position), np.array(msg.measured_torque)))
+        # The commanded position goes along: when it changes, the service knows a motion runs before
+        # the arm shows it (no false contact at a motion's start).
+        q, q_commanded = np.array(msg.measured_joint_position), np.array(msg.commanded_joint_position)
+        samples.put((t, q, np.array(msg.measured_torque), q_commanded))
 
     def blocks():
         block = []
@@ -41,8 +44,8 @@ def main(argv: list[str] | None = None) -> None:
             except queue.Empty:
                 continue
             if len(block) == BLOCK:
-                t, q, tau = (np.array(column) for column in zip(*block, strict=True))
-                yield RobotSampleBatch(t, q, tau_measured=tau)
+                t, q, tau, q_commanded = (np.array(column) for column in zip(*block, strict=True))
+                yield RobotSampleBatch(t, q, tau_measured=tau, q_commanded=q_commanded)
                 block = []
 
     def log_events(client: DigiTactClient) -> None:

@@ -7,7 +7,9 @@ A robot log holds one robot's samples:
 - ``v`` (N, 7) joint velocities [rad/s], optional (estimated from q when absent);
 - ``tau_measured`` (N, 7) joint torques [N·m] in the sign of Drake's actuation
   input: at rest, τ_measured = −τ_g(q) − Jᵀ F_ext;
-- ``tau_ext`` (N, 7) the robot's own external-torque estimate [N·m], optional.
+- ``tau_ext`` (N, 7) the robot's own external-torque estimate [N·m], optional;
+- ``q_commanded`` (N, 7) the position the robot's controller was commanded to [rad], optional: where
+  it changes, a commanded motion runs (the estimator is told so, as the service is by a stream).
 
 Other keys (a simulator's ground truth, labels) are kept as they are.
 """
@@ -34,8 +36,8 @@ __all__ = [
     "validate_robot_log",
 ]
 
-JOINT_KEYS = ("q", "v", "tau_measured", "tau_ext")
-OPTIONAL_KEYS = ("v", "tau_ext")
+JOINT_KEYS = ("q", "v", "tau_measured", "tau_ext", "q_commanded")
+OPTIONAL_KEYS = ("v", "tau_ext", "q_commanded")
 
 
 ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")  # a zip with members, an empty zip
@@ -72,6 +74,7 @@ class RobotLog:
     v: np.ndarray | None = None
     tau_ext: np.ndarray | None = None
     extras: dict[str, np.ndarray] = field(default_factory=dict)
+    q_commanded: np.ndarray | None = None
 
     @property
     def num_samples(self) -> int:
@@ -93,7 +96,7 @@ class RobotLog:
     def arrays(self) -> dict[str, np.ndarray]:
         """Every entry as a dict, ready for ``save_npz_atomic``."""
         out = {"t": self.t, "q": self.q}
-        for key in ("tau_measured", "v", "tau_ext"):
+        for key in ("tau_measured", "v", "tau_ext", "q_commanded"):
             value = getattr(self, key)
             if value is not None:
                 out[key] = value
@@ -162,6 +165,7 @@ def validate_robot_log(arrays: Mapping[str, np.ndarray], *, require_tau_measured
         v=joint_arrays["v"],
         tau_ext=joint_arrays["tau_ext"],
         extras=extras,
+        q_commanded=joint_arrays["q_commanded"],
     )
 
 

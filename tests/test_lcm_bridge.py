@@ -220,6 +220,48 @@ def test_the_bridge_sends_every_status_including_the_last_partial_block(q_home, 
     assert [len(b.t) for b in sent_batches] == [10, 10, 5]
     # KUKA's own external torque (joint_torque_external) goes along, for passthrough mode.
     assert all(b.tau_ext is not None and b.tau_ext.shape == (len(b.t), 7) for b in sent_batches)
+    # This fake driver's joint_position_commanded is a copy of the measured position: it tells nothing.
+    assert all(b.q_commanded is None for b in sent_batches)
+
+
+class CommandedArm(FakeArm):
+    """A driver that reports the command it follows as joint_position_commanded (drake-iiwa-driver does),
+    the arm a little behind it (measured ≠ commanded)."""
+
+    def run(self, seconds: float, *, wall_per_step_s: float = 0.001) -> None:
+        for _ in range(round(seconds / 0.005)):
+            self.utime += 5000
+            measured = self.q - 1e-4
+            msg = status_message(self.utime, measured, np.zeros(7), np.zeros(7), q_commanded=self.q)
+            self.lc.publish(self.channel, msg.encode())
+            while self.lc.handle_timeout(0) > 0:
+                pass
+            time.sleep(wall_per_step_s)
+
+
+def test_the_bridge_passes_the_drivers_commanded_position(q_home, limits):
+    """joint_position_commanded goes to the service as q_commanded: it reads a commanded motion from it."""
+    with running_server(grace_s=0) as server:
+        lc = lcm.LCM("memq://")
+        arm = CommandedArm(lc, q_home)
+        client = DigiTactClient(server.target, timeout_s=2.0)
+        bridge = LcmBridge(lc, client, "commanded", limits, lcm_url="memq://", block=10).start()
+        sent_batches = []
+        real_to_batch = bridge._to_batch
+        bridge._to_batch = lambda messages: sent_batches.append(real_to_batch(messages)) or sent_batches[-1]
+        try:
+            assert bridge.connected.wait(10)
+            arm.run(0.1)
+        finally:
+            bridge.close()
+            client.close()
+        deadline = time.monotonic() + 5
+        while server.metrics.samples_in < 20 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    assert server.metrics.samples_in == 20  # accepted: q_commanded passed the service's checks
+    assert [len(b.t) for b in sent_batches] == [10, 10]
+    for b in sent_batches:
+        assert b.q_commanded is not None and np.allclose(b.q_commanded, b.q + 1e-4, rtol=0, atol=1e-12)
 
 
 def test_statuses_on_another_channel_only_are_named(limits, caplog):

@@ -93,7 +93,7 @@ def lbr_states(typestore, log: RobotLog, stamps=None):
         zero = np.zeros(7)
         yield (
             int(stamps[k]) + RECEIVE_DELAY_NS,
-            LBRState(0.001, 4, 4, 0, 2, 1, 1, 0, 1, sec, nsec, q, tau, zero, tau_ext, q, 0.0),
+            LBRState(0.001, 4, 4, 0, 2, 1, 1, 0, 1, sec, nsec, q, q, tau, zero, tau_ext, q, 0.0),
         )
 
 

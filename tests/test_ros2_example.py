@@ -65,6 +65,7 @@ def lbr_states(log) -> list:
             time_stamp_sec=int(ns // 10**9),
             time_stamp_nano_sec=int(ns % 10**9),
             measured_joint_position=tuple(q),
+            commanded_joint_position=tuple(log.q[0]),  # the arm is held where it started
             measured_torque=tuple(tau),
         )
         for ns, q, tau in zip(stamps, log.q, log.tau_measured, strict=True)

@@ -14,7 +14,14 @@ from digitact.clients.simulation.poses import (
 )
 from digitact.service.models import RobotModel
 
-__all__ = ["contact_window", "home_pose", "offset_pose", "simulate_free_motion", "simulate_pad_stroke"]
+__all__ = [
+    "contact_window",
+    "home_pose",
+    "offset_pose",
+    "simulate_free_motion",
+    "simulate_hold_then_swing",
+    "simulate_pad_stroke",
+]
 
 
 def home_pose(model: RobotModel) -> np.ndarray:
@@ -72,3 +79,19 @@ def simulate_free_motion(
         times, positions, np.zeros(len(q_centre)), velocities_end
     )
     return simulate_arm(duration_s, desired=desired, config=config)
+
+
+def simulate_hold_then_swing(q: np.ndarray, **kwargs) -> dict[str, np.ndarray]:
+    """1 s holding ``q``, then 2 s swinging every joint as ``simulate_free_motion`` does (up to 1 rad/s
+    and 4 rad/s²): a motion that starts from rest. ``kwargs`` go to ``simulate_arm``. The log's
+    ``q_commanded`` (N, 7) is the swing's reference at each sample (where the controller is commanded
+    to, as a real robot streams it beside the measured q)."""
+    times = np.linspace(0.0, 3.0, 151)
+    rates = 2.0 * np.pi / 3.0 * (1.0 + 0.15 * np.arange(7))
+    swing = 0.25 * (1.0 - np.cos(np.outer(rates, np.clip(times - 1.0, 0.0, None))))
+    desired = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+        times, q[:, None] + swing, np.zeros(7), 0.25 * rates * np.sin(rates * 2.0)
+    )
+    log = simulate_arm(3.0, desired=desired, **kwargs)
+    log["q_commanded"] = np.array([desired.value(t).ravel() for t in log["t"]])
+    return log

@@ -106,7 +106,7 @@ def load_recording_argument(args: argparse.Namespace, *, require_tau_measured: b
 def check_physical_ranges(args: argparse.Namespace, log: RobotLog, model: RobotModel) -> None:
     """CommandError naming the key, sample and joint of the first value in ``log`` that no real arm
     reports (the service's ranges, from ``model``): such values overflow the chain's arithmetic."""
-    batch = SampleBatch(log.t, log.q, log.v, log.tau_measured, log.tau_ext)
+    batch = SampleBatch(log.t, log.q, log.v, log.tau_measured, log.tau_ext, log.q_commanded)
     try:
         PhysicalRanges.from_model(model).check(batch, lambda key, i, j: f"key '{key}', sample {i}, joint {j + 1}")
     except InvalidArgumentError as error:

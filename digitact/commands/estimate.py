@@ -13,6 +13,7 @@ from digitact.commands.common import (
     load_recording_argument,
     load_robot_model,
 )
+from digitact.service.core.motion_hint import HintedLog
 from digitact.service.estimation.estimator import (
     ESTIMATOR_MODES,
     ContactEstimator,
@@ -64,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
         model, EstimatorConfig(mode=args.mode, observer=MomentumObserverConfig(method=args.observer, gain=args.gain))
     )
     started = time.perf_counter()
-    result = estimate_log(estimator, log)
+    # A log's commanded positions tell the estimator when a commanded motion runs, as a stream's do.
+    result = estimate_log(estimator, HintedLog(log, estimator.set_motion_hint))
     elapsed = time.perf_counter() - started
     save_npz_atomic(args.output, result)
     on_pad = result["contact_link"] == PAD_CONTACT
@@ -76,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
         f"estimated {log.num_samples} samples ({rate:.0f} Hz, {log.t[-1] - log.t[0]:.2f} s) in {elapsed:.2f} s "
         f"({elapsed / log.num_samples * 1e6:.1f} us/sample), mode {args.mode}, estimator {used}{bandwidth}"
         f"{'' if log.v is not None else ', no v in the log'}"
+        f"{', commanded motion from q_commanded' if log.q_commanded is not None else ''}"
     )
     if on_pad.any():
         force = np.linalg.norm(result["wrench"][on_pad, :3], axis=1)

@@ -18,6 +18,7 @@ from digitact.commands.common import (
     load_robot_model,
 )
 from digitact.service.atomic_files import write_atomically
+from digitact.service.core.motion_hint import HintedLog
 from digitact.service.recognition.default_model import load_default_model
 from digitact.service.recognition.model import DigitModel, ModelFileError
 from digitact.service.recognition.recognizer import DigitRecognizer, RecognizerConfig, recognize_log
@@ -47,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
     model = load_robot_model(args.robot_config)
     check_physical_ranges(args, log, model)
     recognizer = DigitRecognizer(model, digit_model, RecognizerConfig(fixed_window_s=args.fixed_window))
-    events = recognize_log(recognizer, log)
+    # A log's commanded positions tell the estimator when a commanded motion runs, as a stream's do.
+    events = recognize_log(recognizer, HintedLog(log, recognizer.set_motion_hint))
     text = json.dumps(events, indent=2)
     out = write_atomically(args.output, lambda handle: handle.write(text.encode()))
     digits = "".join(str(d["digit"]) if not d["rejected"] else "?" for d in events["digits"])

@@ -5,6 +5,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from digitact.service.config_files import load_config_file
+from digitact.service.core.motion_hint import MotionHintConfig
 from digitact.service.models import RobotModelConfig
 from digitact.service.recognition.recognizer import RecognizerConfig
 
@@ -68,6 +69,8 @@ class ServiceConfig:
     recognizer: RecognizerConfig = field(default_factory=_recognizer_for_service)
     """Estimator, baseline, segmentation and event rules, per robot stream."""
     limits: LimitsConfig = field(default_factory=LimitsConfig)
+    motion_hint: MotionHintConfig = field(default_factory=MotionHintConfig)
+    """How a streamed commanded position (``q_commanded``) tells the estimator a commanded motion runs."""
     events: EventsConfig = field(default_factory=EventsConfig)
     """The event backend (embedded fan-out by default)."""
     classifier_threads: int = 1

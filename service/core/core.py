@@ -15,6 +15,7 @@ from digitact.service.core.commands import Command, CommandInbox, CommandRouter
 from digitact.service.core.config import EVENT_BACKENDS, EventsConfig, LimitsConfig, ServiceConfig
 from digitact.service.core.errors import AlreadyExistsError, InvalidArgumentError, ResourceExhaustedError
 from digitact.service.core.fanout import EventHub, Subscription
+from digitact.service.core.motion_hint import CommandedMotion
 from digitact.service.core.redis_events import RedisEventHub, parse_event_id
 from digitact.service.core.samples import PhysicalRanges, check_channels
 from digitact.service.core.session import REPLY_MODES, RobotSession
@@ -75,6 +76,7 @@ class DigiTactCore:
         self.digit_model = digit_model or DigitModel.load(self.model_source)
         self.robot_model = robot_model or RobotModel(self.config.robot_model)
         self.ranges = PhysicalRanges.from_model(self.robot_model)
+        CommandedMotion(self.config.motion_hint)  # a bad commanded_step_rad is refused here, not at a robot's start
         # The first inference is several times slower than the rest (allocations, kernel choice): pay it here,
         # not on a robot's first digit.
         self.digit_model.predict(np.zeros((1, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32))
@@ -121,7 +123,11 @@ class DigiTactCore:
         """A session in this process (no id bookkeeping: ``open_session`` does that)."""
         recognizer = DigitRecognizer(self.robot_model, self.digit_model, self.config.recognizer)
         return RobotSession(
-            robot_id, recognizer, self.hub, max_samples_per_message=self.config.limits.max_samples_per_message
+            robot_id,
+            recognizer,
+            self.hub,
+            max_samples_per_message=self.config.limits.max_samples_per_message,
+            motion_hint=self.config.motion_hint,
         )
 
     def close_session(self, session: RobotSession, reason: str = "") -> None:

@@ -51,8 +51,10 @@ class PhysicalRanges:
     def check(self, batch: "SampleBatch", field_at: FieldAt) -> None:
         """InvalidArgumentError naming the first value of ``batch`` outside its range: field, value and range."""
         tau = (-self.tau_limit, self.tau_limit, "N·m", f"{EFFORT_FACTOR:g} × the effort limit")
+        position = (self.q_lower, self.q_upper, "rad", f"joint limit ± {JOINT_MARGIN_RAD:g}")
         checks = {
-            "q": (self.q_lower, self.q_upper, "rad", f"joint limit ± {JOINT_MARGIN_RAD:g}"),
+            "q": position,
+            "q_commanded": position,
             "v": (-self.v_limit, self.v_limit, "rad/s", f"{VELOCITY_FACTOR:g} × the velocity limit"),
             "tau_measured": tau,
             "tau_ext": tau,
@@ -81,13 +83,15 @@ def _within(values: np.ndarray, lower: np.ndarray, upper: np.ndarray, field_at, 
 
 @dataclass(frozen=True, slots=True)
 class SampleBatch:
-    """One checked message: t (n,), q (n, 7); v, tau_measured, tau_ext (n, 7) or None (not sent)."""
+    """One checked message: t (n,), q (n, 7); v, tau_measured, tau_ext, q_commanded (n, 7) or None (not sent)."""
 
     t: np.ndarray
     q: np.ndarray
     v: np.ndarray | None
     tau_measured: np.ndarray | None
     tau_ext: np.ndarray | None
+    q_commanded: np.ndarray | None = None
+    """Where the robot's controller is commanded to [rad] (``commanded_motion`` reads motion from it)."""
 
     def __len__(self) -> int:
         return self.t.shape[0]
@@ -107,7 +111,8 @@ class SampleBatch:
 
 def _vectors(raw_samples, name: str, *, required: bool, field: str = "samples") -> np.ndarray | None:
     """The field ``name`` of every sample as (n, 7), or None when no sample has it."""
-    lengths = [len(getattr(sample, name)) for sample in raw_samples]
+    # An object without the field (a caller's own sample type) has none of it, as an empty one.
+    lengths = [len(getattr(sample, name, ())) for sample in raw_samples]
     if not any(lengths):
         if required:
             raise InvalidArgumentError(f"{field}[0].{name}", f"required, expected {NUM_JOINTS} values, got none")
@@ -169,7 +174,7 @@ def validate_samples(
     ranges: PhysicalRanges | None = None,
     field: str = "samples",
 ) -> SampleBatch:
-    """Checks a message's samples (objects with ``t, q, v, tau_measured, tau_ext`` sequences).
+    """Checks a message's samples (objects with ``t, q, v, tau_measured, tau_ext, q_commanded`` sequences).
 
     ``last_t`` is the previous sample's time on this stream (None at its start): time must
     increase strictly. A message gives an optional vector for all its samples or for none.
@@ -189,6 +194,7 @@ def validate_samples(
         v=_vectors(raw_samples, "v", required=False, field=field),
         tau_measured=_vectors(raw_samples, "tau_measured", required=need_tau_measured, field=field),
         tau_ext=_vectors(raw_samples, "tau_ext", required=need_tau_ext, field=field),
+        q_commanded=_vectors(raw_samples, "q_commanded", required=False, field=field),
     )
     if ranges is not None:
         ranges.check(batch, lambda name, i, j: f"{field}[{i}].{name}[{j}]")
@@ -233,6 +239,7 @@ def validate_block(
         v=_block_vectors(block, "v", n, required=False),
         tau_measured=_block_vectors(block, "tau_measured", n, required=need_tau_measured),
         tau_ext=_block_vectors(block, "tau_ext", n, required=need_tau_ext),
+        q_commanded=_block_vectors(block, "q_commanded", n, required=False),
     )
     if ranges is not None:
         ranges.check(batch, lambda name, i, j: f"block.{name}[{i * NUM_JOINTS + j}]")

@@ -5,6 +5,7 @@ import uuid
 from digitact.service.core.commands import CommandStatus
 from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.core.fanout import EventHub
+from digitact.service.core.motion_hint import CommandedMotion, MotionHintConfig
 from digitact.service.core.samples import PhysicalRanges, validate_block, validate_samples
 from digitact.service.estimation.estimator import ContactEstimate
 from digitact.service.recognition.recognizer import DigitEvent, DigitRecognizer, NumberEvent, TouchEvent
@@ -44,6 +45,7 @@ class RobotSession:
         *,
         max_samples_per_message: int,
         ranges: PhysicalRanges | None = None,
+        motion_hint: MotionHintConfig | None = None,
     ) -> None:
         self.robot_id = robot_id
         self.session_id = uuid.uuid4().hex[:16]
@@ -55,6 +57,11 @@ class RobotSession:
         self._last_t: float | None = None
         self._sequence = 0
         self._running_commands: set[str] = set()
+        # The robot's word that a commanded motion runs: from its running commands, or from a streamed
+        # commanded position that changes (either one says moving: moving).
+        self._commanded = CommandedMotion(motion_hint)
+        self._commanded_moving = False
+        self._hint = False
         passthrough = recognizer.config.pipeline.estimator.mode == "passthrough"
         self._need_tau_measured = not passthrough
         self._need_tau_ext = passthrough
@@ -81,6 +88,12 @@ class RobotSession:
             batch = validate_block(block, self._last_t, **options)
         else:  # RobotState.samples is a SampleList: its samples are samples.samples[i]
             batch = validate_samples(raw_samples, self._last_t, field="samples.samples", **options)
+        # The whole message moves if its commanded position changes anywhere in it: at most a message
+        # early at a motion's start (harmless: the matched path is right on a still arm, only slower).
+        commanded = self._commanded.message_moving(batch.q_commanded, batch.q)
+        if commanded != self._commanded_moving:
+            self._commanded_moving = commanded
+            self._update_motion_hint()
         block, events = self.recognizer.step_block(batch.t, batch.q, batch.v, batch.tau_measured, batch.tau_ext)
         # Resets first: the events after them were decided on the restarted estimator.
         for t, reason, count in self.recognizer.pipeline.take_resets():
@@ -125,7 +138,15 @@ class RobotSession:
             elif status.state in ("done", "paused", "failed", "cancelled"):
                 self._running_commands.discard(status.command_id)
             self.publish(status)
-        self.recognizer.set_motion_hint(bool(self._running_commands))
+        self._update_motion_hint()
+
+    def _update_motion_hint(self) -> None:
+        """Tells the recognizer when the robot's word changes: moving while a command runs or the
+        streamed commanded position changes. Its end starts the estimator's own hold and fade."""
+        hint = bool(self._running_commands) or self._commanded_moving
+        if hint != self._hint:
+            self._hint = hint
+            self.recognizer.set_motion_hint(hint)
 
     def close(self, reason: str = "") -> None:
         """Flushes what was waiting (a pending tap, an open number) and says the robot left."""

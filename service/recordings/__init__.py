@@ -18,6 +18,7 @@ q             joint_position_measured     measured_joint_position               
 v             joint_velocity_estimated    (none)                                           velocity
 tau_measured  joint_torque_measured       measured_torque                                  effort
 tau_ext       joint_torque_external       external_torque                                  (none)
+q_commanded   joint_position_commanded    commanded_joint_position                         (none)
 ============  ==========================  ===============================================  ===============
 
 - ``t`` is in seconds from the first sample (float seconds since 1970 would lose the nanoseconds); the
@@ -30,6 +31,9 @@ tau_ext       joint_torque_external       external_torque                       
   absent: a ``tau_ext`` that is all 0, a ``v`` that is all 0 while q moves. lbr-stack's
   JointState velocity is a finite difference of the positions; ``digitact check-signals`` says
   whether it is clean enough to use.
+- ``q_commanded``: where the robot's controller is commanded to; where it changes, a commanded motion
+  runs (``service.core.motion_hint``). One equal to q in every sample is a sender's copy of the
+  measured position (lcm_wire's default, a test's fake driver), not a command: absent.
 - **Signs.** The project's ``tau_measured`` is Drake's actuation sign (at rest τ_measured = −τ_g(q) − Jᵀ F_ext,
   ``estimation.observer``), ``tau_ext`` is Jᵀ F_ext. Drake's driver path publishes them in that sign:
   its simulated iiwa feeds the actuation into ``IiwaStatusSender``'s torque_measured and the plant's
@@ -157,9 +161,12 @@ def _unconnected(key: str, values: np.ndarray, q: np.ndarray | None) -> bool:
     """Zeros where a sender's input was left unconnected (IiwaStatusSender writes zeros): no data.
 
     A real robot's τ_ext is never exactly 0; a zero v is one only while q moves (a still arm's is right).
+    A commanded position that is the measured one, sample for sample, is a copy: no data either.
     """
     if key == "tau_ext":
         return not values.any()
     if key == "v":
         return not values.any() and q is not None and bool((q != q[0]).any())
+    if key == "q_commanded":
+        return q is not None and bool(np.array_equal(values, q))
     return False

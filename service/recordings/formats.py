@@ -35,6 +35,7 @@ int8 control_mode
 uint32 time_stamp_sec
 uint32 time_stamp_nano_sec
 float64[7] measured_joint_position
+float64[7] commanded_joint_position
 float64[7] measured_torque
 float64[7] commanded_torque
 float64[7] external_torque
@@ -51,12 +52,14 @@ FIELDS = {
         "v": "joint_velocity_estimated",
         "tau_measured": "joint_torque_measured",
         "tau_ext": "joint_torque_external",
+        "q_commanded": "joint_position_commanded",
     },
     LBR_STATE: {
         "t": "time_stamp_sec/time_stamp_nano_sec",
         "q": "measured_joint_position",
         "tau_measured": "measured_torque",
         "tau_ext": "external_torque",
+        "q_commanded": "commanded_joint_position",
     },
     JOINT_STATE: {"t": "header.stamp", "q": "position", "v": "velocity", "tau_measured": "effort"},
 }
@@ -65,7 +68,7 @@ STAMP_NS = {
     LBR_STATE: lambda msg: int(msg.time_stamp_sec) * 1_000_000_000 + int(msg.time_stamp_nano_sec),
     JOINT_STATE: lambda msg: int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec),
 }
-JOINT_KEYS = ("q", "v", "tau_measured", "tau_ext")
+JOINT_KEYS = ("q", "v", "tau_measured", "tau_ext", "q_commanded")
 
 MAGIC = (
     (b"PK\x03\x04", "npz"),

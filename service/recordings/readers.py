@@ -30,7 +30,7 @@ class Messages:
     msgtype: str
     stamp_ns: list[int] = field(default_factory=list)  # the messages' own stamps
     receive_ns: list[int] = field(default_factory=list)  # when the logger or the bag got them
-    rows: list[list] = field(default_factory=list)  # per message: q, v, tau_measured, tau_ext (None: no field)
+    rows: list[list] = field(default_factory=list)  # per message: JOINT_KEYS' fields (None: no such field)
 
     def add(self, msg, receive_ns: int) -> None:
         """Appends one decoded message and when it was received [ns]."""

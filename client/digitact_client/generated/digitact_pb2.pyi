@@ -124,18 +124,20 @@ COMMAND_KIND_RESUME: CommandKind
 COMMAND_KIND_CANCEL: CommandKind
 
 class RobotSample(_message.Message):
-    __slots__ = ("t", "q", "v", "tau_measured", "tau_ext")
+    __slots__ = ("t", "q", "v", "tau_measured", "tau_ext", "q_commanded")
     T_FIELD_NUMBER: _ClassVar[int]
     Q_FIELD_NUMBER: _ClassVar[int]
     V_FIELD_NUMBER: _ClassVar[int]
     TAU_MEASURED_FIELD_NUMBER: _ClassVar[int]
     TAU_EXT_FIELD_NUMBER: _ClassVar[int]
+    Q_COMMANDED_FIELD_NUMBER: _ClassVar[int]
     t: float
     q: _containers.RepeatedScalarFieldContainer[float]
     v: _containers.RepeatedScalarFieldContainer[float]
     tau_measured: _containers.RepeatedScalarFieldContainer[float]
     tau_ext: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, t: _Optional[float] = ..., q: _Optional[_Iterable[float]] = ..., v: _Optional[_Iterable[float]] = ..., tau_measured: _Optional[_Iterable[float]] = ..., tau_ext: _Optional[_Iterable[float]] = ...) -> None: ...
+    q_commanded: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, t: _Optional[float] = ..., q: _Optional[_Iterable[float]] = ..., v: _Optional[_Iterable[float]] = ..., tau_measured: _Optional[_Iterable[float]] = ..., tau_ext: _Optional[_Iterable[float]] = ..., q_commanded: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class SampleList(_message.Message):
     __slots__ = ("samples",)
@@ -144,18 +146,20 @@ class SampleList(_message.Message):
     def __init__(self, samples: _Optional[_Iterable[_Union[RobotSample, _Mapping]]] = ...) -> None: ...
 
 class SampleBlock(_message.Message):
-    __slots__ = ("t", "q", "v", "tau_measured", "tau_ext")
+    __slots__ = ("t", "q", "v", "tau_measured", "tau_ext", "q_commanded")
     T_FIELD_NUMBER: _ClassVar[int]
     Q_FIELD_NUMBER: _ClassVar[int]
     V_FIELD_NUMBER: _ClassVar[int]
     TAU_MEASURED_FIELD_NUMBER: _ClassVar[int]
     TAU_EXT_FIELD_NUMBER: _ClassVar[int]
+    Q_COMMANDED_FIELD_NUMBER: _ClassVar[int]
     t: _containers.RepeatedScalarFieldContainer[float]
     q: _containers.RepeatedScalarFieldContainer[float]
     v: _containers.RepeatedScalarFieldContainer[float]
     tau_measured: _containers.RepeatedScalarFieldContainer[float]
     tau_ext: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, t: _Optional[_Iterable[float]] = ..., q: _Optional[_Iterable[float]] = ..., v: _Optional[_Iterable[float]] = ..., tau_measured: _Optional[_Iterable[float]] = ..., tau_ext: _Optional[_Iterable[float]] = ...) -> None: ...
+    q_commanded: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, t: _Optional[_Iterable[float]] = ..., q: _Optional[_Iterable[float]] = ..., v: _Optional[_Iterable[float]] = ..., tau_measured: _Optional[_Iterable[float]] = ..., tau_ext: _Optional[_Iterable[float]] = ..., q_commanded: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class RobotState(_message.Message):
     __slots__ = ("robot_id", "samples", "block", "reply", "command_status")
