@@ -28,10 +28,16 @@ Figures:
   baseline's job), the share of samples the estimator reports any contact, and
   the touches the online chain segments (any is a false contact). The same
   with the robot's own word that the motion runs (``set_motion_hint``, as the
-  simulated robot's command status gives it), with model error (link
+  simulated robot's command status gives it); with the commanded position
+  streamed beside the measured one (the swing's reference, ``q_commanded``),
+  the hint read from it by the service's own rule (``motion_hint.HintedLog``);
+  with model error (link
   masses +3 %, the pad 10 % heavier: what no estimator can remove), without
   the transmission ripple (whose amplitude is our assumption), and with the ripple
   but without the estimator's online fit of it (``ripple_harmonics: []``).
+
+Also checked: the stroke on the still arm with a constant ``q_commanded`` gives
+bit-identical estimates to the same stroke without it (``stroke_commanded_identical``).
 
 Prints a table, then one JSON object on the last line.
 
@@ -43,13 +49,18 @@ import json
 import time
 
 import numpy as np
-from pydrake.trajectories import PiecewisePolynomial
 
 from digitact.clients.simulation.arm import hold_trajectory, simulate_arm
 from digitact.clients.simulation.model_error import ModelPerturbation
 from digitact.clients.simulation.pad_force import StrokeForceProfile
-from digitact.clients.simulation.scenarios import contact_window, home_pose, simulate_pad_stroke
+from digitact.clients.simulation.scenarios import (
+    contact_window,
+    home_pose,
+    simulate_hold_then_swing,
+    simulate_pad_stroke,
+)
 from digitact.clients.simulation.sensors import STREAM_KINDS, SensorConfig, SensorModel, stream_sensor
+from digitact.service.core.motion_hint import HintedLog
 from digitact.service.estimation.accuracy import wrench_accuracy
 from digitact.service.estimation.estimator import ContactEstimator, EstimatorConfig, estimate_log
 from digitact.service.estimation.isolation import NO_CONTACT
@@ -99,23 +110,18 @@ def stream(clean: dict, kind: str, rate_hz: float, seed: int, *, torque_noise_nm
     return SensorModel(config, seed=seed).apply(clean)
 
 
-def hold_then_swing(q: np.ndarray, **kwargs) -> dict:
-    """1 s holding ``q``, then 2 s swinging every joint as ``simulate_free_motion`` does."""
-    times = np.linspace(0.0, 3.0, 151)
-    rates = 2.0 * np.pi / 3.0 * (1.0 + 0.15 * np.arange(7))
-    swing = 0.25 * (1.0 - np.cos(np.outer(rates, np.clip(times - 1.0, 0.0, None))))
-    desired = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-        times, q[:, None] + swing, np.zeros(7), 0.25 * rates * np.sin(rates * 2.0)
-    )
-    return simulate_arm(3.0, desired=desired, **kwargs)
-
-
-def free_motion_figures(model, log: dict, observer: MomentumObserverConfig, *, hint: bool = False) -> dict:
-    """τ_ext over the swing against the still second before, contact samples, segmented touches."""
+def free_motion_figures(
+    model, log: dict, observer: MomentumObserverConfig, *, hint: bool = False, commanded: bool = False
+) -> dict:
+    """τ_ext over the swing against the still second before, contact samples, segmented touches.
+    ``hint``: set_motion_hint at the swing's known start; ``commanded``: the hint from the log's
+    q_commanded, by the service's rule."""
     config = PipelineConfig()
     config.estimator.observer = observer
     pipeline = OnlinePipeline(model, config)
     robot_log = validate_robot_log(log)
+    if commanded:
+        robot_log = HintedLog(robot_log, pipeline.estimator.set_motion_hint)
     tau, links, touches = [], [], 0
     for k, sample in enumerate(robot_log.samples()):
         if hint and k > 0 and robot_log.t[k - 1] < 1.0 <= robot_log.t[k]:
@@ -146,9 +152,9 @@ def main() -> None:
     clean = {
         "stroke": simulate_pad_stroke(q, profile),
         "idle": simulate_arm(4.0, desired=hold_trajectory(q)),
-        "free": hold_then_swing(q),
+        "free": simulate_hold_then_swing(q),
         # Model error: every link 3 % heavier, the pad 10 % heavier with its COM 5 mm off (worst corners).
-        "free, model error": hold_then_swing(
+        "free, model error": simulate_hold_then_swing(
             q, perturbation=ModelPerturbation((1.03,) * 7, 1.10, (0.005, 0.005, 0.005))
         ),
     }
@@ -192,6 +198,9 @@ def main() -> None:
     for kind in ("noisy_v", "no_v"):
         log = stream(clean["free"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
         free[f"auto, motion hint | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig(), hint=True)
+        free[f"auto, commanded position streamed | {kind}"] = free_motion_figures(
+            model, log, MomentumObserverConfig(), commanded=True
+        )
         log = stream(clean["free, model error"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
         free[f"auto, model error | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig())
         log = stream(clean["free"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=False)
@@ -200,27 +209,39 @@ def main() -> None:
         no_fit = MomentumObserverConfig(ripple_harmonics=[])
         free[f"auto, fit off | {kind}"] = free_motion_figures(model, log, no_fit)
 
+    # Writing is unaffected: a still arm's constant commanded position changes nothing, bit for bit.
+    identical = {}
+    for kind in STREAM_KINDS:
+        log = stream(clean["stroke"], kind, 1000.0, args.seed, torque_noise_nm=0.0, ripple=False)
+        held = {**log, "q_commanded": np.tile(q, (len(log["t"]), 1))}
+        without = estimate_log(ContactEstimator(model), validate_robot_log(log))
+        estimator = ContactEstimator(model)
+        with_commanded = estimate_log(estimator, HintedLog(validate_robot_log(held), estimator.set_motion_hint))
+        identical[kind] = all(np.array_equal(without[key], with_commanded[key], equal_nan=True) for key in without)
+
     header = (
-        f"{'estimator | stream':28s} {'force %':>8s} {'moment %':>9s} {'F 20ms %':>9s} {'M 20ms %':>9s} "
+        f"{'estimator | stream':44s} {'force %':>8s} {'moment %':>9s} {'F 20ms %':>9s} {'M 20ms %':>9s} "
         f"{'delay ms':>9s} {'idle τ':>8s} {'idle Fz':>8s} {'free max':>9s} {'free rms':>9s} {'contact %':>10s} "
         f"{'touches':>8s}"
     )
     print(header)
     for name, r in results.items():
         print(
-            f"{name:28s} {r['stroke_force_pct']:8.2f} {r['stroke_moment_pct']:9.2f} {r['stroke_force_20ms_pct']:9.2f} "
+            f"{name:44s} {r['stroke_force_pct']:8.2f} {r['stroke_moment_pct']:9.2f} {r['stroke_force_20ms_pct']:9.2f} "
             f"{r['stroke_moment_20ms_pct']:9.2f} {r['stroke_fz_delay_ms']:9.1f} {r['idle_tau_std_nm']:8.4f} "
             f"{r['idle_fz_std_n']:8.4f} {r['free_tau_max_nm']:9.3f} {r['free_tau_rms_nm']:9.3f} "
             f"{r['free_contact_pct']:10.1f} {r['free_touches']:8d}"
         )
     for name, r in free.items():
         print(
-            f"{name:28s} {'':8s} {'':9s} {'':9s} {'':9s} {'':9s} {'':8s} {'':8s} {r['free_tau_max_nm']:9.3f} "
+            f"{name:44s} {'':8s} {'':9s} {'':9s} {'':9s} {'':9s} {'':8s} {'':8s} {r['free_tau_max_nm']:9.3f} "
             f"{r['free_tau_rms_nm']:9.3f} {r['free_contact_pct']:10.1f} {r['free_touches']:8d}"
         )
     results |= free
+    print(f"stroke with a constant q_commanded bit-identical to one without: {identical}")
     print(f"({time.perf_counter() - started:.0f} s)")
-    print(json.dumps({name: {k: round(v, 4) for k, v in r.items()} for name, r in results.items()}))
+    figures = {name: {k: round(v, 4) for k, v in r.items()} for name, r in results.items()}
+    print(json.dumps(figures | {"stroke_commanded_identical": identical}))
 
 
 if __name__ == "__main__":

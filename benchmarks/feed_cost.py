@@ -6,7 +6,10 @@ alone gets the same samples as arrays. Process CPU time per sample for both, and
 parsing, the edge's checks, the conversions and the replies cost on top of the chain. What the server
 spends beyond this (``service_throughput.py``'s CPU per robot-sample) is gRPC's per-message work.
 
-    python benchmarks/feed_cost.py [--batch 10] [--seconds 12]
+With ``--commanded`` every message also carries ``q_commanded`` (the held arm's constant commanded
+position, as a robot streams it): what its checks and the motion-hint rule add at the edge.
+
+    python benchmarks/feed_cost.py [--batch 10] [--seconds 12] [--commanded]
 """
 
 import argparse
@@ -30,10 +33,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=10)
     parser.add_argument("--seconds", type=float, default=12.0)
+    parser.add_argument("--commanded", action="store_true", help="messages carry q_commanded too")
     args = parser.parse_args()
     model = RobotModel()
     log = fast_session_log(home_pose(model), [1, 2, 3], seed=3)[0]
     messages = messages_for(log, args.batch, args.seconds, 0)
+    if args.commanded:
+        for message in messages:
+            message.block.q_commanded.extend(list(log.q[0]) * len(message.block.t))
     data = [m.SerializeToString() for m in messages]
     samples = sum(len(m.block.t) for m in messages)
     core = DigiTactCore(ServiceConfig(), robot_model=model)
@@ -61,7 +68,8 @@ def main() -> None:
     print(f"  parse + checks + conversions + chain + reply: {fed_us:6.1f} µs")
     print(f"  the chain alone (recognizer.step_block):      {chain_us:6.1f} µs")
     print(f"  on top of the chain:                          {fed_us - chain_us:6.1f} µs")
-    print(json.dumps({"batch": args.batch, "samples": samples, "feed_us": fed_us, "chain_us": chain_us}))
+    figures = {"batch": args.batch, "samples": samples, "feed_us": fed_us, "chain_us": chain_us}
+    print(json.dumps(figures | {"commanded": args.commanded}))
 
 
 def columns(values, n: int) -> np.ndarray:
