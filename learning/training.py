@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from digitact.learning.no_digit_cases import no_digit_cases
 from digitact.service.recognition.augmentation import reverse_paper, reverse_physical, rotate_paper, rotate_physical
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network
 from digitact.service.recognition.model import (
@@ -36,6 +37,8 @@ __all__ = [
 ]
 
 AUGMENTATIONS = ("none", "paper", "physical")
+NO_DIGIT_SEED_STREAM = 10
+"""Mixed with the seed for the no-digit cases' own generator."""
 LR_SCHEDULES = ("constant", "cosine")
 
 
@@ -70,6 +73,13 @@ class TrainingConfig:
     digit on its ends. 0: none."""
     reject_threshold: float = 0.6
     """Below this softmax confidence a digit is reported as rejected ("please draw it again")."""
+    no_digit_share: float = 0.0
+    """Touches that are no digit added to the training split (``learning.no_digit_cases``: parts of
+    digits, two digits' pieces, taps, garbage), as a share of its digits, labelled with the network's
+    "no digit" class (the classifier needs ``no_digit_class``); augmented each epoch as the digits are.
+    0: none."""
+    no_digit_threshold: float = 0.5
+    """Above this "no digit" probability the trained model rejects a touch as no digit."""
     inference_rotations: int = 1
     """The trained model classifies each series at this many rotations spread evenly over 360° and
     averages the probabilities (1: as drawn). Only for wrench or touch models trained with
@@ -85,6 +95,10 @@ class TrainingConfig:
             raise ValueError("epochs and batch_size must be ≥ 1 and test_fraction within [0, 1)")
         if not 0 <= self.crop_fraction < 0.5:
             raise ValueError(f"crop_fraction must be within [0, 0.5), got {self.crop_fraction!r}")
+        if not 0 <= self.no_digit_share <= 2:
+            raise ValueError(f"no_digit_share must be within [0, 2], got {self.no_digit_share!r}")
+        if not 0 < self.no_digit_threshold <= 1:
+            raise ValueError(f"no_digit_threshold must be within (0, 1], got {self.no_digit_threshold!r}")
 
 
 def random_crop(X: np.ndarray, fraction: float, rng: np.random.Generator) -> np.ndarray:
@@ -135,6 +149,28 @@ def augment_dataset(
     return np.concatenate(parts).astype(np.float32), np.concatenate(labels)
 
 
+def with_no_digit_cases(
+    Xa: np.ndarray,
+    ya: np.ndarray,
+    digits: np.ndarray,
+    labels: np.ndarray,
+    source: tuple[str, ...],
+    fit_source: tuple[str, ...],
+    classifier: ClassifierConfig,
+    training: TrainingConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(Xa, ya) with ``training.no_digit_share`` × len(digits) no-digit cases appended, made from the
+    training split's ``digits`` (channels ``source``, the datasets' 13) and brought to ``fit_source``'s
+    channels, labelled ``classifier.classes`` (the network's last output)."""
+    if tuple(source) != CHANNEL_NAMES:
+        raise ValueError(f"no-digit cases are made from the datasets' channels {CHANNEL_NAMES}; the data has {source}")
+    # Their own generator: a recipe without them draws the same random numbers as before.
+    rng = np.random.default_rng([training.seed, NO_DIGIT_SEED_STREAM])
+    cases = no_digit_cases(digits, labels, round(training.no_digit_share * len(digits)), rng)
+    cases = cases[..., [source.index(name) for name in fit_source]]
+    return np.concatenate([Xa, cases]).astype(np.float32), np.concatenate([ya, np.full(len(cases), classifier.classes)])
+
+
 def fit_model(
     X: np.ndarray,
     y: np.ndarray,
@@ -152,6 +188,11 @@ def fit_model(
     classifier = classifier or ClassifierConfig()
     training = training or TrainingConfig()
     check_inference_rotations(training.inference_rotations, classifier.channels)  # before, not after, training
+    if bool(training.no_digit_share) != classifier.no_digit_class:
+        raise ValueError(
+            "no_digit_share > 0 (training) and no_digit_class (classifier) go together: the class needs its "
+            f"cases; got no_digit_share={training.no_digit_share}, no_digit_class={classifier.no_digit_class}"
+        )
     torch.manual_seed(training.seed)
     rng = np.random.default_rng(training.seed)
     started = time.perf_counter()
@@ -166,6 +207,8 @@ def fit_model(
         fit_source = WRENCH_NAMES
     else:
         Xa, ya, fit_source = X[train], y[train], source
+    if training.no_digit_share:
+        Xa, ya = with_no_digit_cases(Xa, ya, X[train], y[train], source, fit_source, classifier, training)
     inputs = model_inputs(Xa, classifier, fit_source)
     mean = inputs.reshape(-1, inputs.shape[-1]).mean(axis=0)
     std = inputs.reshape(-1, inputs.shape[-1]).std(axis=0) + 1e-6
@@ -218,6 +261,7 @@ def fit_model(
         mean,
         std,
         reject_threshold=training.reject_threshold,
+        no_digit_threshold=training.no_digit_threshold,
         inference_rotations=training.inference_rotations,
     )
     train_accuracy = float((model.predict(X[train], source)[0] == y[train]).mean())
@@ -227,6 +271,7 @@ def fit_model(
         "cases": len(y),
         "train_cases": len(train),
         "augmented_train_cases": len(ya),
+        "no_digit_train_cases": int((ya == classifier.classes).sum()) if classifier.no_digit_class else 0,
         "test_cases": len(test),
         "train_accuracy": train_accuracy,
         "offline_test_accuracy": test_accuracy,

@@ -2,7 +2,9 @@
 # wrench and the touch path recovered from it, Adam from 0.002 decaying to 0 along a cosine over 200
 # epochs, the paper's 70/30 split, physical augmentation (a reversed copy of half the cases and a fresh
 # random rotation within ±180° of every case each epoch), a random crop of up to 15 % of half the cases'
-# starts and half their ends each epoch; read at 3 rotations 120° apart, probabilities averaged.
+# starts and half their ends each epoch; a "no digit" class trained on parts and joins of the training
+# digits, taps and garbage (half as many as the digits); read at 3 rotations 120° apart, probabilities
+# averaged.
 # How these settings were chosen: service/recognition/default_model/REPORT.md and tools/make_default_model.py.
 #
 #   digitact train --recipe recipes/default_model.yaml -o out/rebuilt           # train (datasets cached)
@@ -15,6 +17,7 @@ classifier:
   architecture: bilstm
   channels: wrench+touch
   hidden: 64
+  no_digit_class: true
 training:
   epochs: 200
   learning_rate: 0.002
@@ -28,6 +31,8 @@ training:
   rotation_range_deg: 180.0
   crop_fraction: 0.15
   reject_threshold: 0.6
+  no_digit_share: 0.5
+  no_digit_threshold: 0.5
   inference_rotations: 3
 threads: 2
 # The cache tools/make_default_model.py has always used: its validation and scored sets sit beside these.

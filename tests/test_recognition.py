@@ -97,7 +97,13 @@ class FixedModel:
         p[0, self.digit] = self.confidence
         unsure = np.array([self.confidence < 0.6])
         return Prediction(
-            np.array([self.digit]), np.array([self.confidence]), p, np.array([np.nan]), unsure, np.zeros(1, bool)
+            np.array([self.digit]),
+            np.array([self.confidence]),
+            p,
+            no_digit=np.array([np.nan]),
+            novelty=np.array([np.nan]),
+            unsure=unsure,
+            not_a_digit=np.zeros(1, bool),
         )
 
 

@@ -19,13 +19,21 @@ trained on and scored as the "unseen style"):
    link, digits during a hand on the arm or a motion).
 3. Touches that are no digit (``tools/novelty_report.py``): ``--fit-novelty`` fits the model's novelty
    scorer (``novelty.pt``) on the recipe's training sets and chooses its thresholds on the validation
-   writers' digits (1 % of them turned away); the report tells what it rejects of touches made from the
-   held-out and unseen-style digits.
+   writers' digits (1 % of them turned away; 0.1 % beside a "no digit" class, which catches the garbage
+   too); the report tells what the class and the scorer reject of touches made from the held-out and
+   unseen-style digits.
 
 How the shipped recipe was chosen: the crop by training candidates without the ``loopy`` writers and
 scoring them on validation and on loopy writers, so that a setting for unseen styles was chosen without
 reading the unseen-style sets: 95.43 + 98.39 against 95.80 + 97.29 (the declared rule: the mean of the
-two; the crop wins by 0.36 points).
+two; the crop wins by 0.36 points). The "no digit" class (issue 18: touches that are no digit rejected
+by a trained class, ``no_digit_share: 0.5`` of the training digits made into parts, joins, taps and
+garbage) was added when the same recipe without it scored 96.61 % on validation (98.70 % on the loopy
+writers) and with it 96.98 % (98.54 %), so it costs no accuracy by the rule; a variant with half the
+random rotations drawn near multiples of 45° scored 96.35 % (99.01 %) and was not kept; one with each
+case's shape through a random affine map (scales e^±0.15, shear ±0.15) and its timing warped (±30 %)
+scored 97.14 % (98.80 %) but its no-digit class took 86 % of half digits made from the loopy writers'
+digits (the kept model: 97 %; the target ≥ 95 %), so it was not kept either.
 
 Datasets are cached in out/default_model_work/ (the recipe's cache too; delete it to simulate again:
 about an hour on two cores).
@@ -266,12 +274,13 @@ def novelty_lines(
     validation_X = stacked([readings[name][0] for name in VALIDATION_SETS], ("X",))["X"]
     if refit:
         model.novelty = fit_novelty(model, train["X"], validation_X, feature_check=feature_check)
-    style_X = stacked([readings[name][0] for name in STYLE_VALIDATION_SETS], ("X",))["X"]
+    # The digits with their labels: two half digits are made of two different digits.
+    style = stacked([readings[name][0] for name in STYLE_VALIDATION_SETS], ("X", "digit"))
     groups = {
-        kind: stacked([readings[name][0] for name in SCORED_SETS if name.startswith(prefix)], ("X",))["X"]
+        kind: stacked([readings[name][0] for name in SCORED_SETS if name.startswith(prefix)], ("X", "digit"))
         for kind, prefix in (("held-out writers", "held-out"), ("unseen style", "unseen"))
     }
-    lines, figures = novelty_section(model, train, validation_X, style_X, groups)
+    lines, figures = novelty_section(model, train, validation_X, style, groups)
     model.summary["novelty"] = figures
     return lines
 

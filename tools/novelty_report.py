@@ -21,6 +21,10 @@ from digitact.service.recognition.online import CHANNEL_NAMES
 
 REJECTED_SHARE = 0.01
 """Of the validation writers' real digits, the share the novelty scorer may turn away."""
+REJECTED_SHARE_BESIDE_CLASS = 0.001
+"""The same for a model with a "no digit" class: the class turns away the garbage too (noise, constants,
+shuffled series, taps), so the roughness check is kept for gross garbage only and leaves the class the
+budget of real digits refused."""
 WRENCH = slice(7, 13)  # Fx..Mz in the datasets' 13 channels
 CHUNK = 1024  # cases per forward pass: bounds the LSTM's memory on large sets
 
@@ -56,8 +60,9 @@ def fit_novelty(
     """The scorer for ``model``: its bank from the training digits, its thresholds on the validation digits;
     roughness alone unless ``feature_check`` (see UNSEEN_STYLE_NOTE for why it is off by default)."""
     scorer = NoveltyScorer.fit(training_features(model, train_X))
+    share = REJECTED_SHARE_BESIDE_CLASS if model.config.no_digit_class else REJECTED_SHARE
     scorer.calibrate(
-        features(model, validation_X) if feature_check else None, validation_X[..., WRENCH], rejected=REJECTED_SHARE
+        features(model, validation_X) if feature_check else None, validation_X[..., WRENCH], rejected=share
     )
     return scorer
 
@@ -103,10 +108,12 @@ def _other_scores(model: DigitModel, train_X: np.ndarray, train_y: np.ndarray) -
     }
 
 
-def method_lines(model: DigitModel, train: dict, validation_X: np.ndarray, style_X: np.ndarray) -> list[str]:
+def method_lines(model: DigitModel, train: dict, validation_X: np.ndarray, style: dict) -> list[str]:
     """How the method was chosen: each candidate's threshold at 1 % of the validation digits, and what it
-    turns away of the touches made from the style-validation writers' digits (no scored set is read)."""
-    made = non_digits(style_X, np.random.default_rng(1))
+    turns away of the touches made from the style-validation writers' digits ``style`` (X, digit; no
+    scored set is read)."""
+    style_X = style["X"]
+    made = non_digits(style_X, np.random.default_rng(1), labels=style["digit"])
     candidates = _other_scores(model, train["X"], train["digit"])
     scorer = model.novelty
     candidates["nearest training features alone"] = lambda X: scorer.feature_distance(features(model, X))
@@ -116,6 +123,10 @@ def method_lines(model: DigitModel, train: dict, validation_X: np.ndarray, style
         features(model, X), X[..., WRENCH]
     )
     candidates["roughness alone"] = lambda X: roughness(X[..., WRENCH])
+    if model.config.no_digit_class:
+        candidates["the network's no-digit class (its probability)"] = lambda X: (
+            model.classify(X, CHANNEL_NAMES).no_digit
+        )
     header = "| method | style-validation digits | " + " | ".join(made) + " |"
     lines = [header, "|---|---|" + "---|" * len(made)]
     for name, score in candidates.items():
@@ -148,11 +159,14 @@ def per_digit_cost_ms(model: DigitModel, repeats: int = 300) -> tuple[float, flo
 
 
 def rejection_lines(
-    model: DigitModel, groups: dict[str, np.ndarray], validation_X: np.ndarray
+    model: DigitModel, groups: dict[str, dict], validation_X: np.ndarray
 ) -> tuple[list[str], dict[str, float]]:
-    """The table of touches turned away, by kind (rows) and the writers whose digits made them (columns):
-    the share rejected in all (either rule) and by the novelty scorer; then the real digits rejected."""
-    made = {name: non_digits(X, np.random.default_rng(2)) for name, X in groups.items()}
+    """The table of touches turned away, by kind (rows) and the writers whose digits made them (columns,
+    ``groups``: {name: {"X", "digit"}}): the share rejected in all (either rule) and as no digit; then the
+    real digits rejected as no digit."""
+    made = {
+        name: non_digits(group["X"], np.random.default_rng(2), labels=group["digit"]) for name, group in groups.items()
+    }
     lines = [
         "| touch | " + " | ".join(f"{name}: rejected (not a digit / unsure only)" for name in groups) + " |",
         "|---|" + "---|" * len(groups),
@@ -169,39 +183,65 @@ def rejection_lines(
             )
             summary[f"{name}/{kind}"] = float(p.rejected.mean())
         lines.append(f"| {kind} | " + " | ".join(cells) + " |")
-    for name, X in {"validation writers": validation_X, **groups}.items():
+    real = {"validation writers": validation_X, **{name: group["X"] for name, group in groups.items()}}
+    for name, X in real.items():
         p = model.classify(X, CHANNEL_NAMES)
         summary[f"{name}/real digits"] = float(p.not_a_digit.mean())
     cells = [
-        f"{summary[f'{name}/real digits'] * 100:.2f} % ({round(summary[f'{name}/real digits'] * len(X))} "
-        f"of {len(X)}) as not a digit"
-        for name, X in groups.items()
+        f"{summary[f'{name}/real digits'] * 100:.2f} % ({round(summary[f'{name}/real digits'] * len(real[name]))} "
+        f"of {len(real[name])}) as not a digit"
+        for name in groups
     ]
     lines.append("| real digits | " + " | ".join(cells) + " |")
     return lines, summary
 
 
-def shortfall_lines(summary: dict[str, float]) -> list[str]:
-    """A paragraph naming the kinds of touch below the target (a line saying so if none is)."""
+PARTS = ("a third of a digit", "half a digit")
+JOINED_NOTE = (
+    "Two half digits are the first half of one digit joined to the second half of another. No finger draws "
+    "one: the touch point jumps where the halves meet. But the touch path recovered from joint torques is "
+    "too noisy to show a jump (within a real digit its largest step between resampled samples is several "
+    "centimetres at the median, about the size of a join's jump), so no check on it is made; and the no-digit "
+    "class, trained on such joins too, finds a digit in about half of them."
+)
+
+
+def shortfall_lines(summary: dict[str, float], no_digit_class: bool) -> list[str]:
+    """A paragraph naming the kinds of touch below the target and why (a line saying so if none is)."""
     short = sorted(
         {key.split("/")[1] for key, value in summary.items() if "real digits" not in key and value < TARGET_REJECTED}
     )
     if not short:
         return [f"Every kind of touch is rejected at ≥ {TARGET_REJECTED * 100:.0f} % for each kind of writer.", ""]
+    why = []
+    if any(kind in PARTS for kind in short):
+        why.append(
+            "Parts of digits are smooth strokes of a digit's press that a hand can draw, and a network trained "
+            "to read digits at any angle with up to 15 % of their ends cropped finds digits in them (the first "
+            "third of a 7 is a 1 turned by 90°). "
+            + (
+                "The network's no-digit class, trained on parts and pieces of the training digits, takes most "
+                "of them; what it leaves is read as a whole digit at some angle, which the resampled series (no "
+                "duration, no size beyond the path's) cannot tell from one."
+                if no_digit_class
+                else "Telling them apart needs the network trained with such touches as a class of their own "
+                "(a retraining), or a rule on the touch's size or duration, which the resampled series no "
+                "longer holds."
+            )
+        )
+    if "two half digits" in short:
+        why.append(JOINED_NOTE)
     return [
         f"Where it falls short of the target (≥ {TARGET_REJECTED * 100:.0f} % of each kind): "
         + ", ".join(short)
-        + ". These are smooth strokes of a digit's press that a hand can draw, and a network trained to read "
-        "digits at any angle with up to 15 % of their ends cropped finds digits in them (the first third of a 7 "
-        "is a 1 turned by 90°); telling them apart needs the network trained with such touches as a class of "
-        "their own (a retraining), or a rule on the touch's size or duration, which the resampled series no "
-        "longer holds.",
+        + ". "
+        + " ".join(why),
         "",
     ]
 
 
 def novelty_section(
-    model: DigitModel, train: dict, validation_X: np.ndarray, style_X: np.ndarray, groups: dict[str, np.ndarray]
+    model: DigitModel, train: dict, validation_X: np.ndarray, style: dict, groups: dict[str, dict]
 ) -> tuple[list[str], dict[str, float]]:
     """The report's section "Touches that are no digit" and the figures for model.json's summary."""
     table, summary = rejection_lines(model, groups, validation_X)
@@ -219,12 +259,18 @@ def novelty_section(
         )
     else:
         rule = f"{rough}. The threshold"
+    rule = f"the novelty scorer (`service/recognition/novelty.py`, `novelty.pt`) says so: {rule}"
+    if model.config.no_digit_class:
+        rule = (
+            f'the network\'s own "no digit" class (trained on touches made from the training digits: parts '
+            f"of digits, two digits' pieces, taps and garbage, `learning/no_digit_cases.py`) has a probability "
+            f"above {model.no_digit_threshold:g}, or {rule[0].lower()}{rule[1:]}"
+        )
     lines = [
         "## Touches that are no digit",
         "",
         "A touch is rejected when the softmax is unsure (confidence below "
-        f"{model.reject_threshold:g}) or when the model's novelty scorer (`service/recognition/novelty.py`, "
-        f"`novelty.pt`) says it is no digit: {rule} "
+        f"{model.reject_threshold:g}) or when it is no digit: {rule} "
         f"{'were' if scorer.uses_features else 'was'} chosen on the validation writers' real digits alone "
         f"({len(validation_X)}: "
         f"{summary['validation writers/real digits'] * 100:.2f} % turned away as no digit); the touches below "
@@ -236,12 +282,12 @@ def novelty_section(
         f"Cost: {with_ms:.3f} ms per digit with the scorer, {without_ms:.3f} ms without "
         f"(+{with_ms - without_ms:.3f} ms; `predict` on one digit, one thread, median of interleaved runs).",
         "",
-        *shortfall_lines(summary),
+        *shortfall_lines(summary, model.config.no_digit_class),
         *([] if scorer.uses_features else [UNSEEN_STYLE_NOTE, ""]),
         "How the method was chosen: each candidate's threshold at 1 % of the validation digits, what it turns "
         "away of touches made from the style-validation writers' digits (a training family; no scored set read):",
         "",
-        *method_lines(model, train, validation_X, style_X),
+        *method_lines(model, train, validation_X, style),
         "",
     ]
     summary.update(

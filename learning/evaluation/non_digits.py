@@ -14,7 +14,8 @@ the shape says "no digit":
   its ends, so the touch point stays put: a finger lifting off mid-digit);
 - ``tap``: a press held still at one point of the pad (a rise, a plateau, a release, the finger's
   tremor), the touch that is long enough to pass the segmenter's minimum duration but draws nothing;
-- ``two half digits``: the first half of one digit and the second of another.
+- ``two half digits``: the first half of one digit and the second of a digit of another class (given the
+  labels; two halves of the same digit would make that digit).
 
 Only the wrench (what the shipped model reads) is built to be physically consistent; the joint torques
 are carried along (held, stretched or shuffled with the wrench) without being recomputed.
@@ -118,14 +119,22 @@ def taps(X: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return (out + rng.normal(size=out.shape) * sensor_noise(X)).astype(np.float32)
 
 
-def non_digits(X: np.ndarray, rng: np.random.Generator, count: int | None = None) -> dict[str, np.ndarray]:
+def non_digits(
+    X: np.ndarray, rng: np.random.Generator, count: int | None = None, labels: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     """{kind: (count, T, 13) series} for every kind of NON_DIGIT_KINDS (module docstring), built from the
-    digits ``X`` (n, T, 13); ``count`` defaults to n // 2 (each digit used at most twice per kind)."""
+    digits ``X`` (n, T, 13) with their ``labels`` (n,) (without them two half digits may be of one digit);
+    ``count`` defaults to n // 2 (each digit used at most twice per kind)."""
     X = np.asarray(X, np.float32)
     n, T, c = X.shape
     count = count or n // 2
     pick = rng.choice(n, size=count, replace=count > n)
     other = rng.choice(n, size=count, replace=count > n)
+    if labels is not None:
+        labels = np.asarray(labels)
+        for k in np.flatnonzero(labels[other] == labels[pick]):  # redraw until the classes differ
+            while labels[other[k]] == labels[pick[k]]:
+                other[k] = rng.integers(0, n)
     noise_level = sensor_noise(X)
     noise = rng.normal(size=(count, T, c)).astype(np.float32) * X.std(axis=(0, 1))
     noise[..., FZ] = X[..., FZ].mean()

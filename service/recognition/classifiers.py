@@ -48,6 +48,10 @@ class ClassifierConfig:
     hidden: int = 23
     """Bi-LSTM hidden units per direction (the paper's "23 hidden"); CNN base width ÷ 2."""
     classes: int = 10
+    """Digit classes (0–9)."""
+    no_digit_class: bool = False
+    """One more output beyond the digits: "no digit" (a touch that draws none: part of a digit, two
+    digits' pieces, a tap, noise), trained on such touches (learning's ``TrainingConfig.no_digit_share``)."""
     per_case_scale: bool = False
     """Divide each case by its own mean press (and, for ``touch``, centre and scale its path), so that
     how hard and how large a person writes does not change the input: forces scale with the press,
@@ -60,6 +64,11 @@ class ClassifierConfig:
             raise ValueError(f"channels must be one of {CHANNEL_SETS}, got {self.channels!r}")
         if self.hidden < 1:
             raise ValueError(f"hidden must be at least 1, got {self.hidden}")
+
+    @property
+    def outputs(self) -> int:
+        """The network's outputs: the digits, then "no digit" if it has that class."""
+        return self.classes + int(self.no_digit_class)
 
     @property
     def n_inputs(self) -> int:
@@ -168,4 +177,4 @@ class CNNNet(nn.Module):
 def build_network(config: ClassifierConfig) -> nn.Module:
     """The untrained network for ``config``."""
     network = BiLSTMNet if config.architecture == "bilstm" else CNNNet
-    return network(config.n_inputs, config.hidden, config.classes)
+    return network(config.n_inputs, config.hidden, config.outputs)

@@ -75,13 +75,16 @@ class Prediction:
     confidence: np.ndarray
     """(n,) its probability."""
     probabilities: np.ndarray
-    """(n, classes)."""
+    """(n, classes): the digits' probabilities, given that the touch is a digit (they sum to 1)."""
+    no_digit: np.ndarray
+    """(n,) the network's probability that the touch is no digit; NaN for a network without that class."""
     novelty: np.ndarray
     """(n,) the NoveltyScorer's score (above 1: no digit); NaN without a scorer."""
     unsure: np.ndarray
     """(n,) bool: confidence below the reject threshold."""
     not_a_digit: np.ndarray
-    """(n,) bool: the novelty score above 1."""
+    """(n,) bool: the network's "no digit" probability above the model's ``no_digit_threshold``, or the
+    novelty score above 1."""
 
     @property
     def rejected(self) -> np.ndarray:
@@ -106,15 +109,20 @@ class DigitModel:
         std: np.ndarray,
         *,
         reject_threshold: float = 0.6,
+        no_digit_threshold: float = 0.5,
         inference_rotations: int = 1,
         summary: dict | None = None,
         novelty: NoveltyScorer | None = None,
     ) -> None:
+        if not 0.0 < no_digit_threshold <= 1.0:
+            raise ValueError(f"no_digit_threshold must be within (0, 1], got {no_digit_threshold!r}")
         self.config = config
         self.network = network.eval()
         self.mean_ = np.asarray(mean, np.float32)
         self.std_ = np.asarray(std, np.float32)
         self.reject_threshold = reject_threshold
+        self.no_digit_threshold = no_digit_threshold
+        """Above this "no digit" probability (networks with that class) a touch is rejected as no digit."""
         self.inference_rotations = inference_rotations
         self.summary = summary or {}
         self.novelty = novelty
@@ -137,11 +145,21 @@ class DigitModel:
         return CHANNEL_NAMES if self.config.channels == "wrench+tau" else WRENCH_NAMES
 
     def predict_proba(self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES) -> np.ndarray:
-        """(n, 10) class probabilities for series ``X`` (n, T, c) whose channels are ``source_channels``.
+        """(n, 10) digit probabilities for series ``X`` (n, T, c) whose channels are ``source_channels``
+        (given a digit: a network's "no digit" share is taken out and the rest scaled to sum to 1).
 
         With ``inference_rotations`` K > 1 the mean over the series rotated by 0, 360/K, … degrees
         (our physical rotation), run as one batch of K·n."""
-        return self._forward(np.asarray(X, np.float32), tuple(source_channels), features=False)[0]
+        outputs = self._forward(np.asarray(X, np.float32), tuple(source_channels), features=False)[0]
+        return self._split_no_digit(outputs)[0]
+
+    def _split_no_digit(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(digit probabilities (n, classes) summing to 1, "no digit" probability (n,) or NaN) from the
+        network's averaged outputs ``p`` (n, outputs)."""
+        if not self.config.no_digit_class:
+            return p, np.full(len(p), np.nan)
+        digits = p[:, : self.config.classes]
+        return digits / np.maximum(digits.sum(axis=1, keepdims=True), 1e-12), p[:, self.config.classes]
 
     def pooled_features(
         self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES, *, rotations: bool = True
@@ -153,7 +171,8 @@ class DigitModel:
     def _forward(
         self, X: np.ndarray, source: tuple[str, ...], *, features: bool, rotate: bool = True
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """(probabilities (n, classes) averaged over the rotations, pooled features (K, n, d) or None)."""
+        """(the network's output probabilities (n, outputs) averaged over the rotations, pooled features
+        (K, n, d) or None)."""
         rotations = self.inference_rotations if rotate else 1
         n = len(X)
         if rotations > 1:
@@ -176,10 +195,12 @@ class DigitModel:
 
     def classify(self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES) -> Prediction:
         """The digits in series ``X`` (n, T, c) whose channels are ``source_channels``, with why any is
-        rejected: unsure (confidence below ``reject_threshold``) or no digit (``novelty``'s score above 1)."""
+        rejected: unsure (confidence below ``reject_threshold``) or no digit (the network's "no digit"
+        probability above ``no_digit_threshold``, or ``novelty``'s score above 1)."""
         X = np.asarray(X, np.float32)
         source = tuple(source_channels)
-        p, features = self._forward(X, source, features=self.novelty is not None and self.novelty.uses_features)
+        outputs, features = self._forward(X, source, features=self.novelty is not None and self.novelty.uses_features)
+        p, no_digit = self._split_no_digit(outputs)
         confidence = p.max(axis=1)
         if self.novelty is None:
             novelty = np.full(len(X), np.nan)
@@ -189,9 +210,10 @@ class DigitModel:
             digits=p.argmax(axis=1),
             confidence=confidence,
             probabilities=p,
+            no_digit=no_digit,
             novelty=novelty,
             unsure=confidence < self.reject_threshold,
-            not_a_digit=novelty > 1.0,  # NaN (no scorer) compares False
+            not_a_digit=(no_digit > self.no_digit_threshold) | (novelty > 1.0),  # NaN compares False
         )
 
     def predict(self, X: np.ndarray, source_channels: tuple[str, ...] = CHANNEL_NAMES):
@@ -216,6 +238,7 @@ class DigitModel:
             "input_channels": list(_input_names(self.config.channels)),
             "classes": list(range(self.config.classes)),
             "reject_threshold": self.reject_threshold,
+            "no_digit_threshold": self.no_digit_threshold,
             "inference_rotations": self.inference_rotations,
             "input_mean": self.mean_.tolist(),
             "input_std": self.std_.tolist(),
@@ -244,6 +267,7 @@ class DigitModel:
                 )
             config = ClassifierConfig(**document["classifier"])
             reject = float(document["reject_threshold"])
+            no_digit = float(document.get("no_digit_threshold", 0.5))  # older folders: no such class
             rotations = check_inference_rotations(document.get("inference_rotations", 1))
         except ModelFileError:
             raise
@@ -284,6 +308,7 @@ class DigitModel:
                 mean,
                 std,
                 reject_threshold=reject,
+                no_digit_threshold=no_digit,
                 inference_rotations=rotations,
                 summary=document.get("summary", {}),
                 novelty=novelty,
