@@ -33,7 +33,8 @@ writers) and with it 96.98 % (98.54 %), so it costs no accuracy by the rule; a v
 random rotations drawn near multiples of 45° scored 96.35 % (99.01 %) and was not kept; one with each
 case's shape through a random affine map (scales e^±0.15, shear ±0.15) and its timing warped (±30 %)
 scored 97.14 % (98.80 %) but its no-digit class took 86 % of half digits made from the loopy writers'
-digits (the kept model: 97 %; the target ≥ 95 %), so it was not kept either.
+digits (the kept model: 97 %; the target ≥ 95 %), so it was not kept either; nor was a fourth training
+set of 60 more fast-physics writers (96.51 %, 99.17 %).
 
 Datasets are cached in out/default_model_work/ (the recipe's cache too; delete it to simulate again:
 about an hour on two cores).
