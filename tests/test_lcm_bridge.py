@@ -197,15 +197,21 @@ def test_the_bridge_holds_the_arm_when_the_service_goes_away_and_reconnects(q_ho
         server.stop(0)
 
 
+def recorded_batches(bridge: LcmBridge) -> list:
+    """The list every batch the bridge builds is appended to (what it sends, before the wire)."""
+    batches = []
+    build = bridge._to_batch
+    bridge._to_batch = lambda messages: batches.append(build(messages)) or batches[-1]
+    return batches
+
+
 def test_the_bridge_sends_every_status_including_the_last_partial_block(q_home, limits):
     with running_server(grace_s=0) as server:
         lc = lcm.LCM("memq://")
         arm = FakeArm(lc, q_home)
         client = DigiTactClient(server.target, timeout_s=2.0)
         bridge = LcmBridge(lc, client, "flushed", limits, lcm_url="memq://", block=10).start()
-        sent_batches = []
-        real_to_batch = bridge._to_batch
-        bridge._to_batch = lambda messages: sent_batches.append(real_to_batch(messages)) or sent_batches[-1]
+        sent_batches = recorded_batches(bridge)
         try:
             assert bridge.connected.wait(10)
             arm.run(0.125)  # 25 statuses: two full blocks and one of 5
@@ -246,9 +252,7 @@ def test_the_bridge_passes_the_drivers_commanded_position(q_home, limits):
         arm = CommandedArm(lc, q_home)
         client = DigiTactClient(server.target, timeout_s=2.0)
         bridge = LcmBridge(lc, client, "commanded", limits, lcm_url="memq://", block=10).start()
-        sent_batches = []
-        real_to_batch = bridge._to_batch
-        bridge._to_batch = lambda messages: sent_batches.append(real_to_batch(messages)) or sent_batches[-1]
+        sent_batches = recorded_batches(bridge)
         try:
             assert bridge.connected.wait(10)
             arm.run(0.1)
