@@ -25,8 +25,10 @@ Figures:
 - free motion (500 Hz, 0.05 N·m torque noise and the default transmission
   ripple): over the swing, the largest |τ_ext| and the largest per-joint RMS
   (against the mean of the still second before: the sensors' offsets are the
-  baseline's job), the share of samples the estimator reports any contact, and
-  the touches the online chain segments (any is a false contact). The same
+  baseline's job), the share of samples whose raw isolation (one sample, no
+  baseline: Python's ``contact_link``) names a contact, the share the service
+  reports as touched (the online chain's state, what ``WrenchEstimate.place``
+  says), and the touches the online chain segments (any is a false contact). The same
   with the robot's own word that the motion runs (``set_motion_hint``, as the
   simulated robot's command status gives it); with the commanded position
   streamed beside the measured one (the swing's reference, ``q_commanded``),
@@ -122,13 +124,14 @@ def free_motion_figures(
     robot_log = validate_robot_log(log)
     if commanded:
         robot_log = HintedLog(robot_log, pipeline.estimator.set_motion_hint)
-    tau, links, touches = [], [], 0
+    tau, links, touching, touches = [], [], [], 0
     for k, sample in enumerate(robot_log.samples()):
         if hint and k > 0 and robot_log.t[k - 1] < 1.0 <= robot_log.t[k]:
             pipeline.estimator.set_motion_hint(True)
         estimate, touch = pipeline.step(*sample)
         tau.append(estimate.tau_ext.copy())
         links.append(estimate.contact_link)
+        touching.append(pipeline.segmenter.in_contact)  # what the service reports as the sample's contact
         touches += touch is not None
     tau, links, t = np.array(tau), np.array(links), robot_log.t
     moving = t >= 1.0
@@ -137,6 +140,7 @@ def free_motion_figures(
         "free_tau_max_nm": float(np.abs(tau[moving] - offset).max()),
         "free_tau_rms_nm": float(np.sqrt(((tau[moving] - offset) ** 2).mean(axis=0)).max()),
         "free_contact_pct": 100 * float(np.mean(links[moving] != NO_CONTACT)),
+        "free_reported_contact_pct": 100 * float(np.mean(np.array(touching)[moving])),
         "free_touches": touches,
     }
 
@@ -221,8 +225,8 @@ def main() -> None:
 
     header = (
         f"{'estimator | stream':44s} {'force %':>8s} {'moment %':>9s} {'F 20ms %':>9s} {'M 20ms %':>9s} "
-        f"{'delay ms':>9s} {'idle τ':>8s} {'idle Fz':>8s} {'free max':>9s} {'free rms':>9s} {'contact %':>10s} "
-        f"{'touches':>8s}"
+        f"{'delay ms':>9s} {'idle τ':>8s} {'idle Fz':>8s} {'free max':>9s} {'free rms':>9s} {'raw cont %':>10s} "
+        f"{'reported %':>10s} {'touches':>8s}"
     )
     print(header)
     for name, r in results.items():
@@ -230,12 +234,13 @@ def main() -> None:
             f"{name:44s} {r['stroke_force_pct']:8.2f} {r['stroke_moment_pct']:9.2f} {r['stroke_force_20ms_pct']:9.2f} "
             f"{r['stroke_moment_20ms_pct']:9.2f} {r['stroke_fz_delay_ms']:9.1f} {r['idle_tau_std_nm']:8.4f} "
             f"{r['idle_fz_std_n']:8.4f} {r['free_tau_max_nm']:9.3f} {r['free_tau_rms_nm']:9.3f} "
-            f"{r['free_contact_pct']:10.1f} {r['free_touches']:8d}"
+            f"{r['free_contact_pct']:10.1f} {r['free_reported_contact_pct']:10.1f} {r['free_touches']:8d}"
         )
     for name, r in free.items():
         print(
             f"{name:44s} {'':8s} {'':9s} {'':9s} {'':9s} {'':9s} {'':8s} {'':8s} {r['free_tau_max_nm']:9.3f} "
-            f"{r['free_tau_rms_nm']:9.3f} {r['free_contact_pct']:10.1f} {r['free_touches']:8d}"
+            f"{r['free_tau_rms_nm']:9.3f} {r['free_contact_pct']:10.1f} {r['free_reported_contact_pct']:10.1f} "
+            f"{r['free_touches']:8d}"
         )
     results |= free
     print(f"stroke with a constant q_commanded bit-identical to one without: {identical}")
