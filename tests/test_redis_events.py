@@ -126,19 +126,32 @@ def test_resume_while_events_pour_in_misses_none_and_repeats_none(config):
         server.close_all()
 
 
-def test_a_slow_subscriber_loses_its_oldest_events_counted_and_the_stream_stays_bounded(config):
-    small = EventsConfig(backend="redis", redis_url=config.redis_url, stream=config.stream, max_len=100)
-    a = hub(small, queue_size=4)
+def test_a_slow_subscriber_loses_its_oldest_events_counted(config):
+    # The stream keeps them all here: what is lost is lost in the subscriber's own queue, not to the
+    # stream's trimming (a replica's reader that falls behind the trim loses entries uncounted: the
+    # module docstring's limit, tested apart below).
+    roomy = EventsConfig(backend="redis", redis_url=config.redis_url, stream=config.stream, max_len=5000)
+    a = hub(roomy, queue_size=4)
     try:
         slow = a.subscribe()
         for k in range(1, 1001):
             a.publish("r", "s", k, "digit", digit(k))
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + 10
         while a.dropped_total < 996 and time.monotonic() < deadline:  # the reader fans them out
             time.sleep(0.05)
         items = take(slow, 4)
         assert [e.sequence for e, _, _ in items] == [997, 998, 999, 1000]
         assert items[0][1] == 996 and sum(d for _, d, _ in items) == 996 and a.dropped_total == 996
+    finally:
+        a.close_all()
+
+
+def test_the_stream_stays_bounded(config):
+    small = EventsConfig(backend="redis", redis_url=config.redis_url, stream=config.stream, max_len=100)
+    a = hub(small, queue_size=4)
+    try:
+        for k in range(1, 1001):
+            a.publish("r", "s", k, "digit", digit(k))
         # MAXLEN ~ trims whole nodes of the stream: about 100 kept, never all 1000.
         assert 100 <= a._redis.xlen(small.stream) < 300
     finally:

@@ -6,7 +6,10 @@ order: with a stream per robot, a subscriber of all robots would have to discove
 carry one id per robot. Events are few (digits, touches, connects: a handful a second per robot), so
 each replica reading all of them and filtering for its subscribers costs little. The stream is
 trimmed to about ``max_len`` entries (``XADD MAXLEN ~``): memory is bounded, and so is how far back a
-resume reaches.
+resume reaches. A limit: a replica whose reader falls more than ``max_len`` entries behind the stream
+(a burst faster than it reads, a stalled process) loses the entries trimmed before it read them, and
+its subscribers are not told (``dropped_before`` counts only what their own queues drop); so is a
+resume from an id older than the stream keeps.
 
 An entry holds the robot id and kind (to filter without decoding) and the event as its wire message
 (``pb.Event``, the versioned contract, so replicas of different versions read each other's). Its
