@@ -68,7 +68,8 @@ def fit_novelty(
 
 
 UNSEEN_STYLE_NOTE = (
-    "Why the feature check is off in the shipped scorer: chosen first (nearest features or roughness, the "
+    "Why the feature check is off in the shipped scorer (measured on the model shipped before this one, "
+    'which had no "no digit" class): chosen first (nearest features or roughness, the '
     "table below, no scored set read), it turned away 12.3 % of the unseen style's real digits (237 of "
     "1920) as no digit, against 0.42 % of the held-out writers': a style the network never saw looks novel "
     "in its features too. 82 % of those 237 were read right, and the wrong digits accepted fell only from "
