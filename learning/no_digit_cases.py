@@ -39,9 +39,7 @@ def _parts(X: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     share = rng.uniform(*PART_SHARE, n)
     start = rng.uniform(0.0, 1.0, n) * (1.0 - share)
     pick = rng.integers(0, len(X), n)
-    # One share per case: cut() takes one share, so cut each case on its own.
-    T = X.shape[1]
-    return np.concatenate([cut(X[k : k + 1], start[i : i + 1], float(share[i]), T) for i, k in enumerate(pick)])
+    return cut(X[pick], start, share, X.shape[1])
 
 
 def _pieces(X: np.ndarray, y: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:

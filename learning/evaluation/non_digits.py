@@ -62,11 +62,12 @@ def stretched(X: np.ndarray, start: np.ndarray, stop: np.ndarray, length: int) -
     return ((1.0 - weight) * X[rows, low] + weight * X[rows, low + 1]).astype(X.dtype)
 
 
-def cut(X: np.ndarray, start: np.ndarray, share: float, length: int) -> np.ndarray:
-    """Each case's span [start, start + share) (fractions, one start per case) stretched to ``length``
-    samples, with a touch-down where it begins after the digit's start and a lift-off where it ends before
-    the digit's end: the wrench scaled along a half cosine between its value there and the digit's own
-    press at that end (a scale keeps the touch point where it was)."""
+def cut(X: np.ndarray, start: np.ndarray, share: float | np.ndarray, length: int) -> np.ndarray:
+    """Each case's span [start, start + share) (fractions, one start per case, one share for all or per
+    case) stretched to ``length`` samples, with a touch-down where it begins after the digit's start and a
+    lift-off where it ends before the digit's end: the wrench scaled along a half cosine between its value
+    there and the digit's own press at that end (a scale keeps the touch point where it was)."""
+    share = np.broadcast_to(np.asarray(share, float), np.shape(start))
     out = stretched(X, start, start + share, length)
     press = np.maximum(-X[..., FZ], 1e-3)
     edge = max(2, round(EDGE_FRACTION * length))
@@ -76,7 +77,7 @@ def cut(X: np.ndarray, start: np.ndarray, share: float, length: int) -> np.ndarr
         if start[k] > 0:  # a touch-down: from the digit's first press up to the cut's
             low = min(press[k, 0] / here[edge - 1], 1.0)
             case[:edge, WRENCH] *= (low + (1.0 - low) * ramp)[:, None]
-        if start[k] + share < 1.0 - 1e-9:  # a lift-off: down to the digit's last press
+        if start[k] + share[k] < 1.0 - 1e-9:  # a lift-off: down to the digit's last press
             low = min(press[k, -1] / here[-edge], 1.0)
             case[-edge:, WRENCH] *= (1.0 - (1.0 - low) * ramp)[:, None]
     return out
