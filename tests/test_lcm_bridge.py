@@ -205,22 +205,30 @@ def recorded_batches(bridge: LcmBridge) -> list:
     return batches
 
 
+def bridge_a_run(server, arm_type, q_home, robot_id: str, limits, seconds: float, samples: int):
+    """An ``arm_type`` driver publishing for ``seconds`` through a bridge in blocks of 10 to ``server``,
+    until the server has ``samples`` samples (or 5 s): (the bridge, the batches it built)."""
+    lc = lcm.LCM("memq://")
+    arm = arm_type(lc, q_home)
+    client = DigiTactClient(server.target, timeout_s=2.0)
+    bridge = LcmBridge(lc, client, robot_id, limits, lcm_url="memq://", block=10).start()
+    batches = recorded_batches(bridge)
+    try:
+        assert bridge.connected.wait(10)
+        arm.run(seconds)
+    finally:
+        bridge.close()
+        client.close()
+    deadline = time.monotonic() + 5
+    while server.metrics.samples_in < samples and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return bridge, batches
+
+
 def test_the_bridge_sends_every_status_including_the_last_partial_block(q_home, limits):
     with running_server(grace_s=0) as server:
-        lc = lcm.LCM("memq://")
-        arm = FakeArm(lc, q_home)
-        client = DigiTactClient(server.target, timeout_s=2.0)
-        bridge = LcmBridge(lc, client, "flushed", limits, lcm_url="memq://", block=10).start()
-        sent_batches = recorded_batches(bridge)
-        try:
-            assert bridge.connected.wait(10)
-            arm.run(0.125)  # 25 statuses: two full blocks and one of 5
-        finally:
-            bridge.close()
-            client.close()
-        deadline = time.monotonic() + 5
-        while server.metrics.samples_in < 25 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        # 25 statuses: two full blocks and one of 5.
+        bridge, sent_batches = bridge_a_run(server, FakeArm, q_home, "flushed", limits, 0.125, 25)
     assert bridge.stats.statuses == 25 and bridge.stats.samples_sent == 25
     assert server.metrics.samples_in == 25
     assert [len(b.t) for b in sent_batches] == [10, 10, 5]
@@ -248,20 +256,7 @@ class CommandedArm(FakeArm):
 def test_the_bridge_passes_the_drivers_commanded_position(q_home, limits):
     """joint_position_commanded goes to the service as q_commanded: it reads a commanded motion from it."""
     with running_server(grace_s=0) as server:
-        lc = lcm.LCM("memq://")
-        arm = CommandedArm(lc, q_home)
-        client = DigiTactClient(server.target, timeout_s=2.0)
-        bridge = LcmBridge(lc, client, "commanded", limits, lcm_url="memq://", block=10).start()
-        sent_batches = recorded_batches(bridge)
-        try:
-            assert bridge.connected.wait(10)
-            arm.run(0.1)
-        finally:
-            bridge.close()
-            client.close()
-        deadline = time.monotonic() + 5
-        while server.metrics.samples_in < 20 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        _, sent_batches = bridge_a_run(server, CommandedArm, q_home, "commanded", limits, 0.1, 20)
     assert server.metrics.samples_in == 20  # accepted: q_commanded passed the service's checks
     assert [len(b.t) for b in sent_batches] == [10, 10]
     for b in sent_batches:
