@@ -35,13 +35,27 @@ __all__ = [
 ]
 
 
-def _lower_gamma(k: int, z: float) -> float:
-    """P(k, z) = 1 − e^{−z} Σ_{m<k} z^m / m!, the regularized lower incomplete gamma function."""
+def _lower_gammas(count: int, z: float) -> list[float]:
+    """[P(1, z), …, P(count, z)], P(k, z) = 1 − e^{−z} Σ_{m<k} z^m / m! the regularized lower incomplete
+    gamma function: one pass, each sum the previous one plus its next term."""
+    decay = math.exp(-z)
     term, total = 1.0, 1.0
-    for m in range(1, k):
+    out = [1.0 - decay * total]
+    for m in range(1, count):
         term *= z / m
         total += term
-    return 1.0 - math.exp(-z) * total
+        out.append(1.0 - decay * total)
+    return out
+
+
+def _toeplitz_index(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, columns, diagonal) of the lower triangle of an (order, order) matrix, diagonal by diagonal."""
+    rows = np.concatenate([np.arange(k, order) for k in range(order)])
+    columns = np.concatenate([np.arange(0, order - k) for k in range(order)])
+    return rows, columns, rows - columns
+
+
+_TOEPLITZ_INDEX: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
 def chain_coefficients(order: int, omega: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -53,17 +67,23 @@ def chain_coefficients(order: int, omega: float, dt: float) -> tuple[np.ndarray,
     constant input is γᵢ = P(i + 1, ωdt) and of the input's slope (per step) γ¹ᵢ = γᵢ −
     (i + 1) P(i + 2, ωdt) / (ωdt), with P the regularized lower incomplete gamma function; then
     g₀ = γ − γ¹ and g₁ = γ¹. Φ: (order, order); g₀, g₁: (order,).
+
+    Evaluated at every sample of a jittery stream (no two steps alike), so built from one pass of
+    scalar arithmetic and one indexed store.
     """
     z = omega * dt
-    decay = math.exp(-z)
-    c = [decay]
+    c = [math.exp(-z)]
     for k in range(1, order):
         c.append(c[-1] * z / k)
+    index = _TOEPLITZ_INDEX.get(order)
+    if index is None:
+        index = _TOEPLITZ_INDEX[order] = _toeplitz_index(order)
+    rows, columns, diagonal = index
     phi = np.zeros((order, order))
-    for k in range(order):
-        phi[np.arange(k, order), np.arange(0, order - k)] = c[k]
-    held = np.array([_lower_gamma(i + 1, z) for i in range(order)])
-    slope = held - np.array([(i + 1) * _lower_gamma(i + 2, z) for i in range(order)]) / z
+    phi[rows, columns] = np.array(c)[diagonal]
+    gammas = _lower_gammas(order + 1, z)
+    held = np.array(gammas[:order])
+    slope = held - np.array([(i + 1) * gammas[i + 1] for i in range(order)]) / z
     return phi, held - slope, slope
 
 
