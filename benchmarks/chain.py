@@ -3,8 +3,8 @@ the dynamics at keyframes and without.
 
 One simulated session at the home pose (fast physics: three digits, an arm tap or push, a free motion,
 torque noise), fed through a DigitRecognizer — observer, pad wrench, baseline, segmentation, touch
-events and the shipped classifier at every lift-off — one sample per ``step`` and in blocks of 10
-and 40 per ``step_block`` (what the service does with a message). Two streams: the session as
+events and the shipped classifier at every lift-off — ``DigitRecognizer.feed`` with batches of one
+sample and of 10 and 40 (what the service does with a message). Two streams: the session as
 simulated (exact v: the momentum observer) and the same through the sensors (2 µrad encoder noise,
 a controller's noisy v, jitter and drops at 1 kHz: the split estimator). Each runs with keyframes
 (``MomentumObserverConfig.keyframe_rad``, the default) and with every sample evaluated exactly
@@ -34,6 +34,7 @@ from digitact.clients.simulation.writers import Variant, Writer
 from digitact.service.models import RobotModel
 from digitact.service.recognition.default_model import load_default_model
 from digitact.service.recognition.recognizer import DigitRecognizer, RecognizerConfig
+from digitact.service.samples import SampleBatch
 
 MOVING_RAD_S = 0.03
 """A sample is ``moving`` when a true joint speed exceeds this (the observers' own motion threshold)."""
@@ -66,30 +67,28 @@ def streams(model: RobotModel) -> dict[str, tuple[dict, np.ndarray]]:
 
 def one_pass(recognizer: DigitRecognizer, log: dict, block: int) -> tuple[np.ndarray, np.ndarray]:
     """((n,) CPU seconds per sample, (n,) bool: the sample's dynamics needed Drake) of one pass over
-    ``log`` (block 0: ``step`` per sample, each timed; else each block timed and shared by its samples,
-    and the Drake flags are the block's share)."""
+    ``log`` (block 0: a batch of one per sample, each timed; else each batch of ``block`` timed and
+    shared by its samples, and the Drake flags are the batch's share). The batches are made
+    beforehand, as the service's checks make them from a message."""
     t, q, v, tau = log["t"], log["q"], log["v"], log["tau_measured"]
     estimator = recognizer.pipeline.estimator
     clock = time.process_time_ns
     recognizer.reset()
     cost = np.empty(t.size)
     drake = np.empty(t.size)
-    if block == 0:
-        for k in range(t.size):
-            samples, reused = estimator.keyframe_counts
-            started = clock()
-            recognizer.step(t[k], q[k], v[k], tau[k])
-            cost[k] = clock() - started
-            samples_after, reused_after = estimator.keyframe_counts
-            drake[k] = (samples_after - samples) > (reused_after - reused)  # any of its keyframes missed
-    else:
-        for start in range(0, t.size, block):
-            part = slice(start, start + block)
-            samples, reused = estimator.keyframe_counts
-            started = clock()
-            recognizer.step_block(t[part], q[part], v[part], tau[part])
-            cost[part] = (clock() - started) / len(t[part])
-            samples_after, reused_after = estimator.keyframe_counts
+    size = max(block, 1)
+    parts = [slice(start, start + size) for start in range(0, t.size, size)]
+    batches = [SampleBatch(t[part], q[part], v[part], tau[part]) for part in parts]
+    feed = recognizer.feed
+    for part, batch in zip(parts, batches, strict=True):
+        samples, reused = estimator.keyframe_counts
+        started = clock()
+        feed(batch)
+        cost[part] = (clock() - started) / len(batch)
+        samples_after, reused_after = estimator.keyframe_counts
+        if block == 0:
+            drake[part] = (samples_after - samples) > (reused_after - reused)  # any of its keyframes missed
+        else:
             drake[part] = 1.0 - (reused_after - reused) / max(samples_after - samples, 1)
     return cost * 1e-9, drake
 

@@ -6,7 +6,7 @@ sample), and times in the same run the Drake calls the estimator needs:
 SetPositions, SetVelocities, inverse dynamics and gravity (the observer) and the
 pad Jacobian. Every sample is timed on its own; figures are medians over all
 samples of all passes (≥ 18 000 per case). The service feeds a message's samples
-as one block (``estimate_block``): that is timed per block of 10 and divided by 10.
+as one SampleBatch (``ContactEstimator.estimate``): batches of 10 are timed too, divided by 10.
 Prints a table, then one JSON object on the last line.
 
     python benchmarks/estimator.py [--repeats R]
@@ -22,6 +22,7 @@ from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from digitact.clients.simulation.scenarios import home_pose, simulate_free_motion, simulate_pad_stroke
 from digitact.service.estimation.estimator import ContactEstimator
 from digitact.service.models import RobotModel
+from digitact.service.samples import SampleBatch
 
 
 def _per_sample_us(step, samples: int, repeats: int) -> np.ndarray:
@@ -39,33 +40,35 @@ def _per_sample_us(step, samples: int, repeats: int) -> np.ndarray:
 
 
 def time_estimator(model: RobotModel, log: dict, repeats: int) -> np.ndarray:
-    """Per-sample durations [µs] of ContactEstimator.step over ``log``, ``repeats`` times."""
+    """Per-sample durations [µs] of ContactEstimator.estimate over ``log`` fed as batches of one
+    sample (made beforehand, as the service's checks make them), ``repeats`` times."""
     t, q, v, tau = log["t"], log["q"], log["v"], log["tau_measured"]
     estimator = ContactEstimator(model)
-    estimator_step = estimator.step
+    estimate = estimator.estimate
+    batches = [SampleBatch.one(t[k], q[k], v[k], tau[k]) for k in range(len(t))]
 
     def step(k: int) -> None:
         if k == 0:
             estimator.reset()
-        estimator_step(t[k], q[k], v[k], tau[k])
+        estimate(batches[k])
 
     return _per_sample_us(step, len(t), repeats)
 
 
 def time_estimator_blocks(model: RobotModel, log: dict, repeats: int, block: int = 10) -> np.ndarray:
-    """Per-sample durations [µs] of ContactEstimator.estimate_block over ``log`` in blocks of ``block``
-    samples (each block timed, divided by its length)."""
+    """Per-sample durations [µs] of ContactEstimator.estimate over ``log`` in batches of ``block``
+    samples (each batch timed, divided by its length)."""
     t, q, v, tau = log["t"], log["q"], log["v"], log["tau_measured"]
     estimator = ContactEstimator(model)
     starts = range(0, len(t) - block + 1, block)
+    batches = [SampleBatch(t[s : s + block], q[s : s + block], v[s : s + block], tau[s : s + block]) for s in starts]
     clock = time.perf_counter_ns
     durations = []
     for _ in range(repeats):
         estimator.reset()
-        for start in starts:
-            part = slice(start, start + block)
+        for batch in batches:
             began = clock()
-            estimator.estimate_block(t[part], q[part], v[part], tau[part])
+            estimator.estimate(batch)
             durations.append((clock() - began) / block)
     return np.array(durations) / 1e3
 

@@ -112,6 +112,19 @@ def stream(clean: dict, kind: str, rate_hz: float, seed: int, *, torque_noise_nm
     return SensorModel(config, seed=seed).apply(clean)
 
 
+def _hinted_parts(robot_log, pipeline: OnlinePipeline, hint: bool):
+    """The log's batches; with ``hint``, cut at t = 1 s, where the robot's word of a motion comes
+    (the estimator told just before the first sample of the motion)."""
+    for batch in robot_log.batches():
+        cut = int(np.searchsorted(batch.t, 1.0)) if hint else 0
+        if 0 < cut < len(batch):
+            yield batch[:cut]
+            pipeline.estimator.set_motion_hint(True)
+            yield batch[cut:]
+        else:
+            yield batch
+
+
 def free_motion_figures(
     model, log: dict, observer: MomentumObserverConfig, *, hint: bool = False, commanded: bool = False
 ) -> dict:
@@ -125,15 +138,16 @@ def free_motion_figures(
     if commanded:
         robot_log = HintedLog(robot_log, pipeline.estimator.set_motion_hint)
     tau, links, touching, touches = [], [], [], 0
-    for k, sample in enumerate(robot_log.samples()):
-        if hint and k > 0 and robot_log.t[k - 1] < 1.0 <= robot_log.t[k]:
-            pipeline.estimator.set_motion_hint(True)
-        estimate, touch = pipeline.step(*sample)
-        tau.append(estimate.tau_ext.copy())
-        links.append(estimate.contact_link)
-        touching.append(pipeline.segmenter.in_contact)  # what the service reports as the sample's contact
-        touches += touch is not None
-    tau, links, t = np.array(tau), np.array(links), robot_log.t
+    for batch in _hinted_parts(robot_log, pipeline, hint):
+        block = pipeline.estimate(batch)
+        in_contact = np.zeros(len(batch), bool)
+        for k, _, touch in pipeline.advance(block, batch.q):
+            in_contact[k] = pipeline.segmenter.in_contact  # what the service reports as the sample's contact
+            touches += touch is not None
+        tau.append(block.tau_ext)
+        links += [block.estimate(k).contact_link for k in range(len(block))]
+        touching.append(in_contact)
+    tau, links, touching, t = np.concatenate(tau), np.array(links), np.concatenate(touching), robot_log.t
     moving = t >= 1.0
     offset = tau[(t > 0.5) & (t < 1.0)].mean(axis=0)
     return {

@@ -26,6 +26,7 @@ from digitact.service.core.config import ServiceConfig
 from digitact.service.core.core import DigiTactCore
 from digitact.service.models import RobotModel
 from digitact.service.recognition.recognizer import DigitRecognizer
+from digitact.service.samples import SampleBatch
 from digitact_client.generated import digitact_pb2 as pb
 
 
@@ -58,15 +59,15 @@ def main() -> None:
         # The same samples as the session's checks leave them: (n,) t and (n, 7) columns.
         block = message.block
         n = len(block.t)
-        arrays.append(tuple(columns(getattr(block, name), n) for name in ("t", "q", "v", "tau_measured")))
+        arrays.append(SampleBatch(*(columns(getattr(block, name), n) for name in ("t", "q", "v", "tau_measured"))))
     started = time.process_time()
-    for t, q, v, tau in arrays:
-        recognizer.step_block(t, q, v, tau)
+    for batch in arrays:
+        recognizer.feed(batch)
     chain_us = (time.process_time() - started) / samples * 1e6
 
     print(f"{samples} samples in messages of {args.batch}, process CPU per sample:")
     print(f"  parse + checks + conversions + chain + reply: {fed_us:6.1f} µs")
-    print(f"  the chain alone (recognizer.step_block):      {chain_us:6.1f} µs")
+    print(f"  the chain alone (recognizer.feed):            {chain_us:6.1f} µs")
     print(f"  on top of the chain:                          {fed_us - chain_us:6.1f} µs")
     figures = {"batch": args.batch, "samples": samples, "feed_us": fed_us, "chain_us": chain_us}
     print(json.dumps(figures | {"commanded": args.commanded}))

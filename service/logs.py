@@ -24,6 +24,7 @@ import numpy as np
 
 from digitact.service.atomic_files import write_atomically
 from digitact.service.models import NUM_JOINTS
+from digitact.service.samples import SampleBatch
 
 __all__ = [
     "JOINT_KEYS",
@@ -81,17 +82,14 @@ class RobotLog:
         """N, the number of samples."""
         return int(self.t.shape[0])
 
-    def samples(self):
-        """Yields (t, q, v, tau_measured, tau_ext) per sample; the optional ones are None when absent."""
-        v, tau, tau_ext = self.v, self.tau_measured, self.tau_ext
-        for k in range(self.num_samples):
-            yield (
-                float(self.t[k]),
-                self.q[k],
-                None if v is None else v[k],
-                None if tau is None else tau[k],
-                None if tau_ext is None else tau_ext[k],
-            )
+    def batch(self) -> SampleBatch:
+        """The whole log as one SampleBatch (views of its arrays), what the chain's stages take."""
+        return SampleBatch(self.t, self.q, self.v, self.tau_measured, self.tau_ext, self.q_commanded)
+
+    def batches(self):
+        """The log as the chain reads it offline: here one SampleBatch, the whole log (``HintedLog``
+        cuts it where a commanded motion starts or ends)."""
+        yield self.batch()
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Every entry as a dict, ready for ``save_npz_atomic``."""

@@ -153,9 +153,10 @@ def test_a_hinted_log_tells_the_hint_where_the_verdict_changes(q_home):
     def record(moving: bool) -> None:
         hints.append((seen, moving))
 
-    for _ in HintedLog(validate_robot_log(arrays | {"q_commanded": q_commanded}), record).samples():
-        seen += 1
-    assert hints == [(0, False), (4, True), (8, False)]  # set before the sample it holds for
+    for batch in HintedLog(validate_robot_log(arrays | {"q_commanded": q_commanded}), record).batches():
+        seen += len(batch)
+    assert hints == [(0, False), (4, True), (8, False)]  # set before the samples it holds for
+    assert seen == 12
 
 
 # --- a swing through the server ---------------------------------------------------------------------

@@ -37,8 +37,8 @@ def test_each_contact_starts_unknown_then_settles_once_before_it_ends(model, dig
     log, _ = fast_session_log(q_home, [3, 7], seed=3, arm_touches=(("tap", 4), ("push", 6)))
     recognizer = DigitRecognizer(model, digit_model, RecognizerConfig(report_contacts=True))
     events, places = [], []
-    for sample in log.samples():
-        events += recognizer.step(*sample)
+    for start in range(log.num_samples):  # one sample per message, as a plain client streams
+        events += recognizer.feed(log.batch()[start : start + 1])[1]
         places.append(recognizer.contact_links()[0])
     events += recognizer.finish()
     contacts = _contacts(events)

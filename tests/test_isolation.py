@@ -25,9 +25,8 @@ ARM_TAPS = {
 
 
 def classify(model, q, tau):
-    context = model.create_context()
-    model.plant.SetPositions(context, q)
-    wrench, residual = PadWrenchSolver(model).solve(q, tau, context)
+    wrench, residual = PadWrenchSolver(model).solve(np.asarray(q)[None], np.asarray(tau)[None])
+    wrench, residual = wrench[0], float(residual[0])
     return isolate_contact(tau, wrench, residual, CONFIG)
 
 

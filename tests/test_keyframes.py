@@ -17,6 +17,7 @@ from digitact.service.estimation.keyframes import Keyframe
 from digitact.service.estimation.observer import MomentumObserverConfig
 from digitact.service.estimation.wrench import PadWrenchConfig
 from digitact.service.logs import validate_robot_log
+from digitact.service.samples import SampleBatch
 
 BUDGET = 0.005
 """The wrench may differ from exact evaluation by this fraction of its RMS during touches."""
@@ -125,31 +126,25 @@ def test_encoder_noise_alone_does_not_move_the_keyframe():
     [("exact", "auto"), ("noisy_v", "auto"), ("no_v", "auto"), ("no_v", "momentum")],
     ids=["momentum, v", "split, noisy v", "split, no v", "momentum, no v"],
 )
-def test_blocks_reuse_keyframes_as_single_samples_do(model, stroke_log, free_motion_log, kind, method):
-    """The block path takes the same keyframes as the per-sample path: the same numbers."""
+def test_keyframes_are_the_same_however_the_stream_is_cut(model, stroke_log, free_motion_log, kind, method):
+    """Fed one sample per message or in blocks, the estimator takes the same keyframes: the same numbers."""
     config = EstimatorConfig(observer=MomentumObserverConfig(method=method))
     for clean in (stroke_log, free_motion_log):
         log = sensed(clean, kind, 500.0, seed=3)
-        t, q, tau = log["t"], log["q"], log["tau_measured"]
-        v = log.get("v")
-        single = ContactEstimator(model, config)
-        reference = np.array(
-            [
-                np.r_[e.tau_ext, e.wrench, e.residual]
-                for e in (single.step(t[k], q[k], None if v is None else v[k], tau[k]) for k in range(t.size))
-            ]
-        )
-        for block in (10, 37):
-            blocks = ContactEstimator(model, config)
+        whole = SampleBatch(log["t"], log["q"], log.get("v"), log["tau_measured"])
+        results = {}
+        for cut in (1, 10, 37):
+            estimator = ContactEstimator(model, config)
             parts = []
-            for start in range(0, t.size, block):
-                part = slice(start, start + block)
-                result = blocks.estimate_block(t[part], q[part], None if v is None else v[part], tau[part])
-                parts.append(np.c_[result.raw, result.residual])
-            np.testing.assert_allclose(np.vstack(parts), reference, rtol=0, atol=1e-9, err_msg=f"block of {block}")
-            assert blocks.keyframe_reuse == pytest.approx(single.keyframe_reuse)
+            for start in range(0, len(whole), cut):
+                block = estimator.estimate(whole[start : start + cut])
+                parts.append(np.c_[block.raw, block.residual])
+            results[cut] = (np.vstack(parts), estimator.keyframe_reuse)
+        for cut in (10, 37):
+            np.testing.assert_array_equal(results[cut][0], results[1][0], err_msg=f"messages of {cut}")
+            assert results[cut][1] == results[1][1]
         if clean is stroke_log:
-            assert single.keyframe_reuse > 0.5  # the keyframes were really used
+            assert results[1][1] > 0.5  # the keyframes were really used
 
 
 def test_a_zero_bound_evaluates_every_sample(model, stroke_log):

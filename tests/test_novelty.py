@@ -115,9 +115,7 @@ def test_the_shipped_model_rejects_a_constant_segment_and_a_random_series(shippe
 def test_real_digits_of_a_quick_session_are_not_rejected_as_no_digit(shipped, model, q_home):
     log, labels = fast_session_log(q_home, [2, 5, 8, 0], seed=23)
     recognizer = DigitRecognizer(model, shipped)
-    events = []
-    for sample in log.samples():
-        events += recognizer.step(*sample)
+    events = [event for batch in log.batches() for event in recognizer.feed(batch)[1]]
     digits = [e for e in events if isinstance(e, DigitEvent)]
     assert [e.digit for e in digits] == list(labels["label_digit"])
     assert not any(e.reject_reason == NOT_A_DIGIT for e in digits), [e.as_dict() for e in digits]

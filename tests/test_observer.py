@@ -68,7 +68,7 @@ def test_inverse_dynamics_path_matches_the_mass_matrix_balance(model):
             innovation = momentum_innovation(M, M_prev, v, v_prev, h, h_prev, t - t_prev, "hold")
             r = r + smoothing_factor(gain, t - t_prev) * (innovation - r)
         previous = (t, M, v, h)
-        np.testing.assert_allclose(observer.step(t, q, v, tau), r, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(observer.update(t, q, v, tau), r, rtol=1e-9, atol=1e-9)
 
 
 def test_config_rejects_nonsense():
@@ -85,7 +85,7 @@ def test_static_load_is_recovered_with_a_first_order_response(model):
     gain = 200.0
     observer = MomentumObserver(model, MomentumObserverConfig(gain=gain))
     zero = np.zeros(7)
-    outputs = [observer.step(k * 1e-3, Q, zero, tau).copy() for k in range(200)]
+    outputs = [observer.update(k * 1e-3, Q, zero, tau).copy() for k in range(200)]
     np.testing.assert_allclose(outputs[0], 0.0)  # no interval yet
     # After 1/K = 5 ms (5 samples after the first), 63 % of the step.
     np.testing.assert_allclose(outputs[5], (1 - math.exp(-1)) * tau_ext, rtol=1e-9, atol=1e-12)
@@ -100,7 +100,7 @@ def test_non_uniform_time_steps_follow_the_timestamps(model):
     rng = np.random.default_rng(2)
     t = np.cumsum(rng.uniform(0.0005, 0.004, size=300))  # jittery 250–2000 Hz
     for tk in t:
-        r = observer.step(float(tk), Q, np.zeros(7), tau)
+        r = observer.update(float(tk), Q, np.zeros(7), tau)
     elapsed = t[-1] - t[0]
     np.testing.assert_allclose(r, (1 - math.exp(-gain * elapsed)) * tau_ext, rtol=1e-9, atol=1e-12)
 
@@ -108,11 +108,11 @@ def test_non_uniform_time_steps_follow_the_timestamps(model):
 def test_time_must_increase(model):
     observer = MomentumObserver(model)
     tau = static_torques(model, Q, np.zeros(7))
-    observer.step(1.0, Q, np.zeros(7), tau)
+    observer.update(1.0, Q, np.zeros(7), tau)
     with pytest.raises(ValueError, match="t must increase"):
-        observer.step(1.0, Q, np.zeros(7), tau)
+        observer.update(1.0, Q, np.zeros(7), tau)
     with pytest.raises(ValueError, match="t must increase"):
-        observer.step(0.5, Q, np.zeros(7), tau)
+        observer.update(0.5, Q, np.zeros(7), tau)
 
 
 def test_reset_forgets_the_history(model):
@@ -120,9 +120,9 @@ def test_reset_forgets_the_history(model):
     tau = static_torques(model, Q, tau_ext)
     observer = MomentumObserver(model)
     for k in range(50):
-        observer.step(k * 1e-3, Q, np.zeros(7), tau)
+        observer.update(k * 1e-3, Q, np.zeros(7), tau)
     observer.reset()
-    np.testing.assert_allclose(observer.step(0.0, Q, np.zeros(7), tau), 0.0)
+    np.testing.assert_allclose(observer.update(0.0, Q, np.zeros(7), tau), 0.0)
 
 
 def test_first_order_filter_starts_at_its_first_input_and_converges():

@@ -69,7 +69,7 @@ def write_lcm(path: Path, log: RobotLog, *, channel: str = "IIWA_STATUS", utime=
     """An lcm-logger file: lcmt_iiwa_status per sample, with another channel's messages in between."""
     events = lcm.EventLog(str(path), "w", overwrite=True)
     utimes = (stamps_ns(log) // 1000) if utime is None else utime
-    for k, (_, q, v, tau, tau_ext) in enumerate(log.samples()):
+    for k, (_, q, v, tau, tau_ext) in enumerate(log.batch().rows()):
         receive_us = int(utimes[k]) + RECEIVE_DELAY_NS // 1000
         events.write_event(receive_us, channel, status_message(utimes[k], q, v, tau, tau_ext).encode())
         if k % 50 == 0:
@@ -88,7 +88,7 @@ def lbr_states(typestore, log: RobotLog, stamps=None):
     """(receive ns, LBRState) per sample, as lbr_fri_ros2_stack publishes /lbr/state."""
     LBRState = typestore.types[LBR_STATE]
     stamps = stamps_ns(log) if stamps is None else stamps
-    for k, (_, q, _v, tau, tau_ext) in enumerate(log.samples()):
+    for k, (_, q, _v, tau, tau_ext) in enumerate(log.batch().rows()):
         sec, nsec = divmod(int(stamps[k]), 10**9)
         zero = np.zeros(7)
         yield (
@@ -102,7 +102,7 @@ def joint_states(typestore, log: RobotLog, *, joints: int = 7, stamps=None, effo
     types = typestore.types
     stamps = stamps_ns(log) if stamps is None else stamps
     names = [f"lbr_A{j + 1}" for j in range(joints)]
-    for k, (_, q, v, tau, _tau_ext) in enumerate(log.samples()):
+    for k, (_, q, v, tau, _tau_ext) in enumerate(log.batch().rows()):
         sec, nsec = divmod(int(stamps[k]), 10**9)
         header = types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec, nsec), frame_id="")
         yield (
@@ -200,7 +200,7 @@ def test_a_ros1_bag_with_joint_states(tmp_path, source):
     path = tmp_path / "iiwa.bag"
     with Ros1Writer(path) as writer:
         connection = writer.add_connection("/lbr/joint_states", JOINT_STATE, typestore=typestore)
-        for k, (stamp, (_, q, v, tau, _)) in enumerate(zip(stamps_ns(short), short.samples(), strict=True)):
+        for k, (stamp, (_, q, v, tau, _)) in enumerate(zip(stamps_ns(short), short.batch().rows(), strict=True)):
             sec, nsec = divmod(int(stamp), 10**9)
             header = types["std_msgs/msg/Header"](k, types["builtin_interfaces/msg/Time"](sec, nsec), "")
             msg = types[JOINT_STATE](header, [f"A{j + 1}" for j in range(7)], q, v, tau)

@@ -12,6 +12,7 @@ from digitact.service.core.core import DigiTactCore
 from digitact.service.estimation.estimator import ContactEstimator
 from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT
 from digitact.service.models import RobotModel
+from digitact.service.samples import SampleBatch
 from digitact_client.samples import RobotSampleBatch, block_to_proto
 
 OFFSET_NM = np.array([0.4, -0.3, 0.2, 0.5, 0.0, 0.1, 0.0])
@@ -37,8 +38,8 @@ def test_replies_say_none_until_a_touch_then_where_it_is(q_home):
     assert idle.sum() > 500 and (links[idle] == NO_CONTACT).all()
     # What one sample's isolation says of the same idle samples: contact (the reason for this test).
     estimator = ContactEstimator(RobotModel())
-    raw = [estimator.step(t, q, v, x).contact_link for t, q, v, x in zip(log.t, log.q, log.v, tau, strict=True)]
-    raw = np.array(raw)[np.searchsorted(log.t, t_reply[idle])]
+    block = estimator.estimate(SampleBatch(log.t, log.q, log.v, tau))
+    raw = np.array([block.estimate(k).contact_link for k in range(len(block))])[np.searchsorted(log.t, t_reply[idle])]
     assert (raw != NO_CONTACT).mean() > 0.5
 
     stroke = (t_reply > start + 0.2) & (t_reply < end - 0.2)

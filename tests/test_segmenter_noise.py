@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from digitact.clients.simulation.sessions import fast_session_log
+from digitact.service.estimation.estimator import EstimateBlock
 from digitact.service.models import NUM_JOINTS
 from digitact.service.recognition.online import FZ, OnlinePipeline, touches_in_log
 from digitact.service.recognition.segmentation import Segmenter, SegmenterConfig
@@ -132,20 +133,23 @@ def raw_stream(seconds: float, *, sigma_tau: float, sigma_fz: float, seed: int):
     return t, raw
 
 
-def feed(pipeline: OnlinePipeline, t, raw, q, *, block: int = 0):
-    """The touches the pipeline finds, sample by sample (block 0) or as the recognizer runs blocks."""
-    touches, k = [], 0
-    while k < t.size:
-        if block and not pipeline.segmenter.in_contact:
-            taken = pipeline.advance_idle(t[k : k + block], raw[k : k + block])
-            k += taken or 0
-            if k >= t.size:
-                break
-        touch = pipeline.advance(float(t[k]), q, raw[k])
-        if touch is not None:
-            touches.append(touch)
-        k += 1
-    return touches
+def estimated(pipeline: OnlinePipeline, t, raw) -> EstimateBlock:
+    """``raw`` (n, 13) as the estimator would hand it on (no residual), for the pipeline's own stages."""
+    return EstimateBlock(t, raw, np.zeros(len(t)), pipeline.estimator)
+
+
+def advanced(pipeline: OnlinePipeline, t, raw, q, *, cut: int = 0):
+    """(k, touch) after each sample, the samples fed ``cut`` at a time (0: all at once) at positions q (7,)."""
+    size = cut or t.size
+    for start in range(0, t.size, size):
+        part = slice(start, start + size)
+        for k, _, touch in pipeline.advance(estimated(pipeline, t[part], raw[part]), np.tile(q, (len(t[part]), 1))):
+            yield start + k, touch
+
+
+def feed(pipeline: OnlinePipeline, t, raw, q, *, cut: int = 0):
+    """The touches the pipeline finds, the samples fed ``cut`` at a time (0: all at once)."""
+    return [touch for _, touch in advanced(pipeline, t, raw, q, cut=cut) if touch is not None]
 
 
 def test_a_pipeline_on_noisy_joints_learns_their_noise_and_starts_no_touch(model, q_home):
@@ -171,8 +175,7 @@ def test_a_pipeline_started_under_a_held_press_learns_the_noise_not_the_press(mo
         raw[pressed, :NUM_JOINTS] += np.linspace(0.3, -0.3, NUM_JOINTS)
     pipeline = OnlinePipeline(model)
     touches, learnt = [], None
-    for k in range(t.size):
-        touch = pipeline.advance(float(t[k]), q_home, raw[k])
+    for k, touch in advanced(pipeline, t, raw, q_home):
         touches += [touch] if touch is not None else []
         if learnt is None and t[k] > 1.5:  # learnt (0.55 s to 1.05 s), the press still on
             learnt = pipeline.segmenter.thresholds()
@@ -193,8 +196,7 @@ def test_the_joint_levels_hold_through_a_touch(model, q_home):
         raw[pressed, :NUM_JOINTS] += np.linspace(0.5, -0.5, NUM_JOINTS)
     pipeline = OnlinePipeline(model)
     touches, levels = [], {}
-    for k in range(t.size):
-        touch = pipeline.advance(float(t[k]), q_home, raw[k])
+    for k, touch in advanced(pipeline, t, raw, q_home):
         touches += [touch] if touch is not None else []
         if k in (1990, 4050, 5990, 8050):  # just before and just after each touch
             levels[k] = pipeline.joint_levels()
@@ -209,8 +211,8 @@ def test_the_joint_levels_hold_through_a_touch(model, q_home):
 @pytest.mark.parametrize(
     "noise_after, press", [(0.05, -2.0), (2.0, -12.0)], ids=["same noise", "noise rising with the shift"]
 )
-@pytest.mark.parametrize("block", [0, 37], ids=["per sample", "blocks"])
-def test_a_level_shift_is_cut_once_then_relearnt(model, q_home, noise_after, press, block):
+@pytest.mark.parametrize("cut", [1, 37], ids=["per sample", "blocks"])
+def test_a_level_shift_is_cut_once_then_relearnt(model, q_home, noise_after, press, cut):
     t, raw = raw_stream(25.0, sigma_tau=0.01, sigma_fz=0.05, seed=5)
     shifted = t >= 3.0  # a payload picked up: Fz and the joints move, and stay
     raw[shifted, FZ] += -3.0 + np.random.default_rng(6).normal(0.0, noise_after, shifted.sum())
@@ -218,7 +220,7 @@ def test_a_level_shift_is_cut_once_then_relearnt(model, q_home, noise_after, pre
     raw[(t >= 15.0) & (t <= 17.0), FZ] += press  # then a touch on the pad
     pipeline = OnlinePipeline(model)
     with Records("digitact.service.recognition.online") as records:
-        touches = feed(pipeline, t, raw, q_home, block=block)
+        touches = feed(pipeline, t, raw, q_home, cut=cut)
     cut = [touch.segment for touch in touches if touch.segment.cut]
     assert len(cut) == 1 and pipeline.cut_touches == 1
     assert cut[0].t_start == pytest.approx(3.0, abs=0.02)
@@ -241,8 +243,8 @@ def test_sessions_with_noisy_joint_readings_have_no_cut_touches(model, q_home, n
         np.testing.assert_allclose([x.segment.t_end for x in touches], labels["label_t_end"], atol=0.05)
 
 
-@pytest.mark.parametrize("block", [0, 20], ids=["per sample", "blocks"])
-def test_a_slow_touch_down_is_not_learnt_as_noise(model, q_home, block):
+@pytest.mark.parametrize("cut", [1, 20], ids=["per sample", "blocks"])
+def test_a_slow_touch_down_is_not_learnt_as_noise(model, q_home, cut):
     """A press that lingers below the start threshold before it rises (a light, slow writer at
     100 Hz): learnt as noise, it raised the thresholds under itself until the digit was never found."""
     rate = 100.0
@@ -256,17 +258,11 @@ def test_a_slow_touch_down_is_not_learnt_as_noise(model, q_home, block):
     raw[:, FZ] -= press
     pipeline = OnlinePipeline(model)
     before = None
-    touches, k = [], 0
-    while k < t.size:
-        if block and not pipeline.segmenter.in_contact:
-            k += pipeline.advance_idle(t[k : k + block], raw[k : k + block]) or 0
-            if k >= t.size:
-                break
-        if before is None and t[k] >= 4.9:
+    touches = []
+    for k, touch in advanced(pipeline, t, raw, q_home, cut=cut):
+        if before is None and t[k] >= 4.9:  # the thresholds at 4.9 s, before the press
             before = pipeline.segmenter.thresholds()[0]
-        touch = pipeline.advance(float(t[k]), q_home, raw[k])
         touches += [touch] if touch is not None else []
-        k += 1
     assert len(touches) == 1 and not touches[0].segment.cut
     assert 5.0 <= touches[0].segment.t_start <= 5.6 and touches[0].segment.t_end == pytest.approx(8.0, abs=0.1)
     assert before < 0.5 and pipeline.segmenter.thresholds()[0] < 1.2 * before  # the press was not learnt

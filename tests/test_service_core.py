@@ -293,18 +293,18 @@ def test_a_session_refuses_an_absurd_sample_and_goes_on_with_good_ones(core, q_h
 # --- a non-finite estimate is never sent: the estimator restarts ------------------------------------------
 
 
-def _poison_once(observer, method: str, from_row: int = 0):
-    """Makes the observer's next ``method`` call give NaN from ``from_row`` on (as a state gone bad would)."""
-    real = getattr(observer, method)
-    armed = [True]
+def _poison_once(observer, from_row: int = 0):
+    """Makes the observer's step give NaN once, at the ``from_row``-th sample from now (as a state gone
+    bad would); the samples after it are its own again."""
+    real = observer.update
+    countdown = [from_row]
 
     def poisoned(*args):
-        out = np.array(real(*args), dtype=float)
-        if armed.pop() if armed else False:
-            out[from_row:] = np.nan
-        return out
+        out = real(*args)
+        countdown[0] -= 1
+        return np.full_like(out, np.nan) if countdown[0] == -1 else out
 
-    setattr(observer, method, poisoned)
+    observer.update = poisoned
 
 
 def test_a_non_finite_estimate_is_never_sent_and_the_estimator_restarts(core, q_home, caplog):
@@ -318,17 +318,24 @@ def test_a_non_finite_estimate_is_never_sent_and_the_estimator_restarts(core, q_
     t = iter(k * 1e-3 for k in range(1000))
     try:
         session.feed([sample(t=next(t), q=q_home, tau_measured=tau) for _ in range(50)])
-        _poison_once(observer, "step_block", from_row=3)
+        _poison_once(observer, from_row=3)
         with caplog.at_level("WARNING"):
             estimates = session.feed([sample(t=next(t), q=q_home, tau_measured=tau) for _ in range(10)])
-        assert len(estimates) == 3 and all(e.is_finite() for e in estimates)  # the 7 NaN ones are left out
+        # The NaN one is left out; the six after it come from a fresh start (as if it had been a gap).
+        assert len(estimates) == 9 and all(e.is_finite() for e in estimates)
+        assert [round(e.t, 6) for e in estimates] == [
+            0.05,
+            0.051,
+            0.052,
+            *(round(0.054 + k * 1e-3, 6) for k in range(6)),
+        ]
         assert session.estimator_resets == 1 and resets
         assert any("not finite" in r.getMessage() for r in caplog.records)
-        _poison_once(observer, "step")  # the per-sample path (messages of fewer than 4 samples)
+        _poison_once(observer)  # a message of one sample
         assert session.feed([sample(t=next(t), q=q_home, tau_measured=tau)]) == []
         assert session.estimator_resets == 2
         session.reply_mode = "last_sample"
-        _poison_once(observer, "step_block", from_row=9)
+        _poison_once(observer, from_row=9)
         assert session.feed([sample(t=next(t), q=q_home, tau_measured=tau) for _ in range(10)]) == []
         session.reply_mode = "each_sample"
         estimates = session.feed([sample(t=next(t), q=q_home, tau_measured=tau) for _ in range(100)])

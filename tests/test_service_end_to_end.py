@@ -171,9 +171,7 @@ def test_two_robots_at_once_do_not_mix(client, logs):
 
 def test_classify_a_segmented_digit(client, model, logs):
     pipeline = OnlinePipeline(model)
-    touch = next(
-        touch for sample in logs["b"].samples() if (touch := pipeline.step(*sample)[1]) is not None and touch.is_digit
-    )
+    touch = next(touch for touch in pipeline.feed(logs["b"].batch())[1] if touch.is_digit)
     result = client.classify(touch.channels, CHANNEL_NAMES, touch.t)
     assert result.digit == 0 and result.confidence > 0.6 and len(result.probabilities) == 10
     with pytest.raises(grpc.RpcError) as error:

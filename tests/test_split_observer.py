@@ -25,6 +25,7 @@ from digitact.service.estimation.split_observer import (
 )
 from digitact.service.logs import validate_robot_log
 from digitact.service.recognition.online import OnlinePipeline
+from digitact.service.samples import SampleBatch
 
 Q = np.array([0.2, 0.5, -0.2, -1.5, 0.2, 0.7, 0.9])
 
@@ -149,12 +150,12 @@ def test_a_long_gap_restarts_the_filters_at_rest(model):
     log, _ = static_press_stream(model, q_noise=2e-6)
     observer = SplitObserver(model, MomentumObserverConfig(method="split"))
     for k in range(200):
-        observer.step(float(log.t[k]), log.q[k], None, log.tau_measured[k])
+        observer.update(float(log.t[k]), log.q[k], None, log.tau_measured[k])
     # A 1 s gap in which the arm moved by 0.1 rad: the filter does not ring across it.
     q = log.q[200] + 0.1
     context = model.create_context()
     model.plant.SetPositions(context, q)
-    estimate = observer.step(float(log.t[199]) + 1.0, q, None, -model.plant.CalcGravityGeneralizedForces(context))
+    estimate = observer.update(float(log.t[199]) + 1.0, q, None, -model.plant.CalcGravityGeneralizedForces(context))
     assert np.abs(estimate).max() < 1e-9
 
 
@@ -162,14 +163,14 @@ def test_a_commanded_motion_is_expected_before_the_kinematics_show_it(model):
     observer = SplitObserver(model, MomentumObserverConfig(method="split"))
     log, _ = static_press_stream(model, q_noise=2e-6)
     for k in range(300):
-        observer.step(float(log.t[k]), log.q[k], None, log.tau_measured[k])
+        observer.update(float(log.t[k]), log.q[k], None, log.tau_measured[k])
     assert observer.motion_weight == 0.0
     observer.set_motion_hint(True)
-    observer.step(float(log.t[300]), log.q[300], None, log.tau_measured[300])
+    observer.update(float(log.t[300]), log.q[300], None, log.tau_measured[300])
     assert observer.motion_weight == 1.0
     observer.set_motion_hint(False)
     for k in range(301, 700):  # 0.8 s still: held 0.3 s, then faded (time constant 0.05 s)
-        observer.step(float(log.t[k]), log.q[k], None, log.tau_measured[k])
+        observer.update(float(log.t[k]), log.q[k], None, log.tau_measured[k])
     assert observer.motion_weight == 0.0
 
 
@@ -191,17 +192,12 @@ def test_a_motion_from_rest_on_a_noisy_stream_is_no_contact(model, motion_from_r
     config = stream_sensor(SensorConfig(), "no_v", 500.0)
     log = validate_robot_log(SensorModel(config, seed=3).apply(motion_from_rest))
     pipeline = OnlinePipeline(model)
-    touches, tau_ext = [], []
-    for sample in log.samples():
-        estimate, touch = pipeline.step(*sample)
-        tau_ext.append(estimate.tau_ext.copy())
-        if touch is not None:
-            touches.append(touch)
+    block, touches = pipeline.feed(log.batch())
     assert touches == []
     assert pipeline.estimator.motion_weight == 1.0  # still swinging at the end
     # Against the sensors' offsets seen while the arm held still (the baseline's job downstream):
     # once it moves, the matched path leaves noise, ripple and the slow drift only.
-    tau_ext = np.array(tau_ext)
+    tau_ext = block.tau_ext
     offset = tau_ext[(log.t > 0.5) & (log.t < 1.0)].mean(axis=0)
     assert np.abs(tau_ext[log.t > 1.1] - offset).max() < 0.25
 
@@ -220,7 +216,7 @@ def _ripple_stream(motion_from_rest, harmonics, seed=5):
 
 def _error_against_still(model, log, config):
     observer = SplitObserver(model, config)
-    tau = observer.step_block(log.t, log.q, None, log.tau_measured)
+    tau = observer.estimate(SampleBatch(log.t, log.q, None, log.tau_measured))[0]
     return tau - tau[(log.t > 0.5) & (log.t < 1.0)].mean(axis=0), observer
 
 
@@ -246,6 +242,6 @@ def test_the_ripple_fit_leaves_a_still_arm_bit_for_bit_alone(model, stroke_log):
     log = validate_robot_log(SensorModel(config, seed=2).apply(stroke_log))
     with_fit = SplitObserver(model, MomentumObserverConfig())
     without = SplitObserver(model, MomentumObserverConfig(ripple_harmonics=[]))
-    a = with_fit.step_block(log.t, log.q, None, log.tau_measured)
-    b = without.step_block(log.t, log.q, None, log.tau_measured)
+    a = with_fit.estimate(SampleBatch(log.t, log.q, None, log.tau_measured))[0]
+    b = without.estimate(SampleBatch(log.t, log.q, None, log.tau_measured))[0]
     assert np.array_equal(a, b)

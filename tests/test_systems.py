@@ -117,6 +117,6 @@ def test_split_system_is_the_plain_estimator_sample_by_sample(model, stroke_log)
         update = system.EvalUniquePeriodicDiscreteUpdate(context)
         context.SetDiscreteState(update.get_vector().get_value())
         outputs.append(system.tau_external_output.Eval(context).copy())
-        expected.append(plain.step(stroke_log["t"][k], stroke_log["q"][k], None, stroke_log["tau_measured"][k]))
+        expected.append(plain.update(stroke_log["t"][k], stroke_log["q"][k], None, stroke_log["tau_measured"][k]))
     np.testing.assert_allclose(np.array(outputs), np.array(expected), rtol=1e-12, atol=1e-12)
     assert np.abs(np.array(expected)[350:]).max() > 0.5  # the stroke is on by then

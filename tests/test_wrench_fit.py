@@ -27,12 +27,18 @@ def pad_press(model, q, point_xy, force_S):
     return tau, wrench, context
 
 
+def solve_one(solver: PadWrenchSolver, q, tau) -> tuple[np.ndarray, float]:
+    """The solver on a batch of one sample: (wrench (6,), residual)."""
+    wrench, residual = solver.solve(np.asarray(q, float)[None], np.asarray(tau, float)[None])
+    return wrench[0], float(residual[0])
+
+
 @pytest.mark.parametrize("point", [(0.0, 0.0), (0.04, -0.03), (-0.055, 0.05)])
 def test_pad_wrench_round_trips_through_drake(model, point):
     force = np.array([0.6, -0.9, -3.0])
-    tau, wrench_true, context = pad_press(model, Q, point, force)
+    tau, wrench_true, _ = pad_press(model, Q, point, force)
     solver = PadWrenchSolver(model)
-    wrench, residual = solver.solve(Q, tau, context)
+    wrench, residual = solve_one(solver, Q, tau)
     np.testing.assert_allclose(wrench, wrench_true, atol=1e-9)
     assert residual < 1e-9
     np.testing.assert_allclose(touch_point_from_wrench(wrench, 0.5), point, atol=1e-9)
@@ -48,7 +54,7 @@ def test_a_touch_on_the_arm_leaves_a_residual(model):
     tau = drake_generalized_force(model, Q, "iiwa_link_3", [0.07, 0.0, 0.1], [0.0, 5.0, 2.0])
     context = model.create_context()
     model.plant.SetPositions(context, Q)
-    _, residual = PadWrenchSolver(model).solve(Q, tau, context)
+    _, residual = solve_one(PadWrenchSolver(model), Q, tau)
     assert residual > 0.05 * np.linalg.norm(tau)
 
 
@@ -72,7 +78,7 @@ def test_fit_stays_bounded_at_the_stretched_out_singular_pose(model):
     rng = np.random.default_rng(3)
     solver = PadWrenchSolver(model)
     for _ in range(20):
-        wrench, _ = solver.solve(q, rng.normal(scale=0.05, size=7), context)
+        wrench, _ = solve_one(solver, q, rng.normal(scale=0.05, size=7))
         assert np.isfinite(wrench).all()
         assert np.abs(wrench[:3]).max() < 50.0
 
@@ -80,14 +86,14 @@ def test_fit_stays_bounded_at_the_stretched_out_singular_pose(model):
 def test_jacobian_is_reused_while_still_and_refreshed_after_moving(model):
     solver = PadWrenchSolver(model, PadWrenchConfig(jacobian_refresh_rad=1e-3))
     force = np.array([0.0, 0.0, -2.0])
-    tau, _, context = pad_press(model, Q, (0.02, 0.01), force)
-    solver.solve(Q, tau, context)
+    tau, _, _ = pad_press(model, Q, (0.02, 0.01), force)
+    solve_one(solver, Q, tau)
     cached = solver._q_cached
-    solver.solve(Q + 1e-4, tau, context)
+    solve_one(solver, Q + 1e-4, tau)
     assert solver._q_cached is cached
     q_moved = Q + 0.01
-    tau2, wrench2, context2 = pad_press(model, q_moved, (0.02, 0.01), force)
-    wrench, _ = solver.solve(q_moved, tau2, context2)
+    tau2, wrench2, _ = pad_press(model, q_moved, (0.02, 0.01), force)
+    wrench, _ = solve_one(solver, q_moved, tau2)
     assert solver._q_cached is not cached
     np.testing.assert_allclose(wrench, wrench2, atol=1e-9)
 
@@ -98,9 +104,8 @@ def test_a_stale_jacobian_within_tolerance_costs_under_one_percent(model):
     direction = np.random.default_rng(4).normal(size=7)
     q_now = Q + direction / np.linalg.norm(direction) * tolerance * 0.999
     solver = PadWrenchSolver(model)
-    _, _, context_then = pad_press(model, Q, (0.0, 0.0), np.zeros(3))
-    solver.solve(Q, np.zeros(7), context_then)
-    tau, wrench_true, context = pad_press(model, q_now, (0.03, -0.02), np.array([0.5, 0.8, -3.0]))
-    wrench, _ = solver.solve(q_now, tau, context)
+    solve_one(solver, Q, np.zeros(7))
+    tau, wrench_true, _ = pad_press(model, q_now, (0.03, -0.02), np.array([0.5, 0.8, -3.0]))
+    wrench, _ = solve_one(solver, q_now, tau)
     assert np.linalg.norm(wrench[:3] - wrench_true[:3]) < 0.01 * np.linalg.norm(wrench_true[:3])
     assert np.linalg.norm(wrench[3:] - wrench_true[3:]) < 0.01 * np.linalg.norm(wrench_true[3:])

@@ -122,9 +122,7 @@ def settled_places(
     tally = PlaceTally()
     for session in sessions:
         recognizer.reset()
-        events = []
-        for sample in session.log.samples():
-            events += recognizer.step(*sample)
+        events = [event for batch in session.log.batches() for event in recognizer.feed(batch)[1]]
         events += recognizer.finish()
         for kind in session.kinds:
             tally.touches[kind] += 1

@@ -13,6 +13,7 @@ the fast path are the estimator's own (``motion_hold_s``, ``motion_fade_s``: ``s
 starts them), not repeated here.
 """
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -82,8 +83,8 @@ class CommandedMotion:
 
 
 class HintedLog:
-    """A RobotLog (``service.logs``) whose ``samples()`` tells ``set_hint`` (a recognizer's or an
-    estimator's ``set_motion_hint``) whenever the rule's verdict changes, before the sample it holds
+    """A RobotLog (``service.logs``) whose ``batches()`` tells ``set_hint`` (a recognizer's or an
+    estimator's ``set_motion_hint``) whenever the rule's verdict changes, before the samples it holds
     for: offline, as the service does for a stream of one sample per message. A log without
     ``q_commanded`` runs as it is. Everything else is the log's own (``estimate_log``, ``recognize_log``
     take it as a log)."""
@@ -96,18 +97,18 @@ class HintedLog:
     def __getattr__(self, name: str):
         return getattr(self._log, name)
 
-    def samples(self):
-        """The log's samples, the hint set before each one whose verdict differs from the last."""
+    def batches(self):
+        """The log as SampleBatches cut where the rule's verdict changes, ``set_hint`` told the verdict
+        before each part; a log without ``q_commanded`` is one part, as ``RobotLog.batches``."""
         q_commanded = self._log.q_commanded
-        if q_commanded is None:
-            yield from self._log.samples()
+        if q_commanded is None or self._log.num_samples == 0:
+            yield from self._log.batches()
             return
         self._rule.reset()
-        moving = self._rule.moving(q_commanded, self._log.q).tolist()
-        hint = False
-        self._set_hint(False)
-        for k, sample in enumerate(self._log.samples()):
-            if moving[k] != hint:
-                hint = moving[k]
-                self._set_hint(hint)
-            yield sample
+        moving = self._rule.moving(q_commanded, self._log.q)
+        batch = self._log.batch()
+        changes = np.flatnonzero(np.diff(moving.astype(np.int8))) + 1
+        bounds = [0, *changes.tolist(), len(batch)]
+        for start, stop in itertools.pairwise(bounds):
+            self._set_hint(bool(moving[start]))
+            yield batch[start:stop]

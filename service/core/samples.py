@@ -11,6 +11,7 @@ import numpy as np
 
 from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.models import NUM_JOINTS, RobotModel
+from digitact.service.samples import SampleBatch
 
 __all__ = ["PhysicalRanges", "SampleBatch", "channel_range", "check_channels", "validate_block", "validate_samples"]
 
@@ -79,34 +80,6 @@ def _within(values: np.ndarray, lower: np.ndarray, upper: np.ndarray, field_at, 
         i, j = (int(x) for x in np.argwhere(outside)[0])
         value, bounds = f"{values[i, j]:.4g} {unit}", f"[{lower[j]:.3g}, {upper[j]:.3g}] {unit}"
         raise InvalidArgumentError(field_at(i, j), f"{value} is outside {bounds} ({why})")
-
-
-@dataclass(frozen=True, slots=True)
-class SampleBatch:
-    """One checked message: t (n,), q (n, 7); v, tau_measured, tau_ext, q_commanded (n, 7) or None (not sent)."""
-
-    t: np.ndarray
-    q: np.ndarray
-    v: np.ndarray | None
-    tau_measured: np.ndarray | None
-    tau_ext: np.ndarray | None
-    q_commanded: np.ndarray | None = None
-    """Where the robot's controller is commanded to [rad] (``commanded_motion`` reads motion from it)."""
-
-    def __len__(self) -> int:
-        return self.t.shape[0]
-
-    def rows(self):
-        """(t, q, v, tau_measured, tau_ext) per sample, the optional ones None when not sent."""
-        v, tau, tau_ext = self.v, self.tau_measured, self.tau_ext
-        for k, t in enumerate(self.t.tolist()):
-            yield (
-                t,
-                self.q[k],
-                None if v is None else v[k],
-                None if tau is None else tau[k],
-                None if tau_ext is None else tau_ext[k],
-            )
 
 
 def _vectors(raw_samples, name: str, *, required: bool, field: str = "samples") -> np.ndarray | None:

@@ -94,7 +94,7 @@ class RobotSession:
         if commanded != self._commanded_moving:
             self._commanded_moving = commanded
             self._update_motion_hint()
-        block, events = self.recognizer.step_block(batch.t, batch.q, batch.v, batch.tau_measured, batch.tau_ext)
+        block, events = self.recognizer.feed(batch)
         # Resets first: the events after them were decided on the restarted estimator.
         for t, reason, count in self.recognizer.pipeline.take_resets():
             self.publish(EstimatorReset(t, reason, count))

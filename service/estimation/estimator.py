@@ -1,5 +1,6 @@
 """One robot's per-sample contact estimate: τ_ext → pad wrench → touch point → contact link."""
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -10,6 +11,7 @@ from digitact.service.estimation.split_observer import make_observer
 from digitact.service.estimation.wrench import PadWrenchConfig, PadWrenchSolver, touch_point_from_wrench
 from digitact.service.logs import RobotLog
 from digitact.service.models import RobotModel
+from digitact.service.samples import SampleBatch
 
 __all__ = [
     "ESTIMATOR_MODES",
@@ -113,7 +115,7 @@ class ContactEstimate:
 class EstimateBlock:
     """The estimates of n consecutive samples, as arrays (``estimate(k)`` gives one as a ContactEstimate)."""
 
-    __slots__ = ("_source", "motion", "raw", "residual", "t")
+    __slots__ = ("_source", "motion", "raw", "resets", "residual", "t")
 
     def __init__(
         self,
@@ -131,6 +133,8 @@ class EstimateBlock:
         """(n,) what a pad wrench cannot explain [N·m]."""
         self.motion = np.zeros(len(t)) if motion is None else motion
         """(n,) how much the estimator took the arm to be moving after each sample, 0..1."""
+        self.resets: list[int] = []
+        """Indices of the samples whose estimate was not finite; the observer restarted after each."""
         self._source = source
 
     def __len__(self) -> int:
@@ -186,28 +190,49 @@ class ContactEstimator:
         if hint is not None:
             hint(moving)
 
-    def step(
-        self,
-        t: float,
-        q: np.ndarray,
-        v: np.ndarray | None = None,
-        tau_measured: np.ndarray | None = None,
-        tau_ext: np.ndarray | None = None,
-    ) -> ContactEstimate:
-        """The estimate after the sample at ``t`` [s].
+    def estimate(self, batch: SampleBatch) -> EstimateBlock:
+        """The estimates after each of the batch's samples (validated: finite, right lengths; in observer
+        mode ``tau_measured`` is needed, in passthrough mode ``tau_ext``).
 
-        q [rad], v [rad/s] (None: estimated from q), tau_measured [N·m] (needed in
-        observer mode), tau_ext [N·m] (needed in passthrough mode): (7,) float
-        arrays, already validated (finite, right length); they are kept until
-        the next step, so pass fresh arrays.
-        """
-        self._check_inputs(tau_measured, tau_ext)
+        A sample whose estimate is not finite (inputs in range can still meet a singular fit or an
+        overflow) restarts the observer, so the next sample is estimated from a fresh start, as after
+        a gap; its index is in the block's ``resets``."""
+        self._check_inputs(batch.tau_measured, batch.tau_ext)
+        # One buffer, [τ_ext (7) | wrench (6) | residual]: each stage writes its columns, one check reads all.
+        values = np.empty((len(batch), 14))
+        raw, residual = values[:, :13], values[:, 13]
+        tau_ext = raw[:, :7]
         if self._passthrough:
-            wrench, residual = self.wrench_solver.solve(q, tau_ext)
+            tau_ext[:], motion = batch.tau_ext, np.zeros(len(batch))
+        elif len(batch) == 1:  # a message of one sample, the commonest: the recursion's step without the loop
+            v, observer = batch.v, self.observer
+            tau_ext[0] = observer.update(
+                float(batch.t[0]), batch.q[0], None if v is None else v[0], batch.tau_measured[0]
+            )
+            motion = np.array([self.motion_weight])
         else:
-            tau_ext = self.observer.step(t, q, v, tau_measured)
-            wrench, residual = self.wrench_solver.solve(q, tau_ext, self.observer.sample_context)
-        return ContactEstimate(t, tau_ext, wrench, residual, source=self, motion=self.motion_weight)
+            motion = self.observer.estimate(batch, out=tau_ext)[1]
+        context = None if self._passthrough else self.observer.sample_context
+        self.wrench_solver.solve(batch.q, tau_ext, wrench_out=raw[:, 7:], residual_out=residual, last_context=context)
+        block = EstimateBlock(batch.t, raw, residual, self, motion)
+        # One sum first: finite numbers of a robot's size never add up to inf or NaN.
+        if math.isfinite(values.sum()):
+            return block
+        finite = block.finite()
+        if finite.all():
+            return block
+        if self._passthrough:  # no state to restart: the bad samples are only marked
+            block.resets = np.flatnonzero(~finite).tolist()
+            return block
+        # Sample j went non-finite: what the observer made after it came from that state. From a
+        # fresh start at sample j + 1 instead.
+        j = int(np.argmin(finite))
+        self.observer.reset()
+        rest = self.estimate(batch[j + 1 :]) if j + 1 < len(batch) else None
+        block.resets = [j] + ([] if rest is None else [j + 1 + i for i in rest.resets])
+        if rest is not None:
+            block.raw[j + 1 :], block.residual[j + 1 :], block.motion[j + 1 :] = rest.raw, rest.residual, rest.motion
+        return block
 
     @property
     def keyframe_counts(self) -> tuple[int, int]:
@@ -237,52 +262,22 @@ class ContactEstimator:
         if not self._passthrough and tau_measured is None:
             raise ValueError("tau_measured is required in observer mode")
 
-    def estimate_block(
-        self,
-        t: np.ndarray,
-        q: np.ndarray,
-        v: np.ndarray | None = None,
-        tau_measured: np.ndarray | None = None,
-        tau_ext: np.ndarray | None = None,
-    ) -> EstimateBlock:
-        """``step`` for n consecutive samples: t (n,), the others (n, 7) (validated, as for ``step``).
-
-        The same estimates as n calls of ``step``, at a fraction of the interpreter's cost per sample
-        (the observer's filter and the wrench fit run on whole arrays)."""
-        self._check_inputs(tau_measured, tau_ext)
-        motion = None
-        if not self._passthrough:
-            tau_ext = self.observer.step_block(t, q, v, tau_measured)
-            motion = getattr(self.observer, "block_motion_weights", None)
-        wrench, residual = self.wrench_solver.solve_block(q, tau_ext)
-        return EstimateBlock(t, np.hstack([tau_ext, wrench]), residual, self, motion)
-
 
 def estimate_log(estimator: ContactEstimator, log: RobotLog) -> dict[str, np.ndarray]:
-    """Runs ``estimator`` over every sample of ``log`` (from a fresh start).
+    """Runs ``estimator`` over every sample of ``log`` (from a fresh start; ``log.batches()``, so a
+    ``HintedLog`` tells its motion hints on the way).
 
     Returns ``t`` (N,), ``tau_ext`` (N, 7), ``wrench`` (N, 6), ``contact_point``
     (N, 2) (NaN when no contact), ``residual`` (N,), ``contact_link`` (N,) int.
     """
     estimator.reset()
-    n = log.num_samples
-    tau_ext = np.empty((n, 7))
-    wrench = np.empty((n, 6))
-    point = np.empty((n, 2))
-    residual = np.empty(n)
-    link = np.empty(n, dtype=np.int64)
-    for k, sample in enumerate(log.samples()):
-        estimate = estimator.step(*sample)
-        tau_ext[k] = estimate.tau_ext
-        wrench[k] = estimate.wrench
-        point[k] = estimate.contact_point
-        residual[k] = estimate.residual
-        link[k] = estimate.contact_link
+    blocks = [estimator.estimate(batch) for batch in log.batches()]
+    estimates = [block.estimate(k) for block in blocks for k in range(len(block))]
     return {
         "t": log.t.copy(),
-        "tau_ext": tau_ext,
-        "wrench": wrench,
-        "contact_point": point,
-        "residual": residual,
-        "contact_link": link,
+        "tau_ext": np.concatenate([block.tau_ext for block in blocks]),
+        "wrench": np.concatenate([block.wrench for block in blocks]),
+        "contact_point": np.array([e.contact_point for e in estimates]).reshape(-1, 2),
+        "residual": np.concatenate([block.residual for block in blocks]),
+        "contact_link": np.array([e.contact_link for e in estimates], dtype=np.int64),
     }

@@ -17,8 +17,8 @@ import numpy as np
 from pydrake.multibody.tree import MultibodyForces
 
 from digitact.service.estimation.keyframes import Keyframe
-from digitact.service.filters import first_order_run
 from digitact.service.models import NUM_JOINTS, RobotModel
+from digitact.service.samples import SampleBatch
 
 __all__ = [
     "OBSERVER_METHODS",
@@ -270,7 +270,7 @@ class FirstOrderFilter:
 class MomentumObserver:
     """Discrete-time generalized-momentum observer (De Luca; Haddadin et al. 2017).
 
-    ``step`` takes one sample and returns τ̂_ext, a first-order filtered copy
+    ``update`` takes one sample and returns τ̂_ext, a first-order filtered copy
     of the true external torque: r_k = r_{k−1} + α_k (innovation_k − r_{k−1}),
     α_k = 1 − exp(−K·dt_k), with dt_k from the stream's own timestamps.
 
@@ -328,13 +328,23 @@ class MomentumObserver:
         self._velocity.reset()
         self._bias.reset()
 
-    def step(self, t: float, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
-        """τ̂_ext [N·m], (7,), after the sample at time ``t`` [s].
+    def estimate(self, batch: SampleBatch, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(τ̂_ext (n, 7) [N·m] after each of the batch's samples — written into ``out`` when given —,
+        motion weights (n,): zeros, this observer does not tell motion). v None: estimated from q. The
+        batch's arrays are kept until the next call: do not modify them. Raises ValueError when ``t``
+        does not increase."""
+        t, q, v, tau = batch.t.tolist(), batch.q, batch.v, batch.tau_measured
+        out = np.empty((len(t), NUM_JOINTS)) if out is None else out
+        for k, t_k in enumerate(t):
+            out[k] = self.update(t_k, q[k], None if v is None else v[k], tau[k])
+        return out, np.zeros(len(t))
 
-        q [rad], v [rad/s] (None: estimated from q), tau_measured [N·m]: (7,)
-        arrays in Drake's sign convention (see the module docstring). The
-        arrays are kept until the next step: pass fresh ones, do not modify them.
-        Raises ValueError when ``t`` does not increase.
+    def update(self, t: float, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
+        """The recursion's step, one sample: τ̂_ext (7,) after the sample at ``t`` [s] (``estimate``
+        runs it over a batch; ``SplitObserver`` runs it beside its own filters).
+
+        q [rad], v [rad/s] (None: estimated from q), tau_measured [N·m]: (7,) arrays in Drake's sign
+        convention (see the module docstring), kept until the next step.
         """
         dt = 0.0
         if self._t_prev is not None:
@@ -386,7 +396,7 @@ class MomentumObserver:
     def _step_inverse_dynamics(
         self, t: float, dt: float, q: np.ndarray, v: np.ndarray, tau_measured: np.ndarray
     ) -> np.ndarray:
-        """``step`` for measured v and the ``hold`` quadrature (the context holds the previous sample,
+        """``update`` for measured v and the ``hold`` quadrature (the context holds the previous sample,
         or the keyframe it stayed near)."""
         plant, context, key = self._plant, self._context, self.keyframe
         if self._t_prev is not None:
@@ -407,52 +417,3 @@ class MomentumObserver:
             key.move_to(q)  # τ_g there comes with the next sample's inverse dynamics
         self._t_prev, self._v_prev, self._tau_prev = t, v, tau_measured
         return self._r
-
-    def step_block(self, t: np.ndarray, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
-        """``step`` for n samples at once: t (n,), q, v (None: estimated), tau_measured (n, 7) →
-        τ̂_ext (n, 7) after each sample. The same numbers as n calls of ``step``; with v measured and
-        the ``hold`` quadrature the filter runs over the whole block at once."""
-        n = len(t)
-        fast_path = v is not None and self.config.quadrature == "hold"
-        if fast_path:
-            self._switched(True)
-        previous_t = [] if self._t_prev is None else [self._t_prev]
-        dt = np.diff(np.concatenate([previous_t, t]))
-        if not (dt > 0).all():
-            j = int(np.flatnonzero(~(dt > 0))[0])
-            times = previous_t + t.tolist()
-            raise ValueError(f"t must increase: {times[j + 1]!r} after {times[j]!r}")
-        if v is None or self.config.quadrature != "hold":
-            out = np.empty((n, NUM_JOINTS))
-            for k in range(n):
-                out[k] = self.step(float(t[k]), q[k], None if v is None else v[k], tau_measured[k])
-            return out
-        plant, context, no_forces, key = self._plant, self._context, self._no_forces, self.keyframe
-        first = 0 if previous_t else 1  # the first sample after a reset has no innovation
-        innovation = np.empty((n - first, NUM_JOINTS))
-        acceleration = np.diff(np.vstack([self._v_prev[None], v]), axis=0)[first:] / dt[:, None]
-        state = np.hstack([q, v])
-        reuse = self._reuse
-        for k in range(n):
-            if k >= first:
-                # As ``_step_inverse_dynamics``: the keyframe's M and τ_g while the arm held still, else
-                # τ_ID at the previous sample (the context's state) for the mean acceleration since.
-                if reuse:
-                    innovation[k - first] = key.mass_matrix(plant, context) @ acceleration[k - first] - key.gravity
-                else:
-                    gravity = plant.CalcGravityGeneralizedForces(context)
-                    key.gravity = gravity
-                    inverse_dynamics = plant.CalcInverseDynamics(context, acceleration[k - first], no_forces)
-                    innovation[k - first] = inverse_dynamics - gravity
-            reuse = key.near(q[k], v[k])
-            if not reuse:
-                plant.SetPositionsAndVelocities(context, state[k])
-                key.move_to(q[k])
-        self._reuse = reuse
-        innovation -= np.vstack([self._tau_prev[None], tau_measured[:-1]])[first:]
-        out = np.empty((n, NUM_JOINTS))
-        out[:first] = self._r
-        out[first:] = first_order_run(self._r, innovation, -np.expm1(-self.config.gain * dt))
-        self._t_prev, self._v_prev, self._tau_prev = float(t[-1]), v[-1], tau_measured[-1]
-        self._r = out[-1].copy()
-        return out

@@ -56,6 +56,7 @@ from digitact.service.estimation.chain_filter import ChainFilter, readout_noise_
 from digitact.service.estimation.keyframes import Keyframe
 from digitact.service.estimation.observer import MomentumObserver, MomentumObserverConfig
 from digitact.service.models import JOINT_NAMES, NUM_JOINTS, RobotModel
+from digitact.service.samples import SampleBatch
 
 __all__ = [
     "RippleModel",
@@ -301,7 +302,7 @@ class RippleModel:
 class SplitObserver:
     """τ̂_ext from q and the measured torques, sample by sample (one instance per robot stream).
 
-    The same interface as ``MomentumObserver``: ``step``, ``step_block``, ``reset`` and ``context``;
+    The same interface as ``MomentumObserver``: ``estimate``, ``update``, ``reset`` and ``context``;
     ``config`` is a ``MomentumObserverConfig`` with ``method`` ``split`` or ``auto`` (see the module
     docstring).
     """
@@ -329,7 +330,6 @@ class SplitObserver:
         gear_ratios = [self._plant.GetJointActuatorByName(name).default_gear_ratio() for name in JOINT_NAMES]
         self.ripple = RippleModel(np.array(gear_ratios), config) if config.ripple_harmonics else None
         """The transmission ripple fitted while the arm moves (None without ``ripple_harmonics``)."""
-        self.block_motion_weights: np.ndarray | None = None
         self._inverse_velocity = 1.0 / config.motion_velocity_rad_s
         self._inverse_acceleration = 1.0 / config.motion_acceleration_rad_s2
         self.reset()
@@ -487,8 +487,9 @@ class SplitObserver:
                 chain.step(learning[k][0] - learning[k - 1][0], np.concatenate(learning[k][1:3]))
             self._set_chain(chain)
 
-    def step(self, t: float, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
-        """τ̂_ext [N·m], (7,), after the sample at time ``t`` [s].
+    def update(self, t: float, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
+        """The filters' step, one sample: τ̂_ext [N·m], (7,), after the sample at time ``t`` [s]
+        (``estimate`` runs it over a batch).
 
         q [rad] and tau_measured [N·m] are (7,) arrays in Drake's sign convention; v [rad/s] is used
         only by ``auto`` once it has been found clean (see the module docstring). Raises ValueError
@@ -502,7 +503,7 @@ class SplitObserver:
             if v is not None and t - t_prev <= config.max_gap_s:
                 self._t_prev = t
                 self._motion_from_velocity(t, t - t_prev, v)
-                return self._momentum.step(t, q, v, tau_measured)
+                return self._momentum.update(t, q, v, tau_measured)
             t_prev = None  # v stopped coming, or a gap: learn the stream again
             self.reset()
         self._t_prev = t
@@ -532,7 +533,7 @@ class SplitObserver:
             momentum = None
             if self._momentum is not None:
                 # Beside, in case v proves clean; a stream that leaves v out once cannot use it.
-                momentum = None if v is None else self._momentum.step(t, q, v, tau_measured)
+                momentum = None if v is None else self._momentum.update(t, q, v, tau_measured)
                 if v is None:
                     self._momentum.reset()
             if not restart:
@@ -652,16 +653,16 @@ class SplitObserver:
             self.keyframe.move_to(q_key, np.array(x[start + 1 + NUM_JOINTS : start + 1 + 2 * NUM_JOINTS]))
             self._plant.SetPositions(self._context, self.keyframe.q)
 
-    def step_block(self, t: np.ndarray, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
-        """``step`` for n samples: t (n,), q, tau_measured (n, 7) → τ̂_ext (n, 7) after each sample."""
-        out = np.empty((len(t), NUM_JOINTS))
+    def estimate(self, batch: SampleBatch, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(τ̂_ext (n, 7) [N·m] — written into ``out`` when given —, motion weights β (n,)) after each
+        of the batch's samples, in order (see ``update``)."""
+        t, q, v, tau = batch.t.tolist(), batch.q, batch.v, batch.tau_measured
+        out = np.empty((len(t), NUM_JOINTS)) if out is None else out
         motion = np.empty(len(t))
-        for k in range(len(t)):
-            out[k] = self.step(float(t[k]), q[k], None if v is None else v[k], tau_measured[k])
+        for k, t_k in enumerate(t):
+            out[k] = self.update(t_k, q[k], None if v is None else v[k], tau[k])
             motion[k] = self._beta
-        self.block_motion_weights = motion
-        """(n,) β after each sample of the last ``step_block``."""
-        return out
+        return out, motion
 
 
 def make_observer(model: RobotModel, config: MomentumObserverConfig | None = None):

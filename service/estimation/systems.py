@@ -128,7 +128,7 @@ class SplitObserverSystem(LeafSystem):
         observer.set_state_vector(x[: self._memory_size])
         q = np.array(self.q_input.Eval(context))
         tau = np.array(self.tau_measured_input.Eval(context))
-        tau_external = observer.step(context.get_time(), q, None, tau)
+        tau_external = observer.update(context.get_time(), q, None, tau)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
             np.concatenate([observer.state_vector(), tau_external])
         )
@@ -170,9 +170,8 @@ class PadWrenchSystem(LeafSystem):
     def _solve(self, context: Context) -> tuple[np.ndarray, np.ndarray, float]:
         q = self.q_input.Eval(context)
         tau_ext = self.tau_external_input.Eval(context)
-        self._model.plant.SetPositions(self._plant_context, q)
-        wrench, residual = self._solver.solve(q, tau_ext, self._plant_context)
-        return tau_ext, wrench, residual
+        wrench, residual = self._solver.solve(np.asarray(q)[None], np.asarray(tau_ext)[None])
+        return tau_ext, wrench[0], float(residual[0])
 
     def _calc_wrench(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._solve(context)[1])

@@ -107,7 +107,7 @@ class PadWrenchSolver:
         self._refresh_tolerance2 = self.config.jacobian_refresh_rad**2
         self._q_cached: np.ndarray | None = None
         self._fit = np.zeros((13, 7))
-        self._scratch: Context | None = None  # for refreshes at a q no caller's context holds
+        self._scratch: Context | None = None  # the plant's context at the q of the last refresh
 
     def _refresh(self, q: np.ndarray, context: Context) -> None:
         A = pad_jacobian(self.model, context)
@@ -123,46 +123,57 @@ class PadWrenchSolver:
         self._fit = np.vstack([pinv, np.eye(A.shape[1]) - A.T @ pinv])
         self._q_cached = q.copy()
 
-    def solve(self, q: np.ndarray, tau_ext: np.ndarray, context: Context | None = None) -> tuple[np.ndarray, float]:
-        """(F_P (6,), residual [N·m]) for external torques ``tau_ext`` (7,) at positions ``q``.
+    def solve(
+        self,
+        q: np.ndarray,
+        tau_ext: np.ndarray,
+        wrench_out: np.ndarray | None = None,
+        residual_out: np.ndarray | None = None,
+        last_context: Context | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(F_P (n, 6), residuals (n,) [N·m]) for external torques ``tau_ext`` (n, 7) at positions ``q``
+        (n, 7), sample by sample in order (the fit is refreshed where the arm has moved); written into
+        ``wrench_out`` and ``residual_out`` when given. ``last_context``: a plant context that holds
+        ``q[-1]`` (the observer's, after the batch), whose kinematics a refresh at the last sample
+        reuses (a stream of one sample per message refreshes there on every moving sample).
 
-        ``context``, if given, must hold the positions ``q`` (its kinematics are reused when the fit
-        is refreshed; None: a context of our own is set to ``q``, as ``solve_block`` does). The residual
-        |τ_ext − Aᵀ F_P| is the part of τ_ext that no pad wrench explains (a touch elsewhere on the arm).
-        """
-        self._refresh_if_moved(q, context)
-        out = self._fit @ tau_ext
-        unexplained = out[6:]
-        return out[:6], math.sqrt(unexplained @ unexplained)
-
-    def solve_block(self, q: np.ndarray, tau_ext: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``solve`` for n samples at once: q, tau_ext (n, 7) → (wrenches (n, 6), residuals (n,)).
-
-        The same refresh rule sample by sample; between refreshes one matrix product does them all.
+        The residual |τ_ext − Aᵀ F_P| is the part of τ_ext that no pad wrench explains (a touch
+        elsewhere on the arm). Between refreshes the samples' products are one stacked product of
+        matrix-vector pairs: the same numbers as one product per sample (a plain matrix product of
+        the batch rounds differently, and a stream's numbers must not depend on how it was cut into
+        messages).
         """
         n = len(q)
-        out = np.empty((n, 13))
+        wrench = np.empty((n, 6)) if wrench_out is None else wrench_out
+        residual = np.empty(n) if residual_out is None else residual_out
         start = 0
         while start < n:
-            self._refresh_if_moved(q[start])
-            # Sample `start` is within the tolerance now; the fit holds up to the next one beyond it.
-            moved = q[start + 1 :] - self._q_cached
-            beyond = np.flatnonzero(np.einsum("ij,ij->i", moved, moved) > self._refresh_tolerance2)
-            stop = start + 1 + int(beyond[0]) if beyond.size else n
-            out[start:stop] = tau_ext[start:stop] @ self._fit.T
+            cached = self._q_cached
+            if cached is None or (moved := q[start] - cached) @ moved > self._refresh_tolerance2:
+                context = last_context if start == n - 1 and last_context is not None else None
+                self._refresh(q[start], context or self._context_at(q[start]))
+            # Sample ``start`` is within the tolerance now; the fit holds up to the next one beyond it.
+            stop = n
+            if start + 1 < n:
+                moved = q[start + 1 :] - self._q_cached
+                # Stacked dot products, as the per-sample test above computes them (a refresh decided
+                # the same however the stream was cut).
+                distance2 = np.matmul(moved[:, None, :], moved[:, :, None])[:, 0, 0]
+                beyond = np.flatnonzero(distance2 > self._refresh_tolerance2)
+                if beyond.size:
+                    stop = start + 1 + int(beyond[0])
+            if stop - start == 1:  # one sample (a stream of one per message): the plain product is cheaper
+                product = self._fit @ tau_ext[start]
+                wrench[start] = product[:6]
+                unexplained = product[6:]
+                residual[start] = math.sqrt(unexplained @ unexplained)
+            else:
+                products = np.matmul(self._fit, tau_ext[start:stop, :, None])  # (m, 13, 1)
+                wrench[start:stop] = products[:, :6, 0]
+                unexplained = products[:, 6:]
+                residual[start:stop] = np.sqrt(np.matmul(unexplained.transpose(0, 2, 1), unexplained)[:, 0, 0])
             start = stop
-        unexplained = out[:, 6:]
-        return out[:, :6], np.sqrt(np.einsum("ij,ij->i", unexplained, unexplained))
-
-    def _refresh_if_moved(self, q: np.ndarray, context: Context | None = None) -> None:
-        """Refreshes the fit at ``q`` when there is none yet or the joints moved beyond the tolerance
-        (``context``, if given, holds ``q``)."""
-        cached = self._q_cached
-        if cached is not None:
-            moved = q - cached
-            if moved @ moved <= self._refresh_tolerance2:
-                return
-        self._refresh(q, context or self._context_at(q))
+        return wrench, residual
 
     def _context_at(self, q: np.ndarray) -> Context:
         if self._scratch is None:

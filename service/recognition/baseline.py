@@ -14,11 +14,10 @@ the next digit).
 
 from collections import deque
 from dataclasses import dataclass
-from itertools import takewhile
 
 import numpy as np
 
-__all__ = ["REFILL_FRACTION", "BaselineConfig", "BaselinePreview", "SlidingBaseline"]
+__all__ = ["REFILL_FRACTION", "BaselineConfig", "SlidingBaseline"]
 
 REFILL_FRACTION = 0.9
 """The baseline takes a new value only from a window spanning at least this share of ``window_s``."""
@@ -32,18 +31,6 @@ class BaselineConfig:
     """Length of the averaging window [s]."""
     guard_s: float = 0.1
     """How far in the past the window ends [s]: longer than the time a touch takes to be detected."""
-
-
-class BaselinePreview:
-    """What n unfrozen ``step`` calls would return (``corrected``), and what they would change."""
-
-    __slots__ = ("baseline", "corrected", "enter_at", "leave_at", "sums", "t", "x")
-
-    def __init__(self, t, x, baseline, sums, enter_at, leave_at) -> None:
-        self.t, self.x, self.baseline, self.sums = t, x, baseline, sums
-        self.corrected = x - baseline
-        """(n, channels) what each step would return."""
-        self.enter_at, self.leave_at = enter_at, leave_at
 
 
 class SlidingBaseline:
@@ -99,60 +86,3 @@ class SlidingBaseline:
             self._baseline = self._sum / len(self._window)
             self._has_baseline = True
         return x - self._baseline
-
-    def preview_unfrozen(self, t: np.ndarray, x: np.ndarray) -> BaselinePreview | None:
-        """What ``step(t[k], x[k], frozen=False)`` for k = 0..n−1 would return, without changing
-        anything (``commit`` applies the first m of them). None when the block is longer than the
-        guard or the window (samples would pass both edges within it) or no baseline is ready yet:
-        use ``step`` then."""
-        config = self.config
-        if not self._has_baseline or t[-1] - t[0] >= min(config.guard_s, config.window_s):
-            return None
-        guard_edges = t - config.guard_s
-        # Pending samples enter the window at the first step whose guard edge reaches them; window
-        # samples leave at the first step whose window edge has passed them (both edges only rise).
-        # Only the few that move are looked at.
-        last_guard, last_window = float(guard_edges[-1]), float(guard_edges[-1]) - config.window_s
-        entering = list(takewhile(lambda sample: sample[0] <= last_guard, self._pending))
-        leaving = list(takewhile(lambda sample: sample[0] < last_window, self._window))
-        n = len(t)
-        steps = np.arange(n)
-        sums = np.broadcast_to(self._sum, (n, self._channels))
-        counts = np.full(n, len(self._window))
-        if entering:
-            enter_at = np.searchsorted(guard_edges, [sample[0] for sample in entering], side="left")
-            entered = np.searchsorted(enter_at, steps, side="right")  # how many have entered by each step
-            sums = sums + np.vstack([np.zeros(self._channels), np.cumsum([x for _, x in entering], axis=0)])[entered]
-            counts = counts + entered
-        else:
-            enter_at = steps[:0]
-        if leaving:
-            leave_at = np.searchsorted(guard_edges - config.window_s, [sample[0] for sample in leaving], side="right")
-            left = np.searchsorted(leave_at, steps, side="right")
-            sums = sums - np.vstack([np.zeros(self._channels), np.cumsum([x for _, x in leaving], axis=0)])[left]
-            counts = counts - left
-        else:
-            leave_at = steps[:0]
-        if not (counts > 0).all():
-            return None  # the window runs empty (a gap in the stream): ``step`` knows what to keep
-        # The window's span after each step: from its oldest sample left to its newest entered.
-        times = np.array([sample[0] for sample in self._window] + [sample[0] for sample in entering])
-        left_count = np.searchsorted(leave_at, steps, side="right") if leaving else np.zeros(n, int)
-        entered_count = np.searchsorted(enter_at, steps, side="right") if entering else np.zeros(n, int)
-        spans = times[len(self._window) + entered_count - 1] - times[left_count]
-        if not (spans >= REFILL_FRACTION * config.window_s).all():
-            return None  # the window is refilling (after a touch): ``step`` keeps the old value
-        baseline = sums / counts[:, None]
-        return BaselinePreview(t, x, baseline, sums, enter_at, leave_at)
-
-    def commit(self, preview: BaselinePreview, m: int) -> None:
-        """Applies the first ``m`` steps of ``preview`` (m ≤ its length; nothing else may step between)."""
-        if m <= 0:
-            return
-        for _ in range(int(np.count_nonzero(preview.enter_at < m))):
-            self._window.append(self._pending.popleft())
-        for _ in range(int(np.count_nonzero(preview.leave_at < m))):
-            self._window.popleft()
-        self._pending.extend(zip(preview.t[:m].tolist(), preview.x[:m], strict=True))
-        self._sum = np.array(preview.sums[m - 1])
-        self._baseline = preview.baseline[m - 1]

@@ -16,17 +16,18 @@ zero.
 import logging
 import math
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from digitact.service.estimation.estimator import ContactEstimate, ContactEstimator, EstimateBlock, EstimatorConfig
+from digitact.service.estimation.estimator import ContactEstimator, EstimateBlock, EstimatorConfig
 from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT, isolate_contact
-from digitact.service.filters import first_order_run
 from digitact.service.logs import RobotLog
 from digitact.service.models import NUM_JOINTS, RobotModel
 from digitact.service.recognition.baseline import BaselineConfig, SlidingBaseline
 from digitact.service.recognition.segmentation import NoiseLearner, Segment, Segmenter, SegmenterConfig
+from digitact.service.samples import SampleBatch
 
 __all__ = ["CHANNEL_NAMES", "OnlinePipeline", "PipelineConfig", "Touch", "touches_in_log"]
 
@@ -107,6 +108,7 @@ class OnlinePipeline:
         self._joint_variance: np.ndarray | None = None
         self._t_last = -math.inf
         self._level2 = self._joint_threshold2
+        self._k_sigma2 = self.config.segmenter.k_sigma**2
         self._noise_t: float | None = None
         # The joints' noise in the segmenter's learning periods, on the samples it learns from.
         self._joint_learner = NoiseLearner(self.config.segmenter.noise_learning_s, NUM_JOINTS)
@@ -121,28 +123,39 @@ class OnlinePipeline:
         self._touch_start: tuple[float, bool] | None = None  # (t, whether the arm was moving then)
         self._was_moving = False
         self.confirmed_now = False
-        """Whether the last ``advance`` confirmed the touch in progress (``touch_confirmed`` turned True)."""
+        """Whether the last sample ``advance`` took confirmed the touch in progress (``touch_confirmed``
+        turned True)."""
 
-    def step(
-        self,
-        t: float,
-        q: np.ndarray,
-        v: np.ndarray | None = None,
-        tau_measured: np.ndarray | None = None,
-        tau_ext: np.ndarray | None = None,
-    ) -> tuple[ContactEstimate, Touch | None]:
-        """The sample's estimate, and the touch that ended with it (or None)."""
-        estimate = self.estimator.step(t, q, v, tau_measured, tau_ext)
-        if not estimate.is_finite():
-            self.reset_estimator(t)
-            return estimate, None  # never averaged into the baseline nor segmented
-        return estimate, self.advance(t, q, np.concatenate([estimate.tau_ext, estimate.wrench]), estimate.motion)
+    def estimate(self, batch: SampleBatch) -> EstimateBlock:
+        """The estimates of the batch's samples (``ContactEstimator.estimate``); each sample whose
+        estimate was not finite is logged and counted (``estimator_resets``, ``take_resets``), and
+        ``advance`` skips it: it is never averaged into the baseline nor segmented."""
+        block = self.estimator.estimate(batch)
+        for k in block.resets:
+            self._note_reset(float(block.t[k]))
+        return block
 
-    def reset_estimator(self, t: float) -> None:
-        """The estimator's state went non-finite at ``t`` [s] (inputs in range can still meet a singular
-        fit or an overflow): restarts it, as after a gap, and logs and counts it (``estimator_resets``).
-        The baseline and the segmenter go on; the samples with non-finite estimates skip them."""
-        self.estimator.reset()
+    def feed(self, batch: SampleBatch) -> tuple[EstimateBlock, list[Touch]]:
+        """``estimate`` and ``advance`` over a batch: its estimates, and the touches that ended in it."""
+        block = self.estimate(batch)
+        return block, [touch for _, _, touch in self.advance(block, batch.q) if touch is not None]
+
+    def advance(self, block: EstimateBlock, q: np.ndarray) -> Iterator[tuple[int, float, Touch | None]]:
+        """Baseline, segmentation and touch bookkeeping for each sample of ``block`` in order (q (n, 7)
+        its positions), the samples with non-finite estimates skipped: yields (k, its time [s], the touch
+        that ended with sample k or None) after each, so a caller can act between samples
+        (``DigitRecognizer``)."""
+        raw, motion, resets = block.raw, block.motion.tolist(), block.resets
+        step = self._advance_sample
+        for k, t in enumerate(block.t.tolist()):
+            if resets and k in resets:
+                continue
+            yield k, t, step(t, q[k], raw[k], motion[k])
+
+    def _note_reset(self, t: float) -> None:
+        """The estimator restarted after a non-finite estimate at ``t`` [s] (inputs in range can still
+        meet a singular fit or an overflow): counted and logged; the baseline and the segmenter go
+        on."""
         self.estimator_resets += 1
         count = self.estimator_resets
         self._resets.append((t, ESTIMATE_NOT_FINITE, count))
@@ -162,18 +175,6 @@ class OnlinePipeline:
         self._resets.clear()
         return resets
 
-    def estimate_block(
-        self,
-        t: np.ndarray,
-        q: np.ndarray,
-        v: np.ndarray | None = None,
-        tau_measured: np.ndarray | None = None,
-        tau_ext: np.ndarray | None = None,
-    ) -> EstimateBlock:
-        """The estimates of n samples at once (``ContactEstimator.estimate_block``); pass each sample's
-        ``raw`` row to ``advance`` next, in order."""
-        return self.estimator.estimate_block(t, q, v, tau_measured, tau_ext)
-
     @property
     def touch_confirmed(self) -> bool:
         """Whether a touch is in progress and confirmed: it has lasted ``motion_onset_s``, or the arm was
@@ -186,7 +187,7 @@ class OnlinePipeline:
         """When the touch in progress began [s] (None when none is)."""
         return None if self._touch_start is None else self._touch_start[0]
 
-    def advance(self, t: float, q: np.ndarray, raw: np.ndarray, motion: float = 0.0) -> Touch | None:
+    def _advance_sample(self, t: float, q: np.ndarray, raw: np.ndarray, motion: float) -> Touch | None:
         """Baseline, segmentation and touch bookkeeping for one estimated sample: ``raw`` (13,) is
         [τ_ext | pad wrench] at time ``t`` [s] and positions ``q``; ``motion`` the estimate's motion
         weight (``ContactEstimate.motion``). Returns the touch that ended."""
@@ -217,8 +218,9 @@ class OnlinePipeline:
         # (The baseline does take it: held out, the joints' offset changes between touches, which map
         # to Fz shifts of that size, stayed in the corrected signal and started touches that never
         # ended; taken in, the light start of a slow touch-down is lost, not the digit.)
+        tau2 = tau * tau
         if not self.segmenter.in_contact and not moving and not self.segmenter.above_release:
-            self._learn_joint_noise(t, tau)
+            self._learn_joint_noise(t, tau2)
         else:
             # The memory runs on idle time, as the segmenter's: weighted by the touch's length, the
             # first sample after it would replace the learnt noise with its own τ² (levels at floors).
@@ -226,7 +228,7 @@ class OnlinePipeline:
         # While the arm moves, the detection signals count for 1/factor: thresholds factor times higher.
         scale = 1.0 / self.config.moving_threshold_factor if moving else 1.0
         # max_j |τ_j| / level_j, from squares (level² is kept up to date by the noise estimate).
-        arm_level = math.sqrt(float((tau * tau / self._level2).max())) * scale
+        arm_level = math.sqrt(float((tau2 / self._level2).max())) * scale
         ended = self.segmenter.step(t, corrected[FZ] * scale, corrected[TAU2] * scale, arm_level, learn=not moving)
         if learnt_now:
             self._report_noise_floor(t)
@@ -306,44 +308,6 @@ class OnlinePipeline:
             extra={"stream_t": t},
         )
 
-    def advance_idle(self, t: np.ndarray, raw: np.ndarray, motion: np.ndarray | None = None) -> int | None:
-        """``advance`` for the samples of a block while nothing touches, on whole arrays: stops before
-        the first sample that would start a touch (run that one through ``advance``).
-
-        t (n,), raw (n, 13) as for ``advance``. Returns how many samples it took (0..n), or None when
-        the block cannot run this way (a touch is on, the noise floor is being learnt, the baseline or
-        a noise estimate is not ready, the block is too long for the baseline's guard): ``advance``
-        them one by one."""
-        segmenter = self.segmenter
-        if segmenter.in_contact or segmenter.learning_noise or self._joint_variance is None or self._noise_t is None:
-            return None  # the learning period runs through ``advance``
-        if self._was_moving or (motion is not None and motion.any()):
-            # The arm moves in this block (thresholds and learning differ), or has just stopped (the
-            # baseline restarts at the first still sample): sample by sample.
-            return None
-        if segmenter.above_release:
-            return None  # a light press is on: it is not learnt as noise, sample by sample
-        baseline = self.baseline.preview_unfrozen(t, raw)
-        if baseline is None:
-            return None
-        corrected = baseline.corrected
-        tau = corrected[:, :NUM_JOINTS]
-        weights = np.minimum(
-            np.diff(np.concatenate([[self._noise_t], t])) / self.config.segmenter.noise_time_constant_s, 1.0
-        )
-        variance = first_order_run(self._joint_variance, tau * tau, weights)
-        level2 = np.maximum(self._joint_threshold2, self.config.segmenter.k_sigma**2 * variance)
-        arm_level = np.sqrt((tau * tau / level2).max(axis=1))
-        segments = self.segmenter.preview_idle(t, corrected[:, FZ], corrected[:, TAU2], arm_level)
-        if segments is None:
-            return None
-        m = segments.starts
-        if m:
-            self.baseline.commit(baseline, m)
-            self.segmenter.commit_idle(segments, m)
-            self._joint_variance, self._level2, self._noise_t = variance[m - 1], level2[m - 1], float(t[m - 1])
-        return m
-
     def joint_levels(self) -> np.ndarray:
         """(7,) each joint's level for the arm level [N·m]: its contact threshold, raised to k·σ of its
         learnt idle noise."""
@@ -356,14 +320,15 @@ class OnlinePipeline:
             return NO_CONTACT
         return self._isolate_mean(np.asarray(self._touch_q), np.asarray(self._touch_x))
 
-    def _learn_joint_noise(self, t: float, tau: np.ndarray) -> None:
+    def _learn_joint_noise(self, t: float, tau2: np.ndarray) -> None:
+        """One idle sample's squared joint torques ``tau2`` (7,) into the joints' noise variance."""
         dt = 0.0 if self._noise_t is None else t - self._noise_t
         self._noise_t = t
         if self._joint_variance is None:
-            self._joint_variance = tau * tau
+            self._joint_variance = tau2
         else:
             weight = min(dt / self.config.segmenter.noise_time_constant_s, 1.0)
-            self._joint_variance = self._joint_variance + weight * (tau * tau - self._joint_variance)
+            self._joint_variance = self._joint_variance + weight * (tau2 - self._joint_variance)
         self._set_joint_levels()
 
     def _set_joint_levels(self) -> None:
@@ -372,7 +337,7 @@ class OnlinePipeline:
         if self._joint_variance is None:
             self._level2 = self._joint_threshold2
         else:
-            self._level2 = np.maximum(self._joint_threshold2, self.config.segmenter.k_sigma**2 * self._joint_variance)
+            self._level2 = np.maximum(self._joint_threshold2, self._k_sigma2 * self._joint_variance)
 
     def _isolate_mean(self, q: np.ndarray, corrected: np.ndarray) -> int:
         """Where a touch is, from its samples' mean: q (m, 7) and corrected channels (m, 13).
@@ -383,9 +348,10 @@ class OnlinePipeline:
         pad. Measured on 60 realistic sessions: 540 of 540 digits on the pad against 528 by vote, and
         the 74 hands on the arm on the right link either way."""
         tau = corrected[:, :NUM_JOINTS].mean(axis=0)
-        # No context: after a block the observer's holds the block's last sample, not these.
-        wrench, residual = self.estimator.wrench_solver.solve(np.median(q, axis=0), tau)
-        return isolate_contact(tau, wrench, residual, self.config.estimator.isolation, self._joint_threshold)
+        wrench, residual = self.estimator.wrench_solver.solve(np.median(q, axis=0)[None], tau[None])
+        return isolate_contact(
+            tau, wrench[0], float(residual[0]), self.config.estimator.isolation, self._joint_threshold
+        )
 
     def _finish(self, segment: Segment) -> Touch:
         t = np.asarray(self._touch_t)
@@ -420,9 +386,4 @@ def _press_span(t: np.ndarray, x: np.ndarray, fraction: float) -> tuple[np.ndarr
 def touches_in_log(model: RobotModel, log: RobotLog, config: PipelineConfig | None = None) -> list[Touch]:
     """Every touch the online chain finds in a robot log, in order."""
     pipeline = OnlinePipeline(model, config)
-    touches = []
-    for sample in log.samples():
-        _, touch = pipeline.step(*sample)
-        if touch is not None:
-            touches.append(touch)
-    return touches
+    return [touch for batch in log.batches() for touch in pipeline.feed(batch)[1]]

@@ -1,6 +1,6 @@
 """Digits, numbers and touch events from one robot's stream: the online chain plus a digit model.
 
-Per sample, ``DigitRecognizer.step`` runs the online chain (estimate →
+Sample by sample, ``DigitRecognizer.feed`` runs the online chain (estimate →
 baseline → segmentation); when a pad touch long enough to be a digit ends
 (lift-off, after the segmenter's short hold), it is resampled to 100 samples
 and classified, and a ``DigitEvent`` comes out at once. Digits that follow
@@ -30,16 +30,10 @@ from digitact.service.models import RobotModel
 from digitact.service.recognition.model import DigitModel
 from digitact.service.recognition.online import CHANNEL_NAMES, OnlinePipeline, PipelineConfig, Touch
 from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
+from digitact.service.samples import SampleBatch
 from digitact_client.events import UNKNOWN_CONTACT, DigitEvent, NumberEvent, TouchEvent
 
 __all__ = ["DigitEvent", "DigitRecognizer", "NumberEvent", "RecognizerConfig", "TouchEvent", "recognize_log"]
-
-
-BLOCK_MIN_SAMPLES = 4
-"""Shorter blocks go through ``step`` sample by sample."""
-IDLE_RUN_MIN_SAMPLES = 20
-"""Idle stretches shorter than this go through ``advance`` sample by sample: for fewer samples the arrays
-cost more than they save (``benchmarks/chain.py``)."""
 
 
 @dataclass
@@ -93,9 +87,9 @@ class DigitRecognizer:
         self._contact_open = False  # a contact_start went out for the touch in progress
         self._place: int | None = None  # the touch in progress' settled place (None: not settled yet)
         self._next_place_try = 0.0  # when to try to settle it [s]
-        self.last_estimate: ContactEstimate | None = None
+        self._last_block: EstimateBlock | None = None
         self.touching = np.zeros(0, bool)
-        """(n,) after the last ``step``/``step_block``: whether a touch was in progress after each sample."""
+        """(n,) after the last ``feed``: whether a touch was in progress after each sample."""
         self.last_touch_link = NO_CONTACT
         """Where the last touch that ended was (isolation.NO_CONTACT / PAD_CONTACT / an arm link)."""
 
@@ -103,13 +97,6 @@ class DigitRecognizer:
         """The robot says a commanded motion is running (or no longer is): the estimator treats the
         arm as moving from now, before its kinematics show it (``ContactEstimator.set_motion_hint``)."""
         self.pipeline.estimator.set_motion_hint(moving)
-
-    def step(self, t, q, v=None, tau_measured=None, tau_ext=None) -> list[Event]:
-        """Feeds one sample; returns the events that became due with it (its estimate: ``last_estimate``)."""
-        was_touching = self.pipeline.segmenter.in_contact
-        self.last_estimate, touch = self.pipeline.step(t, q, v, tau_measured, tau_ext)
-        self.touching = np.array([self.pipeline.segmenter.in_contact])
-        return self._events(t, was_touching, touch)
 
     def contact_links(self) -> np.ndarray:
         """(n,) where the chain says the last call's samples were touched: NO_CONTACT while no touch is in
@@ -130,95 +117,35 @@ class DigitRecognizer:
         """The touch in progress' settled place (an arm link, PAD_CONTACT); None before it settled."""
         return self._place
 
-    def step_block(
-        self,
-        t: np.ndarray,
-        q: np.ndarray,
-        v: np.ndarray | None = None,
-        tau_measured: np.ndarray | None = None,
-        tau_ext: np.ndarray | None = None,
-    ) -> tuple[EstimateBlock, list[Event]]:
-        """``step`` for n consecutive samples (t (n,), the others (n, 7)): their estimates, and the
-        events that became due, in order. ``last_estimate`` is the last sample's."""
+    def feed(self, batch: SampleBatch) -> tuple[EstimateBlock, list[Event]]:
+        """Feeds n consecutive samples (one is a batch of one): their estimates, and the events that
+        became due, in order (``last_estimate`` is the last sample's)."""
         pipeline = self.pipeline
-        segmenter, advance = pipeline.segmenter, pipeline.advance
-        if len(t) < BLOCK_MIN_SAMPLES:
-            return self._step_each(t, q, v, tau_measured, tau_ext)
-        block = pipeline.estimate_block(t, q, v, tau_measured, tau_ext)
-        raw, motion = block.raw, block.motion.tolist()  # motion as floats for the per-sample path
-        finite = block.finite()
-        all_finite = bool(finite.all())
-        if not all_finite:
-            pipeline.reset_estimator(float(t[np.argmin(finite)]))
-        times = t.tolist()
+        segmenter = pipeline.segmenter
+        block = pipeline.estimate(batch)
+        touching = np.zeros(len(block), bool)
         events: list[Event] = []
-        n, k = len(times), 0
-        touching = np.zeros(n, bool)  # idle runs leave it False
-        idle_runs = all_finite  # a block with non-finite estimates goes sample by sample, skipping them
-        while k < n:
-            if not all_finite and not finite[k]:
-                k += 1
-                continue
-            if idle_runs and not segmenter.in_contact and n - k >= IDLE_RUN_MIN_SAMPLES:
-                # Nothing touches: run on arrays up to the next touch or the next event due.
-                stop = self._next_due(t, k)
-                taken = (
-                    pipeline.advance_idle(t[k:stop], raw[k:stop], block.motion[k:stop])
-                    if stop - k >= IDLE_RUN_MIN_SAMPLES
-                    else 0
-                )
-                if taken is None:
-                    idle_runs = False  # not this block (stream start, a gap): sample by sample
-                else:
-                    k += taken
-                    if k >= n:
-                        break
-            was_touching = segmenter.in_contact
-            touch = advance(times[k], q[k], raw[k], motion[k])
-            touching[k] = segmenter.in_contact
+        was_touching = segmenter.in_contact
+        for k, t, touch in pipeline.advance(block, batch.q):
+            in_contact = touching[k] = segmenter.in_contact
             if (
                 touch is not None
-                or segmenter.in_contact != was_touching
+                or in_contact != was_touching
                 or pipeline.confirmed_now
                 or self._waiting()
-                or self._place_due(times[k])
+                or self._place_due(t)
             ):
-                events += self._events(times[k], was_touching, touch)
-            k += 1
-        self.last_estimate = block.estimate(n - 1)
+                events += self._events(t, was_touching, touch)
+            was_touching = in_contact
+        self._last_block = block
         self.touching = touching
         return block, events
 
-    def _next_due(self, t: np.ndarray, k: int) -> int:
-        """The first index ≥ k at which a waiting tap or number comes due if nothing touches (len(t) if none)."""
-        due = len(t)
-        if self._pending_tap is not None:
-            late = np.flatnonzero(t[k:] - self._pending_tap.segment.t_start > self.config.double_tap_window_s)
-            due = min(due, k + int(late[0])) if late.size else due
-        if self._number:
-            late = np.flatnonzero(t[k:] - self._number[-1].t_end > self.config.number_gap_s)
-            due = min(due, k + int(late[0])) if late.size else due
-        return due
-
-    def _step_each(self, t, q, v, tau_measured, tau_ext) -> tuple[EstimateBlock, list[Event]]:
-        """``step_block`` sample by sample (cheaper for a few samples than the array set-up)."""
-        events: list[Event] = []
-        raw = np.empty((len(t), 13))
-        residual = np.empty(len(t))
-        touching = np.zeros(len(t), bool)
-        for k, t_k in enumerate(t.tolist()):
-            events += self.step(
-                t_k,
-                q[k],
-                None if v is None else v[k],
-                None if tau_measured is None else tau_measured[k],
-                None if tau_ext is None else tau_ext[k],
-            )
-            estimate = self.last_estimate
-            raw[k, :7], raw[k, 7:], residual[k] = estimate.tau_ext, estimate.wrench, estimate.residual
-            touching[k] = self.touching[0]
-        self.touching = touching
-        return EstimateBlock(t, raw, residual, self.pipeline.estimator), events
+    @property
+    def last_estimate(self) -> ContactEstimate | None:
+        """The last sample's estimate (None before any)."""
+        block = self._last_block
+        return None if block is None else block.estimate(len(block) - 1)
 
     def _waiting(self) -> bool:
         """Whether an event may come due without a touch ending (a tap or a number waiting)."""
@@ -343,11 +270,10 @@ def _known(link: int) -> int:
 
 
 def recognize_log(recognizer: DigitRecognizer, log) -> dict[str, list[dict]]:
-    """Every event in a RobotLog, as ``{"digits": [...], "numbers": [...], "touches": [...]}``."""
+    """Every event in a RobotLog (or a ``HintedLog``), as ``{"digits": [...], "numbers": [...],
+    "touches": [...]}``."""
     recognizer.reset()
-    events: list[Event] = []
-    for sample in log.samples():
-        events += recognizer.step(*sample)
+    events: list[Event] = [event for batch in log.batches() for event in recognizer.feed(batch)[1]]
     events += recognizer.finish()
     return {
         "digits": [e.as_dict() for e in events if isinstance(e, DigitEvent)],

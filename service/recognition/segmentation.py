@@ -20,9 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from digitact.service.filters import first_order_run
-
-__all__ = ["IdlePreview", "NoiseLearner", "Segment", "Segmenter", "SegmenterConfig"]
+__all__ = ["NoiseLearner", "Segment", "Segmenter", "SegmenterConfig"]
 
 RESUM_EVERY = 1000
 """Samples between exact recomputations of the detection window's running sums."""
@@ -103,16 +101,6 @@ class Segment:
     @property
     def duration(self) -> float:
         return self.t_end - self.t_start
-
-
-class IdlePreview:
-    """What ``step`` would do over n samples while no touch is on: ``starts`` is the index of the first
-    sample that would start one (n if none); ``commit`` applies the samples before it."""
-
-    __slots__ = ("history", "lows", "starts", "t", "variance")
-
-    def __init__(self, t, history, lows, variance, starts) -> None:
-        self.t, self.history, self.lows, self.variance, self.starts = t, history, lows, variance, starts
 
 
 class NoiseLearner:
@@ -328,72 +316,6 @@ class Segmenter:
             sums[:] = [math.fsum(sample[i] for sample in window) for i in (1, 2, 3)]
         n = len(window)
         return sums[0] / n, sums[1] / n, sums[2] / n
-
-    def preview_idle(
-        self, t: np.ndarray, fz: np.ndarray, tau2: np.ndarray, arm_level: np.ndarray
-    ) -> IdlePreview | None:
-        """What ``step`` would do for n samples (arrays), without changing anything, if no touch is on
-        and none starts (or rises above the release level) before ``starts``. None when a touch is on,
-        the last sample was above the release level, or the noise is not learnt yet (the learning
-        period runs through ``step``)."""
-        if self._active or self.above_release or self._learning or self._variance is None or self._t_prev is None:
-            return None
-        config = self.config
-        n = len(t)
-        window = self._window
-        # The detection window over the samples still in it and the block: means by cumulative sums.
-        history = np.empty((len(window) + n, 4))
-        if window:
-            history[: len(window)] = window
-        history[len(window) :, 0], history[len(window) :, 1] = t, fz
-        history[len(window) :, 2], history[len(window) :, 3] = tau2, arm_level
-        sums = np.vstack([np.zeros(3), np.cumsum(history[:, 1:], axis=0)])
-        highs = np.arange(len(window) + 1, len(window) + n + 1)
-        lows = np.searchsorted(history[:, 0], t - config.smoothing_window_s, side="right")
-        lows = np.maximum(np.minimum(lows, highs - config.smoothing_min_samples), 0)
-        means = (sums[highs] - sums[lows]) / (highs - lows)[:, None]
-        # The idle-noise estimate each sample's thresholds come from (the one before it).
-        dt = np.diff(np.concatenate([[self._t_prev], t]))
-        weights = np.minimum(dt / config.noise_time_constant_s, 1.0)
-        variance = first_order_run(np.array(self._variance), means[:, :2] ** 2, weights)
-        before = np.vstack([np.array(self._variance)[None], variance[:-1]])
-        k = config.k_sigma
-        fz_on = (
-            np.full(n, config.fz_threshold_n)
-            if config.fz_threshold_n is not None
-            else np.maximum(k * np.sqrt(before[:, 0]), config.fz_floor_n)
-        )
-        tau2_on = (
-            np.full(n, config.tau2_threshold_nm)
-            if config.tau2_threshold_nm is not None
-            else np.maximum(k * np.sqrt(before[:, 1]), config.tau2_floor_nm)
-        )
-        # Stop at the first sample that starts a touch or whose |Fz| is above its release level (``step``
-        # keeps that one out of the noise).
-        above = (
-            (np.abs(means[:, 0]) > config.release_fraction * fz_on)
-            | (np.abs(means[:, 1]) > tau2_on)
-            | (means[:, 2] > 1.0)
-        )
-        hits = np.flatnonzero(above)
-        return IdlePreview(t, history, lows, variance, int(hits[0]) if hits.size else n)
-
-    def commit_idle(self, preview: IdlePreview, m: int) -> None:
-        """Applies the first ``m`` ≤ ``preview.starts`` samples of ``preview`` (nothing may step between)."""
-        if m <= 0:
-            return
-        if m > preview.starts:
-            raise ValueError(f"commit_idle: sample {preview.starts} starts a touch, cannot commit {m}")
-        first_kept = int(preview.lows[m - 1])
-        end = len(preview.history) - len(preview.t) + m
-        kept = preview.history[first_kept:end]
-        self._window = deque(map(tuple, kept.tolist()))
-        self._sums = [math.fsum(kept[:, i]) for i in (1, 2, 3)]
-        self._until_resum = RESUM_EVERY
-        self._k += m
-        self._t_prev = float(preview.t[m - 1])
-        self._variance = (float(preview.variance[m - 1, 0]), float(preview.variance[m - 1, 1]))
-        self._update_thresholds()
 
     def abort(self) -> None:
         """Drops the touch in progress as if it had never started (its samples were something else: the
