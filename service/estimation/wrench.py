@@ -154,14 +154,16 @@ class PadWrenchSolver:
                 self._refresh(q[start], context or self._context_at(q[start]))
             # Sample ``start`` is within the tolerance now; the fit holds up to the next one beyond it.
             stop = n
-            if start + 1 < n:
-                moved = q[start + 1 :] - self._q_cached
+            if start + 1 < n and (moved := q[start + 1] - self._q_cached) @ moved > self._refresh_tolerance2:
+                stop = start + 1  # moving: the next sample refreshes too (no look further ahead)
+            elif start + 2 < n:
+                moved = q[start + 2 :] - self._q_cached
                 # Stacked dot products, as the per-sample test above computes them (a refresh decided
                 # the same however the stream was cut).
                 distance2 = np.matmul(moved[:, None, :], moved[:, :, None])[:, 0, 0]
                 beyond = np.flatnonzero(distance2 > self._refresh_tolerance2)
                 if beyond.size:
-                    stop = start + 1 + int(beyond[0])
+                    stop = start + 2 + int(beyond[0])
             if stop - start == 1:  # one sample (a stream of one per message): the plain product is cheaper
                 product = self._fit @ tau_ext[start]
                 wrench[start] = product[:6]
