@@ -32,7 +32,9 @@ training:
   crop_fraction: 0.15
   reject_threshold: 0.6
   no_digit_share: 0.5
-  no_digit_threshold: 0.5
+  # The class's threshold: the largest at which every kind of no-digit touch made from the validation
+  # writers' digits is still rejected at >= 95 % (python tools/no_digit_threshold.py; 0.5 until then).
+  no_digit_threshold: 0.6
   inference_rotations: 3
 threads: 2
 # The cache tools/make_default_model.py has always used: its validation and scored sets sit beside these.

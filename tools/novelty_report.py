@@ -265,7 +265,10 @@ def novelty_section(
         rule = (
             f'the network\'s own "no digit" class (trained on touches made from the training digits: parts '
             f"of digits, two digits' pieces, taps and garbage, `learning/no_digit_cases.py`) has a probability "
-            f"above {model.no_digit_threshold:g}, or {rule[0].lower()}{rule[1:]}"
+            f"above {model.no_digit_threshold:g} (chosen on the validation writers alone: the largest threshold "
+            f"at which every kind of touch below made from their digits is still rejected at ≥ 95 %, "
+            f"`python tools/no_digit_threshold.py`, which also checks it on fresh unseen-style writers), or "
+            f"{rule[0].lower()}{rule[1:]}"
         )
     lines = [
         "## Touches that are no digit",
