@@ -224,14 +224,17 @@ class ContactEstimator:
         if self._passthrough:  # no state to restart: the bad samples are only marked
             block.resets = np.flatnonzero(~finite).tolist()
             return block
-        # Sample j went non-finite: what the observer made after it came from that state. From a
-        # fresh start at sample j + 1 instead.
+        # Sample j went non-finite: what the observer made after it came from that state. From a fresh
+        # start at sample j + 1 instead, the rest one sample at a time, each bad one restarting it again
+        # (a stream that stays bad is slow, not wrong, and costs no more than one pass).
         j = int(np.argmin(finite))
         self.observer.reset()
-        rest = self.estimate(batch[j + 1 :]) if j + 1 < len(batch) else None
-        block.resets = [j] + ([] if rest is None else [j + 1 + i for i in rest.resets])
-        if rest is not None:
-            block.raw[j + 1 :], block.residual[j + 1 :], block.motion[j + 1 :] = rest.raw, rest.residual, rest.motion
+        block.resets = [j]
+        for k in range(j + 1, len(batch)):
+            one = self.estimate(batch[k : k + 1])
+            raw[k], residual[k], block.motion[k] = one.raw[0], one.residual[0], one.motion[0]
+            if one.resets:
+                block.resets.append(k)
         return block
 
     @property
