@@ -7,7 +7,7 @@ import pytest
 
 from digitact.clients.simulation.sessions import SessionConfig, plan_session, simulate_session
 from digitact.clients.simulation.writers import Variant, Writer
-from digitact.service.estimation.estimator import EstimatorConfig
+from digitact.service.estimation.estimator import ContactEstimator, EstimatorConfig
 from digitact.service.estimation.observer import MomentumObserver
 from digitact.service.filters import first_order_run
 from digitact.service.recognition.default_model import load_default_model
@@ -127,3 +127,16 @@ def test_first_order_run_is_the_loop(n, jitter):
         y = y + weights[k] * (values[k] - y)
         expected.append(y)
     np.testing.assert_allclose(first_order_run(start, values, weights), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_a_batch_that_stays_bad_restarts_the_observer_at_every_sample(model, q_home):
+    """Finite torques whose fit overflows at every sample: each estimate is non-finite, each one restarts
+    the observer and is marked, however long the batch (one level of calls, not one per bad sample)."""
+    n = 2000  # past Python's recursion limit
+    estimator = ContactEstimator(model)
+    with np.errstate(over="ignore"):
+        block = estimator.estimate(
+            SampleBatch(np.arange(n) * 1e-3, np.tile(q_home, (n, 1)), None, np.full((n, 7), 1e300))
+        )
+    assert block.resets == list(range(n))
+    assert not block.finite().any()
