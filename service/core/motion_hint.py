@@ -38,7 +38,7 @@ class CommandedMotion:
     """The rule, per robot stream: moving while the commanded position changes (see the module docstring).
 
     ``moving`` gives the verdict per sample, ``message_moving`` the one of a whole message (any of its
-    samples): one vectorized comparison either way. The comparison spans messages (the last commanded
+    samples). The comparison spans messages (the last commanded
     position is kept); a message without commanded positions forgets it. A commanded position equal to
     the measured one ``q`` in every sample of a message is a sender's copy of it (lcm_wire's default,
     a driver with no command to report), not a command: as none.
@@ -78,8 +78,7 @@ class CommandedMotion:
 
     def message_moving(self, q_commanded: np.ndarray | None, q: np.ndarray | None = None) -> bool:
         """Whether the commanded position changed anywhere in the message (False without one)."""
-        steps = self._steps(q_commanded, q)
-        return steps is not None and bool(steps.max() > self._threshold)
+        return bool(self.moving(q_commanded, q).any())
 
 
 class HintedLog:

@@ -204,12 +204,6 @@ class ContactEstimator:
         tau_ext = raw[:, :7]
         if self._passthrough:
             tau_ext[:], motion = batch.tau_ext, np.zeros(len(batch))
-        elif len(batch) == 1:  # a message of one sample, the commonest: the recursion's step without the loop
-            v, observer = batch.v, self.observer
-            tau_ext[0] = observer.update(
-                float(batch.t[0]), batch.q[0], None if v is None else v[0], batch.tau_measured[0]
-            )
-            motion = np.array([self.motion_weight])
         else:
             motion = self.observer.estimate(batch, out=tau_ext)[1]
         context = None if self._passthrough else self.observer.sample_context
@@ -257,7 +251,7 @@ class ContactEstimator:
     def motion_weight(self) -> float:
         """0 while the observer takes the arm to hold still, 1 while moving (0 for observers that do
         not tell: the momentum observer, passthrough)."""
-        return 0.0 if self._passthrough else float(getattr(self.observer, "motion_weight", 0.0))
+        return 0.0 if self._passthrough else float(self.observer.motion_weight)
 
     def _check_inputs(self, tau_measured, tau_ext) -> None:
         if self._passthrough and tau_ext is None:

@@ -267,7 +267,33 @@ class FirstOrderFilter:
         return self.value
 
 
-class MomentumObserver:
+class BatchObserver:
+    """``estimate`` over a SampleBatch, from an observer's one-sample ``update`` and its ``motion_weight``:
+    the loop every observer shares (the recursion itself is each observer's own)."""
+
+    motion_weight = 0.0
+    """How much the observer takes the arm to be moving after the last sample, 0 (still) to 1; an
+    observer that does not tell motion keeps 0."""
+
+    def update(self, t: float, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
+        """One sample's step: τ̂_ext (7,) after the sample at ``t`` [s] (each observer's own recursion)."""
+        raise NotImplementedError
+
+    def estimate(self, batch: SampleBatch, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(τ̂_ext (n, 7) [N·m] — written into ``out`` when given —, motion weights (n,)) after each of the
+        batch's samples, in order (``update``; v None: estimated from q). The batch's arrays are kept
+        until the next call: do not modify them. Raises ValueError when ``t`` does not increase."""
+        t, q, v, tau = batch.t.tolist(), batch.q, batch.v, batch.tau_measured
+        out = np.empty((len(t), NUM_JOINTS)) if out is None else out
+        motion = np.empty(len(t))
+        update = self.update
+        for k, t_k in enumerate(t):
+            out[k] = update(t_k, q[k], None if v is None else v[k], tau[k])
+            motion[k] = self.motion_weight
+        return out, motion
+
+
+class MomentumObserver(BatchObserver):
     """Discrete-time generalized-momentum observer (De Luca; Haddadin et al. 2017).
 
     ``update`` takes one sample and returns τ̂_ext, a first-order filtered copy
@@ -327,17 +353,6 @@ class MomentumObserver:
         self._r = np.zeros(NUM_JOINTS)
         self._velocity.reset()
         self._bias.reset()
-
-    def estimate(self, batch: SampleBatch, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(τ̂_ext (n, 7) [N·m] after each of the batch's samples — written into ``out`` when given —,
-        motion weights (n,): zeros, this observer does not tell motion). v None: estimated from q. The
-        batch's arrays are kept until the next call: do not modify them. Raises ValueError when ``t``
-        does not increase."""
-        t, q, v, tau = batch.t.tolist(), batch.q, batch.v, batch.tau_measured
-        out = np.empty((len(t), NUM_JOINTS)) if out is None else out
-        for k, t_k in enumerate(t):
-            out[k] = self.update(t_k, q[k], None if v is None else v[k], tau[k])
-        return out, np.zeros(len(t))
 
     def update(self, t: float, q: np.ndarray, v: np.ndarray | None, tau_measured: np.ndarray) -> np.ndarray:
         """The recursion's step, one sample: τ̂_ext (7,) after the sample at ``t`` [s] (``estimate``

@@ -54,9 +54,8 @@ from pydrake.multibody.tree import MultibodyForces
 
 from digitact.service.estimation.chain_filter import ChainFilter, readout_noise_gain
 from digitact.service.estimation.keyframes import Keyframe
-from digitact.service.estimation.observer import MomentumObserver, MomentumObserverConfig
+from digitact.service.estimation.observer import BatchObserver, MomentumObserver, MomentumObserverConfig
 from digitact.service.models import JOINT_NAMES, NUM_JOINTS, RobotModel
-from digitact.service.samples import SampleBatch
 
 __all__ = [
     "RippleModel",
@@ -299,7 +298,7 @@ class RippleModel:
             self.coefficients[joints], self.covariance[joints] = x, P
 
 
-class SplitObserver:
+class SplitObserver(BatchObserver):
     """τ̂_ext from q and the measured torques, sample by sample (one instance per robot stream).
 
     The same interface as ``MomentumObserver``: ``estimate``, ``update``, ``reset`` and ``context``;
@@ -652,17 +651,6 @@ class SplitObserver:
             q_key = x[start + 1 : start + 1 + NUM_JOINTS]
             self.keyframe.move_to(q_key, np.array(x[start + 1 + NUM_JOINTS : start + 1 + 2 * NUM_JOINTS]))
             self._plant.SetPositions(self._context, self.keyframe.q)
-
-    def estimate(self, batch: SampleBatch, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(τ̂_ext (n, 7) [N·m] — written into ``out`` when given —, motion weights β (n,)) after each
-        of the batch's samples, in order (see ``update``)."""
-        t, q, v, tau = batch.t.tolist(), batch.q, batch.v, batch.tau_measured
-        out = np.empty((len(t), NUM_JOINTS)) if out is None else out
-        motion = np.empty(len(t))
-        for k, t_k in enumerate(t):
-            out[k] = self.update(t_k, q[k], None if v is None else v[k], tau[k])
-            motion[k] = self._beta
-        return out, motion
 
 
 def make_observer(model: RobotModel, config: MomentumObserverConfig | None = None):

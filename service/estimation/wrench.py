@@ -150,7 +150,7 @@ class PadWrenchSolver:
         while start < n:
             cached = self._q_cached
             if cached is None or (moved := q[start] - cached) @ moved > self._refresh_tolerance2:
-                context = last_context if start == n - 1 and last_context is not None else None
+                context = last_context if start == n - 1 else None
                 self._refresh(q[start], context or self._context_at(q[start]))
             # Sample ``start`` is within the tolerance now; the fit holds up to the next one beyond it.
             stop = n
