@@ -121,10 +121,10 @@ def training_sets(recipe_path: Path) -> list[dict]:
     return build_datasets(recipe, cache_dir=REPO / recipe.cache_dir, progress=print)
 
 
-def dataset(name: str) -> tuple[dict, dict]:
-    """The named dataset's arrays and metadata (simulated first if not cached)."""
+def dataset(name: str, specs: dict[str, DatasetSpec] = DATASETS) -> tuple[dict, dict]:
+    """The named dataset's arrays and metadata (simulated first if not cached); ``specs`` names it."""
     folder = WORK / name.replace(" ", "_").replace(",", "")
-    arrays = cached_dataset(DATASETS[name], folder, workers=os.cpu_count() or 1, progress=print)
+    arrays = cached_dataset(specs[name], folder, workers=os.cpu_count() or 1, progress=print)
     return arrays, json.loads(str(arrays["metadata"]))
 
 

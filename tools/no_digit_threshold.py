@@ -11,8 +11,8 @@ been made and judges it on writers nobody has looked at:
    each group's digits is still rejected at ≥ 95 % (``TARGET_REJECTED``).
 2. The check: fresh writers of the held-out style family (``FRESH_SETS``: seeds and writer numbers no
    other set uses), every variant, fast and full physics, simulated as the scored sets are and read at
-   the shipped threshold and at the rule's: the real digits turned away as no digit, the kinds of
-   touch made from them rejected, and the digits read right.
+   0.5 (shipped before the rule), at the shipped threshold and at the rule's: the real digits turned
+   away as no digit, the kinds of touch made from them rejected, and the digits read right.
 
 Prints both tables, then one JSON object on the last line. The fresh sets are cached beside the others
 (out/default_model_work/; about ten minutes to simulate on two cores).
@@ -22,13 +22,19 @@ Prints both tables, then one JSON object on the last line. The fresh sets are ca
 
 import argparse
 import json
-import os
 
 import numpy as np
-from make_default_model import DATASETS, STYLE_VALIDATION_SETS, UNSEEN_STYLE, VALIDATION_SETS, WORK, every_variant
+from make_default_model import (
+    DATASETS,
+    STYLE_VALIDATION_SETS,
+    UNSEEN_STYLE,
+    VALIDATION_SETS,
+    dataset,
+    every_variant,
+    stacked,
+)
 from novelty_report import TARGET_REJECTED
 
-from digitact.learning.datasets import cached_dataset
 from digitact.learning.evaluation.non_digits import non_digits
 from digitact.service.recognition.default_model import default_model_dir
 from digitact.service.recognition.model import DigitModel, Prediction
@@ -36,6 +42,8 @@ from digitact.service.recognition.online import CHANNEL_NAMES
 
 GRID = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
 """The thresholds the rule may choose among."""
+BEFORE_RULE = 0.5
+"""The threshold shipped until this rule chose one (``TrainingConfig``'s default): always compared."""
 LISTED_KINDS = ("noise", "constant offset", "shuffled in time", "a third of a digit", "half a digit", "tap")
 """The touches issue 18 names (two halves of different digits joined are reported, not ruled on)."""
 FRESH_SETS = {
@@ -48,16 +56,9 @@ FRESH_SETS = {
 }
 
 
-def load(name: str, spec) -> dict:
-    """A dataset's arrays, from the tools' cache (simulated first if missing)."""
-    folder = WORK / name.replace(" ", "_").replace(",", "")
-    return cached_dataset(spec, folder, workers=os.cpu_count() or 1, progress=print)
-
-
 def pooled(names: list[str], specs: dict) -> dict:
-    """The digits ``X`` and labels ``digit`` of several datasets, one after the other."""
-    parts = [load(name, specs[name]) for name in names]
-    return {key: np.concatenate([part[key] for part in parts]) for key in ("X", "digit")}
+    """The digits ``X`` and labels ``digit`` of several datasets of ``specs``, one after the other."""
+    return stacked([dataset(name, specs)[0] for name in names], ("X", "digit"))
 
 
 def shares_at(prediction: Prediction, thresholds) -> tuple[np.ndarray, np.ndarray]:
@@ -120,7 +121,7 @@ def main() -> None:
     print(f"\nthe rule (every listed kind ≥ {TARGET_REJECTED * 100:.0f} % in every group) chooses {chosen:g}")
 
     fresh = {"fresh unseen-style writers": pooled(list(FRESH_SETS), FRESH_SETS)}
-    compared = sorted({shipped, chosen})
+    compared = sorted({BEFORE_RULE, shipped, chosen})
     check = kinds_table(model, fresh, compared)
     print_table("Fresh unseen-style writers (judges; never used to choose)", check, compared)
     group = fresh["fresh unseen-style writers"]
