@@ -409,6 +409,9 @@ def main() -> None:
     parser.add_argument("--batches", default="1,5,10,20", help="batch sizes compared at --batch-robots (none: skip)")
     parser.add_argument("--batch-robots", type=int, default=4, help="N for the batch-size comparison")
     parser.add_argument("--workers", type=int, default=0, help="the server's session_workers (0: in its process)")
+    parser.add_argument(
+        "--chain-threads", type=int, default=4, help="the server's chain_threads (0: on its event loop)"
+    )
     parser.add_argument("--model", help="digit model folder for the server (default: the shipped one)")
     parser.add_argument("--layout", choices=("block", "samples"), default="block", help="how a message holds samples")
     parser.add_argument(
@@ -423,7 +426,8 @@ def main() -> None:
     config = Path(os.environ.get("TMPDIR", "/tmp")) / f"digitact-bench-{port}.yaml"
     metrics_port = free_port()
     config.write_text(
-        f"port: {port}\nmetrics_port: {metrics_port}\nchain_threads: 4\nsession_workers: {args.workers}\n"
+        f"port: {port}\nmetrics_port: {metrics_port}\nchain_threads: {args.chain_threads}\n"
+        f"session_workers: {args.workers}\n"
         "service:\n  limits:\n    max_robots: 256\n"
     )
     server = start_server("--config", str(config), *(["--model", args.model] if args.model else []))
@@ -468,6 +472,7 @@ def main() -> None:
         "date": time.strftime("%Y-%m-%d"),
         "batch": args.batch,
         "session_workers": args.workers,
+        "chain_threads": args.chain_threads,
         "layout": args.layout,
         "largest_n": best,
         **cpu_figures(rows),

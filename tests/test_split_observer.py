@@ -18,6 +18,7 @@ from digitact.service.estimation.chain_filter import (
 from digitact.service.estimation.estimator import ContactEstimator, EstimatorConfig, estimate_log
 from digitact.service.estimation.observer import MomentumObserverConfig
 from digitact.service.estimation.split_observer import (
+    RunningPositionNoise,
     SplitObserver,
     choose_kinematic_bandwidth,
     momentum_noise,
@@ -78,6 +79,29 @@ def test_position_noise_reads_white_noise_and_ignores_smooth_motion():
     estimate = position_noise(motion + rng.normal(0.0, 1.0, motion.shape) * sigma)
     np.testing.assert_allclose(estimate, sigma, rtol=0.15)
     assert position_noise(motion).max() < 1e-8  # the motion alone leaves almost nothing
+
+
+def test_the_running_noise_is_position_noise_bit_for_bit_at_every_length():
+    # The auto estimator asks for v's noise every 4 samples of its learning window; the running form
+    # must give exactly the number the batch statistic gives, or the datasets' estimates would move.
+    rng = np.random.default_rng(2)
+    for trial in range(30):
+        n = int(rng.integers(4, 300))
+        scale = 10.0 ** rng.uniform(-9, 0)
+        series = np.cumsum(rng.normal(size=(n, 7)), axis=0) * scale + rng.normal(size=(n, 7)) * scale
+        running = RunningPositionNoise()
+        for k in range(n):
+            running.add(series[k])
+            if k >= 3:
+                assert np.array_equal(running.noise(), position_noise(series[: k + 1])), (trial, k)
+    with pytest.raises(ValueError, match="at least 4"):
+        running = RunningPositionNoise()
+        running.add(series[0])
+        running.noise()
+    running = RunningPositionNoise()
+    for row in np.vstack([series[:5], np.full((1, 7), np.nan), series[5:9]]):
+        running.add(row)
+    assert np.isnan(running.noise()).all()  # as np.median answers once a NaN is in
 
 
 def test_a_noisier_encoder_gets_a_narrower_filter_within_its_budget(model):

@@ -45,6 +45,7 @@ motion test would fire on writing: a finger's stroke on the compliant arm
 drives the filtered acceleration to 0.27–0.49 rad/s², the threshold's 0.3.
 """
 
+import bisect
 import math
 from collections.abc import Callable
 from dataclasses import replace
@@ -59,6 +60,7 @@ from digitact.service.models import JOINT_NAMES, NUM_JOINTS, RobotModel
 
 __all__ = [
     "RippleModel",
+    "RunningPositionNoise",
     "SplitObserver",
     "choose_kinematic_bandwidth",
     "make_observer",
@@ -81,6 +83,67 @@ def position_noise(q: np.ndarray) -> np.ndarray:
     """
     third = np.diff(np.asarray(q, float), n=3, axis=0)
     return _MAD_TO_STD * np.median(np.abs(third), axis=0) / _THIRD_DIFFERENCE_GAIN
+
+
+class RunningPositionNoise:
+    """``position_noise`` of a growing series, bit for bit, at O(log n) a sample instead of O(n) a query.
+
+    The ``auto`` estimator asks for v's noise every few samples of its learning window; recomputing
+    the median of every third difference each time made the window O(n²) (~10 % of a short stream's
+    server time). This keeps the third differences' absolute values sorted per joint instead, computed
+    in ``np.diff``'s order of operations, so the figure is the same number ``position_noise`` gives.
+    """
+
+    __slots__ = ("_count", "_differences", "_last", "_nan", "_sorted")
+
+    def __init__(self) -> None:
+        self._count = 0
+        self._last: list[np.ndarray] = []  # the newest value, first and second differences
+        self._sorted: list[list[float]] = [[] for _ in range(NUM_JOINTS)]
+        self._nan = False
+
+    def add(self, x: np.ndarray) -> None:
+        """Appends one (7,) sample (copied: callers' block views may be reused)."""
+        x = np.array(x, dtype=float)
+        last = self._last
+        self._count += 1
+        if not last:
+            last.append(x)
+            return
+        first = x - last[0]
+        last[0] = x
+        if len(last) == 1:
+            last.append(first)
+            return
+        second = first - last[1]
+        last[1] = first
+        if len(last) == 2:
+            last.append(second)
+            return
+        third = np.abs(second - last[2])
+        last[2] = second
+        for values, value in zip(self._sorted, third.tolist(), strict=True):
+            if value != value:  # NaN: np.median's answer is NaN from here on
+                self._nan = True
+            else:
+                bisect.insort(values, value)
+
+    def __len__(self) -> int:
+        return self._count
+
+    def noise(self) -> np.ndarray:
+        """(7,) what ``position_noise`` gives for the samples so far (needs 4 or more)."""
+        if self._count < 4:
+            raise ValueError(f"needs at least 4 samples, has {self._count}")
+        if self._nan:
+            return np.full(NUM_JOINTS, np.nan)
+        n = self._count - 3
+        middle = n // 2
+        if n % 2:
+            medians = [values[middle] for values in self._sorted]
+        else:
+            medians = [(values[middle - 1] + values[middle]) / 2.0 for values in self._sorted]
+        return _MAD_TO_STD * np.array(medians) / _THIRD_DIFFERENCE_GAIN
 
 
 MIN_LEARNING_SAMPLES = 32
@@ -397,6 +460,7 @@ class SplitObserver(BatchObserver):
         if self.ripple is not None:
             self.ripple.clear()
         self._learning: list[tuple[float, np.ndarray, np.ndarray]] | None = None
+        self._learning_v: RunningPositionNoise | None = None
 
     def _set_chain(self, chain: ChainFilter) -> None:
         """Uses ``chain``, on [q (7) | s (7)]: the kinematics and the static torque through the same H."""
@@ -421,15 +485,19 @@ class SplitObserver(BatchObserver):
         self._slow = True
         self._last_motion_t = -math.inf
         self._learning = [(t, q, s, v)] if self.config.adapt_bandwidth or self._momentum is not None else None
+        self._learning_v: RunningPositionNoise | None = None
+        if self._momentum is not None and v is not None:
+            self._learning_v = RunningPositionNoise()  # v's noise, while every sample carries v
+            self._learning_v.add(v)
 
-    def _velocity_is_clean(self, learning: list, mass_matrix: np.ndarray, dt: float) -> bool:
+    def _velocity_is_clean(self, mass_matrix: np.ndarray, dt: float) -> bool:
         """Whether every sample so far carried v and the momentum observer would make its noise
         small enough (``momentum_noise`` within ``dynamic_noise_nm``); records the noise."""
-        if not all(sample[3] is not None for sample in learning):
+        if self._learning_v is None:
             self.velocity_noise_rad_s = None
             return False
         # The same third-difference statistic as for q: white noise on v, not the arm's motion.
-        self.velocity_noise_rad_s = position_noise(np.array([sample[3] for sample in learning]))
+        self.velocity_noise_rad_s = self._learning_v.noise()
         noise = momentum_noise(mass_matrix, self.velocity_noise_rad_s, dt, self.config.gain)
         return noise <= self.config.dynamic_noise_nm
 
@@ -442,13 +510,18 @@ class SplitObserver(BatchObserver):
         a single third difference: ~1e-3 rad/s against ~1e-9 for an exact one)."""
         learning = self._learning
         learning.append((t, q, s, v))
+        if self._learning_v is not None:
+            if v is None:
+                self._learning_v = None  # a sample without v: v cannot be used for this stream
+            else:
+                self._learning_v.add(v)
         config = self.config
         done = t - learning[0][0] >= config.noise_learning_s and len(learning) >= MIN_LEARNING_SAMPLES
         if self._momentum is not None and not done and len(learning) % 4 == 0:
             times = np.array([learning[0][0], learning[-1][0]])
             dt = float(np.diff(times)[0]) / (len(learning) - 1)
             self._momentum_provisional = self._velocity_is_clean(
-                learning, self.keyframe.mass_matrix(self._plant, self._context), dt
+                self.keyframe.mass_matrix(self._plant, self._context), dt
             )
         if not done:
             return
@@ -460,7 +533,9 @@ class SplitObserver(BatchObserver):
         self.position_noise_rad = np.maximum(
             position_noise(np.array([sample[1] for sample in learning])), POSITION_NOISE_FLOOR_RAD
         )
-        if self._momentum is not None and self._velocity_is_clean(learning, mass_matrix, dt):
+        clean = self._momentum is not None and self._velocity_is_clean(mass_matrix, dt)
+        self._learning_v = None
+        if clean:
             self._use_momentum = True  # it has run on every sample since the start: no jump
             return
         if not config.adapt_bandwidth:
@@ -636,7 +711,7 @@ class SplitObserver(BatchObserver):
         start = 4 + NUM_JOINTS
         self._chain.state = np.array(x[start : start + n * m]).reshape(n, m)
         self._chain.last_input = np.array(x[start + n * m : start + n * m + m])
-        self._learning = None
+        self._learning = self._learning_v = None
         if self.ripple is not None:
             # Not part of the vector (a Drake system keeps nothing else): the system runs without it.
             self.ripple.clear()
