@@ -412,6 +412,9 @@ def main() -> None:
     parser.add_argument(
         "--chain-threads", type=int, default=4, help="the server's chain_threads (0: on its event loop)"
     )
+    parser.add_argument(
+        "--inline-samples", type=int, default=50, help="the server's inline_samples (0: every message to the threads)"
+    )
     parser.add_argument("--model", help="digit model folder for the server (default: the shipped one)")
     parser.add_argument("--layout", choices=("block", "samples"), default="block", help="how a message holds samples")
     parser.add_argument(
@@ -427,7 +430,7 @@ def main() -> None:
     metrics_port = free_port()
     config.write_text(
         f"port: {port}\nmetrics_port: {metrics_port}\nchain_threads: {args.chain_threads}\n"
-        f"session_workers: {args.workers}\n"
+        f"inline_samples: {args.inline_samples}\nsession_workers: {args.workers}\n"
         "service:\n  limits:\n    max_robots: 256\n"
     )
     server = start_server("--config", str(config), *(["--model", args.model] if args.model else []))
@@ -473,6 +476,7 @@ def main() -> None:
         "batch": args.batch,
         "session_workers": args.workers,
         "chain_threads": args.chain_threads,
+        "inline_samples": args.inline_samples,
         "layout": args.layout,
         "largest_n": best,
         **cpu_figures(rows),

@@ -22,6 +22,9 @@ class HostedSession(Protocol):
     robot_id: str
     session_id: str
     reply_mode: str
+    computes_in_process: bool
+    """True when ``feed_message`` only computes here (it waits on no other process), so the servicer
+    may feed a small message on its event loop."""
 
     @property
     def samples_in(self) -> int: ...
@@ -49,6 +52,8 @@ class SessionHost(Protocol):
 
 class LocalSession:
     """A ``RobotSession`` in this process, fed whole messages."""
+
+    computes_in_process = True
 
     def __init__(self, session: RobotSession) -> None:
         self.session = session

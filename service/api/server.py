@@ -88,7 +88,9 @@ class DigiTactServer:
         self.config = config or ServerConfig()
         self._core_factory = (lambda: core) if core is not None else core_factory
         self.metrics = ServiceMetrics()
-        self.servicer = DigiTactServicer(self.metrics, chain_threads=self.config.chain_threads)
+        self.servicer = DigiTactServicer(
+            self.metrics, chain_threads=self.config.chain_threads, inline_samples=self.config.inline_samples
+        )
         self.health: health.aio.HealthServicer | None = None
         self.port: int | None = None
         self.host: SessionHost | None = None
@@ -101,6 +103,11 @@ class DigiTactServer:
             raise ServerSetupError(
                 f"chain_threads: {self.config.chain_threads} (0 feeds on the event loop, which session workers' "
                 "blocking replies cannot share; give at least 1 with session_workers, never fewer than 0)"
+            )
+        if self.config.inline_samples < 0:
+            raise ServerSetupError(
+                f"inline_samples: {self.config.inline_samples} (samples in a message fed on the event loop; "
+                "0 or more, 0 sends every message to the chain threads)"
             )
         self.token = read_token(self.config.token_file)
         self.credentials = _credentials(self.config)

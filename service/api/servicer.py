@@ -1,9 +1,11 @@
 """The DigiTact servicer on grpc.aio: convert → call the core → convert, and map errors.
 
-Open streams hold no thread: each waits on the server's event loop. What takes CPU or may block
-(a robot's chain, a session worker's reply, opening and closing sessions, Classify) runs in the
+Open streams hold no thread: each waits on the server's event loop. What takes long or may block
+(a big block's chain, a session worker's reply, opening and closing sessions, Classify) runs in the
 servicer's thread pools; one call at a time per robot stream, so a robot's messages keep their order,
-and the loop stays free for health checks, unary calls and new streams however many are open.
+and the loop stays free for health checks, unary calls and new streams however many are open. A
+small message to a session in this process (≤ ``inline_samples``, a few ms at most) is fed on the
+loop itself: the hop to a thread and back costs more than its chain.
 """
 
 import asyncio
@@ -120,13 +122,18 @@ async def queue_items(queue, context: grpc.aio.ServicerContext) -> AsyncIterator
 class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
     """Serves one DigiTactCore; until ``attach`` every call gets UNAVAILABLE."""
 
-    def __init__(self, metrics: ServiceMetrics | None = None, *, chain_threads: int = 4) -> None:
+    def __init__(
+        self, metrics: ServiceMetrics | None = None, *, chain_threads: int = 4, inline_samples: int = 50
+    ) -> None:
         """``chain_threads`` 0: robots' messages are fed on the event loop itself (no thread hop, ~10 % less
-        CPU per sample, but a slow call delays every stream); sessions still open and close in a thread."""
+        CPU per sample, but a slow call delays every stream); sessions still open and close in a thread.
+        Otherwise a message of at most ``inline_samples`` samples to a session that computes in this
+        process is fed on the loop, larger ones in the threads (``ServerConfig.inline_samples``)."""
         self.core: DigiTactCore | None = None
         self.host: SessionHost | None = None
         self.metrics = metrics or ServiceMetrics()
         self._feed_on_loop = chain_threads == 0
+        self._inline_samples = inline_samples
         self._chains = ThreadPoolExecutor(max(1, chain_threads), thread_name_prefix="digitact-chain")
         # Classify gets its own thread so a busy fleet of robots cannot queue it.
         self._unary = ThreadPoolExecutor(1, thread_name_prefix="digitact-classify")
@@ -188,7 +195,9 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
                     await asyncio.wrap_future(last)
                     if converters.sample_count(message) == 0:
                         continue
-                if self._feed_on_loop:
+                if self._feed_on_loop or (
+                    session.computes_in_process and converters.sample_count(message) <= self._inline_samples
+                ):
                     replies = self._feed(session, message)
                 else:
                     last = self._chains.submit(self._feed, session, message)

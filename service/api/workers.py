@@ -146,6 +146,8 @@ class SessionWorkers:
 class RemoteSession:
     """A robot's session living in a worker; what the servicer and the core need of a session."""
 
+    computes_in_process = False  # every call waits on the worker's reply
+
     def __init__(self, workers: SessionWorkers, worker: int, robot_id: str, session_id: str) -> None:
         self._workers, self._worker = workers, worker
         self.robot_id, self.session_id = robot_id, session_id

@@ -107,6 +107,12 @@ class ServerConfig:
     themselves hold no thread). More than the robots that feed at once gains nothing. 0: feed on the
     event loop (no thread hop, ~10 % less CPU per sample; a slow call delays every stream; not with
     session_workers, whose replies block)."""
+    inline_samples: int = 50
+    """A message of at most this many samples, to a session in the server process, is fed on the event
+    loop itself: its chain (≤ ~2 ms, a classification included) costs less than the hop to a chain
+    thread and back (~10 % of the server's CPU per sample, half its p99 at 5 robots; docs/benchmarks.md).
+    Larger messages, up to ``max_samples_per_message``, go to the chain threads, so one robot's big
+    block never stalls the other streams. 0: every message to the threads."""
     grace_s: float = 5.0
     """On SIGTERM/SIGINT, how long open streams may take to finish [s]."""
     session_workers: int = 0
