@@ -12,7 +12,7 @@ from digitact.service.estimation.observer import MomentumObserver
 from digitact.service.filters import first_order_run
 from digitact.service.recognition.default_model import load_default_model
 from digitact.service.recognition.online import PipelineConfig
-from digitact.service.recognition.recognizer import DigitRecognizer, RecognizerConfig
+from digitact.service.recognition.recognizer import DigitEvent, DigitRecognizer, RecognizerConfig
 from digitact.service.samples import SampleBatch
 
 CUTS = (1, 10, 37, None)
@@ -69,6 +69,20 @@ def test_how_a_stream_is_cut_into_messages_changes_nothing(model, busy_session, 
         events, estimates = run(model, busy_session, cut=cut, **options)
         assert events == reference_events, f"messages of {cut}"
         np.testing.assert_array_equal(estimates, reference, err_msg=f"messages of {cut}")
+
+
+def test_a_digit_classified_ahead_is_the_one_classified_at_its_end(model, busy_session):
+    """Fed a sample at a time, each digit is classified while its touch is ending (before the message
+    that ends it); the events are those of the whole log in one batch, which never classifies ahead."""
+    whole = SampleBatch(busy_session["t"], busy_session["q"], busy_session["v"], busy_session["tau_measured"])
+    digits = {}
+    for cut in (1, len(whole)):
+        recognizer = DigitRecognizer(model, load_default_model())
+        events = [e for start in range(0, len(whole), cut) for e in recognizer.feed(whole[start : start + cut])[1]]
+        digits[cut] = ([e for e in events if isinstance(e, DigitEvent)], recognizer.classified_ahead)
+    (one_by_one, ahead), (in_one_batch, none_ahead) = digits[1], digits[len(whole)]
+    assert len(one_by_one) == 3 and one_by_one == in_one_batch  # the same digits, probabilities and all
+    assert ahead >= 3 and none_ahead == 0
 
 
 def test_the_pad_wrench_follows_what_drake_applied(model, busy_session):

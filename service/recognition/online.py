@@ -29,7 +29,7 @@ from digitact.service.recognition.baseline import BaselineConfig, SlidingBaselin
 from digitact.service.recognition.segmentation import NoiseLearner, Segment, Segmenter, SegmenterConfig
 from digitact.service.samples import SampleBatch
 
-__all__ = ["CHANNEL_NAMES", "OnlinePipeline", "PipelineConfig", "Touch", "touches_in_log"]
+__all__ = ["CHANNEL_NAMES", "OnlinePipeline", "PipelineConfig", "Touch", "TouchSamples", "touches_in_log"]
 
 CHANNEL_NAMES = (*(f"tau{j}" for j in range(1, NUM_JOINTS + 1)), "Fx", "Fy", "Fz", "Mx", "My", "Mz")
 RESETS_KEPT = 16
@@ -85,6 +85,44 @@ class Touch:
     """On the pad and long enough to be a digit."""
 
 
+class TouchSamples:
+    """The samples of the touch in progress, in arrays grown by doubling: at a touch's end its
+    channels are a slice, not thousands of rows stacked then (≈ 1.5 ms on the message that ends a
+    digit, which its latency waits for)."""
+
+    __slots__ = ("_q", "_t", "_x", "n")
+
+    def __init__(self, capacity: int = 1024) -> None:
+        self._t = np.empty(capacity)
+        self._x = np.empty((capacity, len(CHANNEL_NAMES)))
+        self._q = np.empty((capacity, NUM_JOINTS))
+        self.n = 0
+
+    def clear(self) -> None:
+        """Forgets the samples (a new touch begins)."""
+        self.n = 0
+
+    def append(self, t: float, channels: np.ndarray, q: np.ndarray) -> None:
+        """One sample: its time [s], corrected channels (13,) and positions (7,)."""
+        n = self.n
+        if n == len(self._t):
+            self._t = np.concatenate([self._t, np.empty(n)])
+            self._x = np.concatenate([self._x, np.empty((n, len(CHANNEL_NAMES)))])
+            self._q = np.concatenate([self._q, np.empty((n, NUM_JOINTS))])
+        self._t[n] = t
+        self._x[n] = channels
+        self._q[n] = q
+        self.n = n + 1
+
+    def __len__(self) -> int:
+        return self.n
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t (n,), channels (n, 13), q (n, 7)): views, valid until the next ``append`` or ``clear``."""
+        n = self.n
+        return self._t[:n], self._x[:n], self._q[:n]
+
+
 class OnlinePipeline:
     """Feeds samples through estimation, baseline and segmentation; returns touches as they end."""
 
@@ -102,9 +140,7 @@ class OnlinePipeline:
         self.estimator.reset()
         self.baseline.reset()
         self.segmenter.reset()
-        self._touch_t: list[float] = []
-        self._touch_x: list[np.ndarray] = []
-        self._touch_q: list[np.ndarray] = []
+        self._touch = TouchSamples()
         self._joint_variance: np.ndarray | None = None
         self._t_last = -math.inf
         self._level2 = self._joint_threshold2
@@ -248,10 +284,8 @@ class OnlinePipeline:
             return None
         if self.segmenter.in_contact or ended is not None:
             if not was_touching:
-                self._touch_t, self._touch_x, self._touch_q = [], [], []
-            self._touch_t.append(t)
-            self._touch_x.append(corrected)
-            self._touch_q.append(q)
+                self._touch.clear()
+            self._touch.append(t, corrected, q)
         if ended is not None and ended.cut:
             # Too long for a touch: more likely the signal's level moved (a payload, a drift) or the
             # noise rose above the thresholds. Start a new baseline from here rather than stay frozen
@@ -316,9 +350,10 @@ class OnlinePipeline:
     def current_touch_link(self) -> int:
         """Where the touch in progress is so far (its mean signal isolated), or NO_CONTACT when none is
         or it is unclear."""
-        if not self.segmenter.in_contact or not self._touch_x:
+        if not self.segmenter.in_contact or not len(self._touch):
             return NO_CONTACT
-        return self._isolate_mean(np.asarray(self._touch_q), np.asarray(self._touch_x))
+        _, x, q = self._touch.arrays()
+        return self._isolate_mean(q, x)
 
     def _learn_joint_noise(self, t: float, tau2: np.ndarray) -> None:
         """One idle sample's squared joint torques ``tau2`` (7,) into the joints' noise variance."""
@@ -354,16 +389,31 @@ class OnlinePipeline:
         )
 
     def _finish(self, segment: Segment) -> Touch:
-        t = np.asarray(self._touch_t)
-        x = np.asarray(self._touch_x)
-        # The touch ends at its last sample above the release threshold; drop the merge-gap tail.
+        t, x, q = self._touch.arrays()
+        # The touch ends at its last sample above the release threshold; drop the merge-gap tail
+        # (copies: the buffers are reused by the next touch).
         keep = t <= segment.t_end
-        link = self._isolate_mean(np.asarray(self._touch_q)[keep], x[keep]) if keep.any() else NO_CONTACT
+        link = self._isolate_mean(q[keep], x[keep]) if keep.any() else NO_CONTACT
         is_digit = link == PAD_CONTACT and segment.duration >= self.config.segmenter.min_duration_s
         t, x = t[keep], x[keep]
         if is_digit:
             t, x = _press_span(t, x, self.config.press_span_fraction)
         return Touch(segment=segment, t=t, channels=x, contact_link=link, is_digit=is_digit)
+
+    def pending_digit_series(self) -> tuple[Segment, np.ndarray, np.ndarray] | None:
+        """While the touch in progress is ``ending`` (below the release level, within the merge gap):
+        the segment it ends as if the signal stays down, and the (t, channels) its digit would be
+        classified on (what ``_finish`` gives a digit), so a caller may classify it ahead; None
+        otherwise. Changes no state. Whether it is a digit at all (its place) is decided at its end."""
+        segment = self.segmenter.pending_segment()
+        if segment is None or segment.duration < self.config.segmenter.min_duration_s:
+            return None
+        t, x, _ = self._touch.arrays()
+        keep = t <= segment.t_end
+        if not keep.any():
+            return None
+        t, x = _press_span(t[keep], x[keep], self.config.press_span_fraction)
+        return segment, t, x
 
 
 def _press_span(t: np.ndarray, x: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray]:

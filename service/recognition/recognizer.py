@@ -27,9 +27,10 @@ import numpy as np
 from digitact.service.estimation.estimator import ContactEstimate, EstimateBlock
 from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT
 from digitact.service.models import RobotModel
-from digitact.service.recognition.model import DigitModel
+from digitact.service.recognition.model import DigitModel, Prediction
 from digitact.service.recognition.online import CHANNEL_NAMES, OnlinePipeline, PipelineConfig, Touch
 from digitact.service.recognition.resampling import SEGMENT_LENGTH, resample_segment
+from digitact.service.recognition.segmentation import Segment
 from digitact.service.samples import SampleBatch
 from digitact_client.events import UNKNOWN_CONTACT, DigitEvent, NumberEvent, TouchEvent
 
@@ -88,6 +89,11 @@ class DigitRecognizer:
         self._place: int | None = None  # the touch in progress' settled place (None: not settled yet)
         self._next_place_try = 0.0  # when to try to settle it [s]
         self._last_block: EstimateBlock | None = None
+        # A digit classified ahead, while its touch was ending: (its segment, the prediction).
+        self._ahead: tuple[Segment, Prediction] | None = None
+        self._classify_ahead = False  # the last feed ended with a touch ending: classify it at the next
+        self.classified_ahead = 0
+        """Digits classified ahead since the reset (``feed``), used or not."""
         self.touching = np.zeros(0, bool)
         """(n,) after the last ``feed``: whether a touch was in progress after each sample."""
         self.last_touch_link = NO_CONTACT
@@ -122,6 +128,9 @@ class DigitRecognizer:
         became due, in order (``last_estimate`` is the last sample's)."""
         pipeline = self.pipeline
         segmenter = pipeline.segmenter
+        if self._classify_ahead:
+            self._classify_ahead = False
+            self._classify_pending()
         block = pipeline.estimate(batch)
         touching = np.zeros(len(block), bool)
         events: list[Event] = []
@@ -139,7 +148,21 @@ class DigitRecognizer:
             was_touching = in_contact
         self._last_block = block
         self.touching = touching
+        # A touch that is ending ends, unless the signal comes back, with the samples it has now: its
+        # digit is classified ahead at the start of the next call (after this one's reply went out),
+        # so that the call that sees the end only publishes it. The same prediction either way.
+        self._classify_ahead = segmenter.ending
         return block, events
+
+    def _classify_pending(self) -> None:
+        pending = self.pipeline.pending_digit_series()
+        if pending is None:
+            return
+        segment, t, x = pending
+        if self._ahead is not None and self._ahead[0] == segment:
+            return  # already classified (the signal stayed down over several calls)
+        self._ahead = (segment, self._predict(segment, t, x))
+        self.classified_ahead += 1
 
     @property
     def last_estimate(self) -> ContactEstimate | None:
@@ -216,14 +239,21 @@ class DigitRecognizer:
         self._pending_tap = touch
         return events
 
-    def _classify(self, touch: Touch) -> DigitEvent:
-        t, x = touch.t, touch.channels
+    def _predict(self, segment: Segment, t: np.ndarray, x: np.ndarray) -> Prediction:
+        """The digit model's prediction for a digit touch's samples ``t`` (m,), ``x`` (m, 13)."""
         if self.config.fixed_window_s is not None:
             # The paper's mode: a fixed window from touch-down, the padded tail after lift-off dropped.
-            keep = t <= min(t[0] + self.config.fixed_window_s, touch.segment.t_end)
+            keep = t <= min(t[0] + self.config.fixed_window_s, segment.t_end)
             t, x = t[keep], x[keep]
         series = resample_segment(t, x, SEGMENT_LENGTH)[None]
-        prediction = self.digit_model.classify(series, CHANNEL_NAMES)
+        return self.digit_model.classify(series, CHANNEL_NAMES)
+
+    def _classify(self, touch: Touch) -> DigitEvent:
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None and ahead[0] == touch.segment:
+            prediction = ahead[1]  # classified while the touch was ending, on these same samples
+        else:
+            prediction = self._predict(touch.segment, touch.t, touch.channels)
         event = DigitEvent(
             t_start=touch.segment.t_start,
             t_end=touch.segment.t_end,

@@ -207,6 +207,15 @@ class Segmenter:
         signal comes back within ``merge_gap_s``, which only the next samples can tell."""
         return self._active and self._last_above is not None and self._last_above[1] < (self._t_prev or 0.0)
 
+    def pending_segment(self) -> "Segment | None":
+        """The segment the touch in progress ends as while ``ending``, if the signal stays below the
+        release level for the merge gap (None when not ending)."""
+        if not self.ending:
+            return None
+        return Segment(
+            start=self._start[0], end=self._last_above[0], t_start=self._start[1], t_end=self._last_above[1], cut=False
+        )
+
     @property
     def learning_noise(self) -> bool:
         """Whether the learning period is on (since the (re)start or the last cut touch): no touch starts."""
