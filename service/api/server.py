@@ -132,6 +132,10 @@ class DigiTactServer:
         """Runs ``coroutine`` on the server's event loop and returns its result (from any other thread)."""
         return asyncio.run_coroutine_threadsafe(coroutine, self._loop).result()
 
+    async def _warm_up(self, core: DigiTactCore) -> None:
+        # The loop feeds small messages itself (inline_samples): its first inference here, not on a digit.
+        core.warm_up()
+
     async def _bind(self) -> int:
         config = self.config
         limits = config.service.limits
@@ -193,6 +197,7 @@ class DigiTactServer:
         else:
             self.host = LocalSessionHost(core)
         self.servicer.attach(core, self.host)
+        self._on_loop(self._warm_up(core))
         self._on_loop(self._set_health(health_pb2.HealthCheckResponse.SERVING))
         log.info("serving", extra={"model": core.model_source})
         return self.port

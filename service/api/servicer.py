@@ -134,9 +134,20 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
         self.metrics = metrics or ServiceMetrics()
         self._feed_on_loop = chain_threads == 0
         self._inline_samples = inline_samples
-        self._chains = ThreadPoolExecutor(max(1, chain_threads), thread_name_prefix="digitact-chain")
+        self._chains = ThreadPoolExecutor(
+            max(1, chain_threads), thread_name_prefix="digitact-chain", initializer=self._warm_up_thread
+        )
         # Classify gets its own thread so a busy fleet of robots cannot queue it.
-        self._unary = ThreadPoolExecutor(1, thread_name_prefix="digitact-classify")
+        self._unary = ThreadPoolExecutor(1, thread_name_prefix="digitact-classify", initializer=self._warm_up_thread)
+
+    def _warm_up_thread(self) -> None:
+        # A pool thread's first inference, here rather than on a robot's digit (DigiTactCore.warm_up).
+        core = self.core
+        if core is not None:
+            try:
+                core.warm_up()
+            except Exception:  # only a slower first digit: never a broken pool
+                log.exception("warming up a chain thread failed")
 
     def attach(self, core: DigiTactCore, host: SessionHost) -> None:
         """Starts serving ``core``, its robot sessions made by ``host``."""

@@ -77,9 +77,7 @@ class DigiTactCore:
         self.robot_model = robot_model or RobotModel(self.config.robot_model)
         self.ranges = PhysicalRanges.from_model(self.robot_model)
         CommandedMotion(self.config.motion_hint)  # a bad commanded_step_rad is refused here, not at a robot's start
-        # The first inference is several times slower than the rest (allocations, kernel choice): pay it here,
-        # not on a robot's first digit.
-        self.digit_model.predict(np.zeros((1, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32))
+        self.warm_up()
         limits = self.config.limits
         self.hub = _event_hub(self.config.events, limits)
         self.commands = CommandRouter(
@@ -87,6 +85,12 @@ class DigiTactCore:
         )
         self._sessions: dict[str, RobotSession] = {}
         self._lock = threading.Lock()
+
+    def warm_up(self) -> None:
+        """One inference in the calling thread. A thread's first is several times slower than the rest
+        (allocations, kernel choice: 10 against 1.5 ms, measured): a server pays it in each thread that
+        will classify, not on a robot's first digit."""
+        self.digit_model.predict(np.zeros((1, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32))
 
     # --- robot streams -----------------------------------------------------------------------
 

@@ -155,12 +155,13 @@ class DigitRecognizer:
         return block, events
 
     def _classify_pending(self) -> None:
+        ahead = self._ahead
+        if ahead is not None and ahead[0] == self.pipeline.segmenter.pending_segment():
+            return  # already classified: the signal stayed down over several calls
         pending = self.pipeline.pending_digit_series()
         if pending is None:
             return
         segment, t, x = pending
-        if self._ahead is not None and self._ahead[0] == segment:
-            return  # already classified (the signal stayed down over several calls)
         self._ahead = (segment, self._predict(segment, t, x))
         self.classified_ahead += 1
 
