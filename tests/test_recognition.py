@@ -118,7 +118,7 @@ def events_for(touches, model=None, until=20.0):
 
     recognizer.config = RecognizerConfig()
     recognizer.digit_model = model or FixedModel()
-    recognizer._number, recognizer._pending_tap = [], None
+    recognizer._number, recognizer._pending_tap, recognizer._ahead = [], None, None
     events = []
     for item in touches:
         events += recognizer._expire(item.segment.t_start)  # up to touch-down; then the touch is on
