@@ -26,7 +26,7 @@ from digitact.service.core.errors import InvalidArgumentError, UnavailableError
 from digitact_client.generated import digitact_pb2 as pb
 from digitact_client.generated import digitact_pb2_grpc
 
-__all__ = ["DigiTactServicer", "queue_items"]
+__all__ = ["DigiTactServicer", "queue_items", "read_ahead"]
 
 log = logging.getLogger("digitact.service")
 
@@ -119,6 +119,52 @@ async def queue_items(queue, context: grpc.aio.ServicerContext) -> AsyncIterator
         queue.on_ready = None
 
 
+READ_AHEAD = 16
+"""Messages of one robot stream read ahead of the one being fed (then gRPC's flow control holds the robot)."""
+
+
+async def read_ahead(requests: AsyncIterator, limit: int = READ_AHEAD) -> AsyncIterator:
+    """The messages of a request stream, read by a task of their own up to ``limit`` ahead of the caller.
+
+    A stream's handler feeds a message, then waits for its reply to be written, then asks gRPC for the
+    next message, which takes it ~0.8 ms more to hand over under load: ~2 ms a message, so a robot that
+    sends one sample a millisecond (the ``flush`` hint, while a touch ends) fell up to 27 ms behind
+    (p99; 9 ms at the median; benchmarks/digit_latency.py). Read ahead, the next message is there when
+    the handler asks. However the reading ends (the stream's end, its error, a cancel), the caller gets
+    the messages read before it, then the end or the error.
+    """
+    inbox: asyncio.Queue = asyncio.Queue()  # unbounded: the reader's own wait below keeps it to ``limit``
+    room = asyncio.Event()
+    end = object()
+
+    async def read() -> None:
+        async for message in requests:
+            inbox.put_nowait(message)
+            while inbox.qsize() >= limit:
+                room.clear()
+                await room.wait()
+
+    def finished(task: asyncio.Task) -> None:
+        if task.cancelled():
+            inbox.put_nowait(asyncio.CancelledError())
+        else:
+            inbox.put_nowait(task.exception() or end)
+
+    reader = asyncio.ensure_future(read())
+    reader.add_done_callback(finished)
+    try:
+        while True:
+            item = await inbox.get()
+            room.set()
+            if item is end:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        reader.cancel()
+
+
 class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
     """Serves one DigiTactCore; until ``attach`` every call gets UNAVAILABLE."""
 
@@ -184,7 +230,7 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
         last: Future | None = None  # the latest call made for this stream
         reason = ""
         try:
-            async for message in request_iterator:
+            async for message in read_ahead(request_iterator):
                 if session is None:
                     reply_mode = converters.reply_mode_from_proto(message.reply)
                     opening = last = self._chains.submit(
