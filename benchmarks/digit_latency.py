@@ -14,6 +14,7 @@ classification); from the publish to the subscriber. A probe process that only s
 runs beside and reports how late this machine wakes it. Prints a table, then one JSON object.
 
     python benchmarks/digit_latency.py [--robots 5] [--digits 40] [--no-flush-hint] [--chain-threads 4]
+                                       [--watch-samples 10]
 """
 
 import argparse
@@ -62,8 +63,10 @@ STAGES = {
 sample to the event at the subscriber; the other four follow one another from the finger's lift-off."""
 
 
-WATCH_SAMPLES = 4
-"""Samples after each send during which a robot following the hint looks for it (its reply's time)."""
+WATCH_SAMPLES = 10
+"""Samples of each block at which a robot following the hint looks for it: all of them, as the LCM bridge
+does (it decides at every sample it receives). Before 2026-12-15's last runs: the first 4 only, which let
+a hint whose reply came later than 4 ms wait for the block's end (the batching stage's 9 ms p99)."""
 
 
 def start_subscriber(target: str) -> tuple[subprocess.Popen, list[tuple[str, float, int, float, float]]]:
@@ -93,6 +96,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", type=int, default=5, help="robots streaming at once (default %(default)s)")
     parser.add_argument("--digits", type=int, default=40, help="digits per robot (default %(default)s)")
+    parser.add_argument(
+        "--watch-samples",
+        type=int,
+        default=WATCH_SAMPLES,
+        help="samples of each block at which a robot looks for the flush hint (default %(default)s: all)",
+    )
     parser.add_argument(
         "--chain-threads", type=int, default=4, help="the server's chain_threads (0: on its event loop)"
     )
@@ -131,16 +140,16 @@ def main() -> None:
                         time.sleep(delay)
 
                 def batches():
-                    # Blocks of 10, each sent when its last sample is due. Following the flush hint, as a
-                    # bridge does that checks it on every sample: the reply to the last message (and its
-                    # hint) arrives within the next few samples, so those are taken one at a time and the
-                    # block goes early once the hint is on (then each sample goes alone while it stays on).
+                    # Blocks of 10, each sent when its last sample is due. Following the flush hint, as the
+                    # LCM bridge does, which checks it at every sample it receives: the samples are taken one
+                    # at a time and the block goes early once the hint is on (then each sample goes alone
+                    # while it stays on).
                     started, k, n = time.time(), 0, log.num_samples
                     started_at[name] = started - float(log.t[0])
                     while k < n:
                         end, k1 = min(k + 10, n), k
                         while k1 < end:
-                            if args.flush_hint and k1 - k < WATCH_SAMPLES:
+                            if args.flush_hint and k1 - k < args.watch_samples:
                                 wait_until(k1, started)
                                 k1 += 1
                                 if hint[0]:
@@ -225,6 +234,7 @@ def main() -> None:
         "digits": matched,
         "flush_hint": args.flush_hint,
         "chain_threads": args.chain_threads,
+        "watch_samples": args.watch_samples,
         "hold_ms": hold * 1e3,
         "lift_off_p50_ms": float(np.median(lift)),
         "lift_off_p99_ms": float(np.percentile(lift, 99)),
