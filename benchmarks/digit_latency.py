@@ -200,8 +200,12 @@ def main() -> None:
                 continue
             matched += 1
             right += int(event_digit == digit[k])
-            # The sample that shows the finger stayed off for the merge gap: the first one past it.
-            settle = float(log_t[min(int(np.searchsorted(log_t, event_t_end + hold, side="right")), log_t.size - 1)])
+            # The sample that shows the finger stayed off for the merge gap: the first one past it, by the
+            # segmenter's own test (t − t_end > gap: a search for t_end + gap found the sample after it
+            # whenever the two rounded alike, a block's wait where there was none).
+            after = int(np.searchsorted(log_t, event_t_end))
+            past = np.flatnonzero(log_t[after:] - event_t_end > hold)
+            settle = float(log_t[after + int(past[0])] if past.size else log_t[-1])
             due = started_at[name]  # + t: when the robot measured the sample at t
             for stage, seconds in (
                 ("from lift-off", arrived - sent_at(t_lift[k])),
