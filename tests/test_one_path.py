@@ -2,6 +2,8 @@
 stream gives the same numbers and events however it is cut into messages; and what that path
 estimates is checked against what Drake applied."""
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import pytest
 
@@ -76,13 +78,16 @@ def test_a_digit_classified_ahead_is_the_one_classified_at_its_end(model, busy_s
     that ends it); the events are those of the whole log in one batch, which never classifies ahead."""
     whole = SampleBatch(busy_session["t"], busy_session["q"], busy_session["v"], busy_session["tau_measured"])
     digits = {}
-    for cut in (1, len(whole)):
-        recognizer = DigitRecognizer(model, load_default_model())
-        events = [e for start in range(0, len(whole), cut) for e in recognizer.feed(whole[start : start + cut])[1]]
-        digits[cut] = ([e for e in events if isinstance(e, DigitEvent)], recognizer.classified_ahead)
-    (one_by_one, ahead), (in_one_batch, none_ahead) = digits[1], digits[len(whole)]
-    assert len(one_by_one) == 3 and one_by_one == in_one_batch  # the same digits, probabilities and all
-    assert ahead >= 3 and none_ahead == 0
+    with ThreadPoolExecutor(1) as thread:  # as the service does it: in a thread of its own
+        for cut, executor in ((1, None), (1, thread), (len(whole), None)):
+            recognizer = DigitRecognizer(model, load_default_model(), ahead_executor=executor)
+            feeds = (recognizer.feed(whole[start : start + cut])[1] for start in range(0, len(whole), cut))
+            events = [event for due in feeds for event in due]
+            digits[cut, executor] = ([e for e in events if isinstance(e, DigitEvent)], recognizer.classified_ahead)
+        (here, ahead), (threaded, ahead_in_thread) = digits[1, None], digits[1, thread]
+    in_one_batch, none_ahead = digits[len(whole), None]
+    assert len(here) == 3 and here == in_one_batch == threaded  # the same digits, probabilities and all
+    assert ahead >= 3 and ahead_in_thread >= 3 and none_ahead == 0
 
 
 def test_the_pad_wrench_follows_what_drake_applied(model, busy_session):

@@ -5,6 +5,7 @@
 
 import re
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,6 +79,9 @@ class DigiTactCore:
         self.ranges = PhysicalRanges.from_model(self.robot_model)
         CommandedMotion(self.config.motion_hint)  # a bad commanded_step_rad is refused here, not at a robot's start
         self.warm_up()
+        # Digits are classified ahead in a thread of their own, so a robot's next messages (one sample
+        # a millisecond after the flush hint) are fed meanwhile rather than queued behind 2–4 ms of it.
+        self._ahead_pool = ThreadPoolExecutor(1, thread_name_prefix="digitact-ahead", initializer=self.warm_up)
         limits = self.config.limits
         self.hub = _event_hub(self.config.events, limits)
         self.commands = CommandRouter(
@@ -125,7 +129,9 @@ class DigiTactCore:
 
     def new_local_session(self, robot_id: str) -> RobotSession:
         """A session in this process (no id bookkeeping: ``open_session`` does that)."""
-        recognizer = DigitRecognizer(self.robot_model, self.digit_model, self.config.recognizer)
+        recognizer = DigitRecognizer(
+            self.robot_model, self.digit_model, self.config.recognizer, ahead_executor=self._ahead_pool
+        )
         return RobotSession(
             robot_id,
             recognizer,
@@ -256,3 +262,4 @@ class DigiTactCore:
         """Ends every subscription and command inbox so their streams finish (server stop)."""
         self.hub.close_all()
         self.commands.close_all()
+        self._ahead_pool.shutdown(wait=False)  # a digit still ending is classified in its session's thread

@@ -20,6 +20,8 @@ The paper's fixed-window mode is available too (``fixed_window_s``): the
 series is the window after touch-down, its tail after lift-off dropped.
 """
 
+import logging
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,14 +72,26 @@ class RecognizerConfig:
 
 Event = DigitEvent | NumberEvent | TouchEvent
 
+logger = logging.getLogger(__name__)
+
 
 class DigitRecognizer:
     """One robot's stream in, events out; offline over a log or live in the service, the same way."""
 
-    def __init__(self, model: RobotModel, digit_model: DigitModel, config: RecognizerConfig | None = None) -> None:
+    def __init__(
+        self,
+        model: RobotModel,
+        digit_model: DigitModel,
+        config: RecognizerConfig | None = None,
+        *,
+        ahead_executor: Executor | None = None,
+    ) -> None:
+        """``ahead_executor``: where digits are classified ahead, while their touch is ending (a thread, so
+        the stream's next messages are fed meanwhile: a service's); None: in the calling thread."""
         self.config = config or RecognizerConfig()
         self.pipeline = OnlinePipeline(model, self.config.pipeline)
         self.digit_model = digit_model
+        self._ahead_executor = ahead_executor
         self.reset()
 
     def reset(self) -> None:
@@ -89,8 +103,8 @@ class DigitRecognizer:
         self._place: int | None = None  # the touch in progress' settled place (None: not settled yet)
         self._next_place_try = 0.0  # when to try to settle it [s]
         self._last_block: EstimateBlock | None = None
-        # A digit classified ahead, while its touch was ending: (its segment, the prediction).
-        self._ahead: tuple[Segment, Prediction] | None = None
+        # A digit classified ahead, while its touch was ending: (its segment, the prediction or its future).
+        self._ahead: tuple[Segment, Prediction | Future] | None = None
         self._classify_ahead = False  # the last feed ended with a touch ending: classify it at the next
         self.classified_ahead = 0
         """Digits classified ahead since the reset (``feed``), used or not."""
@@ -161,8 +175,14 @@ class DigitRecognizer:
         pending = self.pipeline.pending_digit_series()
         if pending is None:
             return
-        segment, t, x = pending
-        self._ahead = (segment, self._predict(segment, t, x))
+        segment, t, x = pending  # copies of the touch's samples: safe to read from another thread
+        prediction: Prediction | Future | None = None
+        if self._ahead_executor is not None:
+            try:
+                prediction = self._ahead_executor.submit(self._predict, segment, t, x)
+            except RuntimeError:  # the executor has shut down (the service is stopping): here, then
+                prediction = None
+        self._ahead = (segment, self._predict(segment, t, x) if prediction is None else prediction)
         self.classified_ahead += 1
 
     @property
@@ -251,9 +271,17 @@ class DigitRecognizer:
 
     def _classify(self, touch: Touch) -> DigitEvent:
         ahead, self._ahead = self._ahead, None
+        prediction = None
         if ahead is not None and ahead[0] == touch.segment:
-            prediction = ahead[1]  # classified while the touch was ending, on these same samples
-        else:
+            # Classified while the touch was ending, on these same samples (perhaps still in its thread).
+            prediction = ahead[1]
+            if isinstance(prediction, Future):
+                try:
+                    prediction = prediction.result()
+                except Exception:  # a failure there must not lose the digit: classify it here instead
+                    logger.exception("classifying a digit ahead failed; classifying it at its end")
+                    prediction = None
+        if prediction is None:
             prediction = self._predict(touch.segment, touch.t, touch.channels)
         event = DigitEvent(
             t_start=touch.segment.t_start,
