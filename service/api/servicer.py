@@ -193,7 +193,7 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
             try:
                 core.warm_up()
             except Exception:  # only a slower first digit: never a broken pool
-                log.exception("warming up a chain thread failed")
+                log.exception("warming up a pool thread failed")
 
     def attach(self, core: DigiTactCore, host: SessionHost) -> None:
         """Starts serving ``core``, its robot sessions made by ``host``."""

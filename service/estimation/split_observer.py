@@ -86,7 +86,8 @@ def position_noise(q: np.ndarray) -> np.ndarray:
 
 
 class RunningPositionNoise:
-    """``position_noise`` of a growing series, bit for bit, at O(log n) a sample instead of O(n) a query.
+    """``position_noise`` of a growing series, bit for bit, kept up sample by sample instead of sorted anew
+    at every query.
 
     The ``auto`` estimator asks for v's noise every few samples of its learning window; recomputing
     the median of every third difference each time made the window O(n²) (~10 % of a short stream's
@@ -94,7 +95,7 @@ class RunningPositionNoise:
     in ``np.diff``'s order of operations, so the figure is the same number ``position_noise`` gives.
     """
 
-    __slots__ = ("_count", "_differences", "_last", "_nan", "_sorted")
+    __slots__ = ("_count", "_last", "_nan", "_sorted")
 
     def __init__(self) -> None:
         self._count = 0
@@ -127,9 +128,6 @@ class RunningPositionNoise:
                 self._nan = True
             else:
                 bisect.insort(values, value)
-
-    def __len__(self) -> int:
-        return self._count
 
     def noise(self) -> np.ndarray:
         """(7,) what ``position_noise`` gives for the samples so far (needs 4 or more)."""
@@ -485,7 +483,7 @@ class SplitObserver(BatchObserver):
         self._slow = True
         self._last_motion_t = -math.inf
         self._learning = [(t, q, s, v)] if self.config.adapt_bandwidth or self._momentum is not None else None
-        self._learning_v: RunningPositionNoise | None = None
+        self._learning_v = None
         if self._momentum is not None and v is not None:
             self._learning_v = RunningPositionNoise()  # v's noise, while every sample carries v
             self._learning_v.add(v)

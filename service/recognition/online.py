@@ -388,14 +388,17 @@ class OnlinePipeline:
             tau, wrench[0], float(residual[0]), self.config.estimator.isolation, self._joint_threshold
         )
 
-    def _finish(self, segment: Segment) -> Touch:
+    def _kept(self, segment: Segment) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The touch's (t, channels, q) up to ``segment``'s end, its last sample above the release
+        threshold: the merge-gap tail dropped (copies: the buffers are reused by the next touch)."""
         t, x, q = self._touch.arrays()
-        # The touch ends at its last sample above the release threshold; drop the merge-gap tail
-        # (copies: the buffers are reused by the next touch).
         keep = t <= segment.t_end
-        link = self._isolate_mean(q[keep], x[keep]) if keep.any() else NO_CONTACT
+        return t[keep], x[keep], q[keep]
+
+    def _finish(self, segment: Segment) -> Touch:
+        t, x, q = self._kept(segment)
+        link = self._isolate_mean(q, x) if len(t) else NO_CONTACT
         is_digit = link == PAD_CONTACT and segment.duration >= self.config.segmenter.min_duration_s
-        t, x = t[keep], x[keep]
         if is_digit:
             t, x = _press_span(t, x, self.config.press_span_fraction)
         return Touch(segment=segment, t=t, channels=x, contact_link=link, is_digit=is_digit)
@@ -408,11 +411,10 @@ class OnlinePipeline:
         segment = self.segmenter.pending_segment()
         if segment is None or segment.duration < self.config.segmenter.min_duration_s:
             return None
-        t, x, _ = self._touch.arrays()
-        keep = t <= segment.t_end
-        if not keep.any():
+        t, x, _ = self._kept(segment)
+        if not len(t):
             return None
-        t, x = _press_span(t[keep], x[keep], self.config.press_span_fraction)
+        t, x = _press_span(t, x, self.config.press_span_fraction)
         return segment, t, x
 
 

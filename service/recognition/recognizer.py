@@ -105,7 +105,6 @@ class DigitRecognizer:
         self._last_block: EstimateBlock | None = None
         # A digit classified ahead, while its touch was ending: (its segment, the prediction or its future).
         self._ahead: tuple[Segment, Prediction | Future] | None = None
-        self._classify_ahead = False  # the last feed ended with a touch ending: classify it at the next
         self.classified_ahead = 0
         """Digits classified ahead since the reset (``feed``), used or not."""
         self.touching = np.zeros(0, bool)
@@ -142,8 +141,10 @@ class DigitRecognizer:
         became due, in order (``last_estimate`` is the last sample's)."""
         pipeline = self.pipeline
         segmenter = pipeline.segmenter
-        if self._classify_ahead:
-            self._classify_ahead = False
+        if segmenter.ending:
+            # The touch ends, unless the signal comes back, with the samples it has now: its digit is
+            # classified ahead here, after the last call's reply (and its flush hint) went out, so that
+            # the call that sees the end only publishes it. The same prediction either way.
             self._classify_pending()
         block = pipeline.estimate(batch)
         touching = np.zeros(len(block), bool)
@@ -162,10 +163,6 @@ class DigitRecognizer:
             was_touching = in_contact
         self._last_block = block
         self.touching = touching
-        # A touch that is ending ends, unless the signal comes back, with the samples it has now: its
-        # digit is classified ahead at the start of the next call (after this one's reply went out),
-        # so that the call that sees the end only publishes it. The same prediction either way.
-        self._classify_ahead = segmenter.ending
         return block, events
 
     def _classify_pending(self) -> None:
@@ -180,9 +177,11 @@ class DigitRecognizer:
         if self._ahead_executor is not None:
             try:
                 prediction = self._ahead_executor.submit(self._predict, segment, t, x)
-            except RuntimeError:  # the executor has shut down (the service is stopping): here, then
-                prediction = None
-        self._ahead = (segment, self._predict(segment, t, x) if prediction is None else prediction)
+            except RuntimeError:  # it has shut down (the service is stopping): classified here instead
+                pass
+        if prediction is None:
+            prediction = self._predict(segment, t, x)
+        self._ahead = (segment, prediction)
         self.classified_ahead += 1
 
     @property

@@ -210,11 +210,7 @@ class Segmenter:
     def pending_segment(self) -> "Segment | None":
         """The segment the touch in progress ends as while ``ending``, if the signal stays below the
         release level for the merge gap (None when not ending)."""
-        if not self.ending:
-            return None
-        return Segment(
-            start=self._start[0], end=self._last_above[0], t_start=self._start[1], t_end=self._last_above[1], cut=False
-        )
+        return self._segment(self._last_above) if self.ending else None
 
     @property
     def learning_noise(self) -> bool:
@@ -336,9 +332,13 @@ class Segmenter:
         self._sums = [0.0, 0.0, 0.0]
         self._until_resum = RESUM_EVERY
 
-    def _finish(self, end: tuple[int, float], *, cut: bool = False) -> Segment:
+    def _segment(self, end: tuple[int, float], *, cut: bool = False) -> Segment:
+        # The one place a segment is made, so the one a touch ends with equals its ``pending_segment``.
         assert self._start is not None
-        segment = Segment(start=self._start[0], end=end[0], t_start=self._start[1], t_end=end[1], cut=cut)
+        return Segment(start=self._start[0], end=end[0], t_start=self._start[1], t_end=end[1], cut=cut)
+
+    def _finish(self, end: tuple[int, float], *, cut: bool = False) -> Segment:
+        segment = self._segment(end, cut=cut)
         self._active = False
         self._start = self._last_above = None
         if cut:
