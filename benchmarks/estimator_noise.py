@@ -34,9 +34,14 @@ Figures:
   streamed beside the measured one (the swing's reference, ``q_commanded``),
   the hint read from it by the service's own rule (``motion_hint.HintedLog``);
   with model error (link
-  masses +3 %, the pad 10 % heavier: what no estimator can remove), without
+  masses +3 %, the pad 10 % heavier: what no estimator can remove; the chain's
+  model-error envelope keeps it from reading as contact, ``model_error_share``,
+  and the same without the envelope), without
   the transmission ripple (whose amplitude is our assumption), and with the ripple
   but without the estimator's online fit of it (``ripple_harmonics: []``).
+  And hands on the arm while it swings with that model error (taps on links 4
+  and 6, a 20 N push on link 3): how many are segmented, and what else is
+  reported as touched.
 
 Also checked: the stroke on the still arm with a constant ``q_commanded`` gives
 bit-identical estimates to the same stroke without it (``stroke_commanded_identical``).
@@ -53,6 +58,7 @@ import time
 import numpy as np
 
 from digitact.clients.simulation.arm import hold_trajectory, simulate_arm
+from digitact.clients.simulation.arm_touch import ArmTouch, tap
 from digitact.clients.simulation.model_error import ModelPerturbation
 from digitact.clients.simulation.pad_force import StrokeForceProfile
 from digitact.clients.simulation.scenarios import (
@@ -104,6 +110,10 @@ def _delay_ms(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, window: np
     return float(np.argmin(errors) * dt * 1e3)
 
 
+MOVING_HANDS = [*tap(4, 1.5), *tap(6, 2.0), ArmTouch(3, 2.5, 0.3, 20.0, "push")]
+"""Hands on the arm while it swings (from 1 s): taps on links 4 and 6, a 20 N push on link 3."""
+
+
 def stream(clean: dict, kind: str, rate_hz: float, seed: int, *, torque_noise_nm: float, ripple: bool) -> dict:
     """``clean`` through the sensor model for one kind of joint stream."""
     base = QUIET if not ripple else SensorConfig(**{**QUIET.__dict__, "ripple_nm": SensorConfig().ripple_nm})
@@ -126,13 +136,21 @@ def _hinted_parts(robot_log, pipeline: OnlinePipeline, hint: bool):
 
 
 def free_motion_figures(
-    model, log: dict, observer: MomentumObserverConfig, *, hint: bool = False, commanded: bool = False
+    model,
+    log: dict,
+    observer: MomentumObserverConfig,
+    *,
+    hint: bool = False,
+    commanded: bool = False,
+    model_error_share: float | None = None,
 ) -> dict:
     """τ_ext over the swing against the still second before, contact samples, segmented touches.
     ``hint``: set_motion_hint at the swing's known start; ``commanded``: the hint from the log's
-    q_commanded, by the service's rule."""
+    q_commanded, by the service's rule; ``model_error_share``: the pipeline's (None: its default)."""
     config = PipelineConfig()
     config.estimator.observer = observer
+    if model_error_share is not None:
+        config.model_error_share = model_error_share
     pipeline = OnlinePipeline(model, config)
     robot_log = validate_robot_log(log)
     if commanded:
@@ -159,6 +177,35 @@ def free_motion_figures(
     }
 
 
+def moving_hands_figures(model, log: dict, hands: list) -> dict:
+    """Hands on the swinging arm (``hands``, ArmTouch): how many the online chain segments as one touch
+    that begins within the hand's span, and the share of the swing's other samples (0.1 s from any
+    hand's force) it reports as touched."""
+    pipeline = OnlinePipeline(model, PipelineConfig())
+    robot_log = validate_robot_log(log)
+    touching, touches = [], []
+    for batch in robot_log.batches():
+        block = pipeline.estimate(batch)
+        for _, _, touch in pipeline.advance(block, batch.q):
+            touching.append(pipeline.segmenter.in_contact)
+            if touch is not None:
+                touches.append(touch.segment)
+    t = robot_log.t
+    found = sum(
+        any(hand.start_s <= s.t_start <= hand.start_s + hand.duration_s for s in touches) for hand in hands
+    )
+    near = np.zeros(len(t), bool)
+    for hand in hands:
+        near |= (t >= hand.start_s - 0.1) & (t <= hand.start_s + hand.duration_s + 0.1)
+    elsewhere = (t >= 1.0) & ~near
+    return {
+        "hands_found": found,
+        "hands": len(hands),
+        "touches": len(touches),
+        "reported_elsewhere_pct": 100 * float(np.mean(np.array(touching)[elsewhere])),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
@@ -175,9 +222,16 @@ def main() -> None:
         "free, model error": simulate_hold_then_swing(
             q, perturbation=ModelPerturbation((1.03,) * 7, 1.10, (0.005, 0.005, 0.005))
         ),
+        # The same, with hands on the swinging arm: a tap on link 4, one on link 6, a 20 N push on link 3.
+        "free, model error, hands": simulate_hold_then_swing(
+            q,
+            perturbation=ModelPerturbation((1.03,) * 7, 1.10, (0.005, 0.005, 0.005)),
+            arm_touches=MOVING_HANDS,
+        ),
     }
     results: dict[str, dict] = {}
     free: dict[str, dict] = {}
+    hands: dict[str, dict] = {}
     for estimator_name, observer in ESTIMATORS.items():
         for kind in STREAM_KINDS:
             row: dict[str, float] = {}
@@ -221,6 +275,11 @@ def main() -> None:
         )
         log = stream(clean["free, model error"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
         free[f"auto, model error | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig())
+        free[f"auto, model error, envelope off | {kind}"] = free_motion_figures(
+            model, log, MomentumObserverConfig(), model_error_share=0.0
+        )
+        log = stream(clean["free, model error, hands"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
+        hands[kind] = moving_hands_figures(model, log, MOVING_HANDS)
         log = stream(clean["free"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=False)
         free[f"auto, no ripple | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig())
         log = stream(clean["free"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
@@ -257,9 +316,15 @@ def main() -> None:
             f"{r['free_touches']:8d}"
         )
     results |= free
+    for kind, r in hands.items():
+        print(
+            f"model error, hands on the swinging arm | {kind}: {r['hands_found']} of {r['hands']} found "
+            f"({r['touches']} touches), contact reported on {r['reported_elsewhere_pct']:.1f} % of the swing's other samples"
+        )
     print(f"stroke with a constant q_commanded bit-identical to one without: {identical}")
     print(f"({time.perf_counter() - started:.0f} s)")
     figures = {name: {k: round(v, 4) for k, v in r.items()} for name, r in results.items()}
+    figures |= {f"model error, hands on the swinging arm | {kind}": r for kind, r in hands.items()}
     print(json.dumps(figures | {"stroke_commanded_identical": identical}))
 
 

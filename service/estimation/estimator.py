@@ -115,7 +115,7 @@ class ContactEstimate:
 class EstimateBlock:
     """The estimates of n consecutive samples, as arrays (``estimate(k)`` gives one as a ContactEstimate)."""
 
-    __slots__ = ("_source", "motion", "raw", "resets", "residual", "t")
+    __slots__ = ("_source", "motion", "raw", "resets", "residual", "t", "tau_measured")
 
     def __init__(
         self,
@@ -124,6 +124,7 @@ class EstimateBlock:
         residual: np.ndarray,
         source: "ContactEstimator",
         motion: np.ndarray | None = None,
+        tau_measured: np.ndarray | None = None,
     ) -> None:
         self.t = t
         """(n,) sample times [s]."""
@@ -133,6 +134,9 @@ class EstimateBlock:
         """(n,) what a pad wrench cannot explain [N·m]."""
         self.motion = np.zeros(len(t)) if motion is None else motion
         """(n,) how much the estimator took the arm to be moving after each sample, 0..1."""
+        self.tau_measured = tau_measured
+        """(n, 7) the measured joint torques the estimates came from [N·m] (None in passthrough mode):
+        with τ_ext they give the torques the model attributes to the arm's weight and motion."""
         self.resets: list[int] = []
         """Indices of the samples whose estimate was not finite; the observer restarted after each."""
         self._source = source
@@ -208,7 +212,7 @@ class ContactEstimator:
             motion = self.observer.estimate(batch, out=tau_ext)[1]
         context = None if self._passthrough else self.observer.sample_context
         self.wrench_solver.solve(batch.q, tau_ext, wrench_out=raw[:, 7:], residual_out=residual, last_context=context)
-        block = EstimateBlock(batch.t, raw, residual, self, motion)
+        block = EstimateBlock(batch.t, raw, residual, self, motion, None if self._passthrough else batch.tau_measured)
         # One sum first: finite numbers of a robot's size never add up to inf or NaN.
         if math.isfinite(values.sum()):
             return block

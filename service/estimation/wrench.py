@@ -177,6 +177,11 @@ class PadWrenchSolver:
             start = stop
         return wrench, residual
 
+    def wrench_bound(self, tau_bound: np.ndarray) -> np.ndarray:
+        """The largest |F_P| (6,) the fit at its last refresh makes of a τ_ext whose joints are each
+        within ±``tau_bound`` (7,): |A⁺| ``tau_bound``."""
+        return np.abs(self._fit[:6]) @ tau_bound
+
     def _context_at(self, q: np.ndarray) -> Context:
         if self._scratch is None:
             self._scratch = self.model.create_context()

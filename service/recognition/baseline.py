@@ -56,6 +56,19 @@ class SlidingBaseline:
         self._window.clear()
         self._sum = np.zeros(self._channels)
 
+    def filled_like(self, value: np.ndarray) -> "SlidingBaseline":
+        """A baseline of other channels over this one's samples (the same times in its window and
+        guard), each of them ``value``: its value is ``value`` and it is as ready as this one. Stepped
+        alongside this one from here, it averages the other channels over the same samples."""
+        other = SlidingBaseline(len(value), self.config)
+        value = np.array(value, float)
+        other._pending = deque((t, value) for t, _ in self._pending)
+        other._window = deque((t, value) for t, _ in self._window)
+        other._sum = value * len(other._window)
+        other._baseline = value.copy()
+        other._has_baseline = self._has_baseline
+        return other
+
     @property
     def ready(self) -> bool:
         """Whether a full window has been averaged since the start (or the last reset)."""

@@ -26,6 +26,7 @@ from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT, isola
 from digitact.service.logs import RobotLog
 from digitact.service.models import NUM_JOINTS, RobotModel
 from digitact.service.recognition.baseline import BaselineConfig, SlidingBaseline
+from digitact.service.recognition.model_error import ModelErrorEnvelope
 from digitact.service.recognition.segmentation import NoiseLearner, Segment, Segmenter, SegmenterConfig
 from digitact.service.samples import SampleBatch
 
@@ -63,11 +64,20 @@ class PipelineConfig:
     does not (measured: 4 false touches in a 2 s swing at 1×, none at 2×, benchmarks/estimator_noise.py);
     a hand that stops a moving arm pushes well above it."""
 
+    model_error_share: float = 0.08
+    """While the arm moves, this share of the change in the model's gravity torques since the baseline's
+    samples (and its image in the pad wrench) is not counted as contact: a real robot is off its model by
+    a few per cent, and that error follows the pose faster than the baseline (``model_error``). 0 turns
+    it off. Measured: a 2 s swing with every link 3 % heavier and the pad 10 % reported contact on 66 %
+    of its samples without it, on none with it (benchmarks/estimator_noise.py)."""
+
     def __post_init__(self) -> None:
         if not self.motion_onset_s >= 0:
             raise ValueError(f"motion_onset_s must be ≥ 0, got {self.motion_onset_s!r}")
         if not self.moving_threshold_factor >= 1:
             raise ValueError(f"moving_threshold_factor must be ≥ 1, got {self.moving_threshold_factor!r}")
+        if not 0 <= self.model_error_share < 1:
+            raise ValueError(f"model_error_share must be in [0, 1), got {self.model_error_share!r}")
 
 
 @dataclass(frozen=True)
@@ -131,6 +141,8 @@ class OnlinePipeline:
         self.estimator = ContactEstimator(model, self.config.estimator)
         self.baseline = SlidingBaseline(len(CHANNEL_NAMES), self.config.baseline)
         self.segmenter = Segmenter(self.config.segmenter)
+        share = self.config.model_error_share
+        self._model_error = ModelErrorEnvelope(self.estimator.wrench_solver, share) if share > 0 else None
         self._joint_threshold = np.asarray(self.config.estimator.isolation.joint_threshold_nm, float)
         self._joint_threshold2 = self._joint_threshold**2
         self.reset()
@@ -158,6 +170,8 @@ class OnlinePipeline:
         self._resets: deque[tuple[float, str, int]] = deque(maxlen=RESETS_KEPT)
         self._touch_start: tuple[float, bool] | None = None  # (t, whether the arm was moving then)
         self._was_moving = False
+        if self._model_error is not None:
+            self._model_error.stop()
         self.confirmed_now = False
         """Whether the last sample ``advance`` took confirmed the touch in progress (``touch_confirmed``
         turned True)."""
@@ -181,12 +195,12 @@ class OnlinePipeline:
         its positions), the samples with non-finite estimates skipped: yields (k, its time [s], the touch
         that ended with sample k or None) after each, so a caller can act between samples
         (``DigitRecognizer``)."""
-        raw, motion, resets = block.raw, block.motion.tolist(), block.resets
+        raw, motion, resets, measured = block.raw, block.motion.tolist(), block.resets, block.tau_measured
         step = self._advance_sample
         for k, t in enumerate(block.t.tolist()):
             if resets and k in resets:
                 continue
-            yield k, t, step(t, q[k], raw[k], motion[k])
+            yield k, t, step(t, q[k], raw[k], motion[k], None if measured is None else measured[k])
 
     def _note_reset(self, t: float) -> None:
         """The estimator restarted after a non-finite estimate at ``t`` [s] (inputs in range can still
@@ -223,10 +237,13 @@ class OnlinePipeline:
         """When the touch in progress began [s] (None when none is)."""
         return None if self._touch_start is None else self._touch_start[0]
 
-    def _advance_sample(self, t: float, q: np.ndarray, raw: np.ndarray, motion: float) -> Touch | None:
+    def _advance_sample(
+        self, t: float, q: np.ndarray, raw: np.ndarray, motion: float, tau_measured: np.ndarray | None
+    ) -> Touch | None:
         """Baseline, segmentation and touch bookkeeping for one estimated sample: ``raw`` (13,) is
         [τ_ext | pad wrench] at time ``t`` [s] and positions ``q``; ``motion`` the estimate's motion
-        weight (``ContactEstimate.motion``). Returns the touch that ended."""
+        weight (``ContactEstimate.motion``); ``tau_measured`` (7,) the sample's measured torques (None
+        when the estimate is the robot's own). Returns the touch that ended."""
         self.confirmed_now = False
         was_confirmed = self.touch_confirmed
         self._t_last = t
@@ -240,7 +257,20 @@ class OnlinePipeline:
         # A press's own dynamics can look like motion to the estimator; only a motion outside a touch
         # has a window to drop at its end.
         self._was_moving = moving and not was_touching
+        envelope = None
+        if self._model_error is not None and tau_measured is not None:
+            envelope = self._model_error
+            if moving != envelope.active:
+                if moving:  # before the signal's baseline takes this sample: filled over the same samples
+                    envelope.start(self.baseline, tau_measured + raw[:NUM_JOINTS])
+                else:
+                    envelope.stop()
         corrected = self.baseline.step(t, raw, frozen=was_touching)
+        # What is segmented: while moving, the part of each channel beyond what model error can explain.
+        signals = corrected
+        if moving and envelope is not None:
+            bound = envelope.step(t, tau_measured + raw[:NUM_JOINTS], frozen=was_touching)
+            signals = np.copysign(np.maximum(np.abs(corrected) - bound, 0.0), corrected)
         if not self.baseline.ready:
             # Nothing to compare against yet (stream start): no touch can be told from an offset.
             return None
@@ -263,9 +293,11 @@ class OnlinePipeline:
             self._noise_t = t
         # While the arm moves, the detection signals count for 1/factor: thresholds factor times higher.
         scale = 1.0 / self.config.moving_threshold_factor if moving else 1.0
+        if signals is not corrected:
+            tau2 = signals[:NUM_JOINTS] ** 2
         # max_j |τ_j| / level_j, from squares (level² is kept up to date by the noise estimate).
         arm_level = math.sqrt(float((tau2 / self._level2).max())) * scale
-        ended = self.segmenter.step(t, corrected[FZ] * scale, corrected[TAU2] * scale, arm_level, learn=not moving)
+        ended = self.segmenter.step(t, signals[FZ] * scale, signals[TAU2] * scale, arm_level, learn=not moving)
         if learnt_now:
             self._report_noise_floor(t)
         if self.segmenter.in_contact and not was_touching:

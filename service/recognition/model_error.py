@@ -1,0 +1,105 @@
+"""What the robot model's own error can put into the corrected signals while the arm moves.
+
+A real robot is a little off its model (link masses by a few per cent, the pad
+by more), so τ̂_ext carries the model's error in the torques it attributes to
+the arm's own weight and motion, τ_model = M q̈ + C q̇ − τ_g (Drake's signs).
+While the arm holds still that error is a constant the baseline takes out.
+While it moves, it changes with the pose and the acceleration faster than the
+baseline follows (an average over 0.5 s ending 0.1 s back), and a swing leaves
+a corrected signal that looks like a press (the iiwa at home, every link 3 %
+heavier and the pad 10 %: joint 2 drifts 0.6 N·m over a 2 s swing, twice its
+contact level, and the pad's Fz 0.8 N).
+
+The error is a share of τ_model, so its change since the baseline's samples is
+bounded by a share ε of τ_model's own change. Not sample by sample: each link's
+error is its own share of its own part of τ_model, and where the parts cancel
+on a joint (τ_model's change crosses zero) their errors need not. So the bound
+takes the largest change over the last ``recent_s`` (0.1 s), per joint:
+
+    |δτ_j(t) − δτ_j(baseline)| ≤ ε max_{t−0.1 s ≤ t' ≤ t} |τ_model,j(t') − τ_model,j(baseline)|.
+
+Measured on a 2 s swing of every joint at home (benchmarks/estimator_noise.py's,
+every link 3 % heavier, the pad 10 %, its centre of mass 5 mm off), against the
+same swing without the error: at ε = 0.08 the bound holds on 99.2 % of the
+samples of joints 1–6 and of Fz (joint 7's error, under 0.02 N·m, is a tenth
+of its contact level); sample by sample (no window) on 64–97 % at 0.05.
+
+Every estimator gives τ_model without another Drake call: τ̂_ext is τ_model
+(as the estimator evaluated and filtered it) minus the measured torque, so
+τ_model = τ_measured + τ̂_ext; a contact's own torque is not in it. That bound,
+and its image in the pad wrench through the wrench fit (|A⁺| times it), is what
+``ModelErrorEnvelope`` gives; the pipeline does not count that much of a
+corrected channel as contact while the arm moves.
+"""
+
+import math
+from collections import deque
+
+import numpy as np
+
+from digitact.service.estimation.wrench import PadWrenchSolver
+from digitact.service.models import NUM_JOINTS
+from digitact.service.recognition.baseline import SlidingBaseline
+
+__all__ = ["RECENT_S", "ModelErrorEnvelope"]
+
+RECENT_S = 0.1
+"""How far back the bound looks for τ_model's largest change [s]."""
+RECENT_BUCKETS = 10
+"""The running max is kept in this many buckets of RECENT_S / RECENT_BUCKETS (cheap per sample)."""
+
+
+class ModelErrorEnvelope:
+    """Per-channel bound [τ_ext (7) | pad wrench (6)] on what model error adds to the corrected
+    channels while the arm moves (see the module docstring).
+
+    ``start`` at a motion's first sample, with the signal's baseline as it stands before that sample;
+    then ``step`` at each of the motion's samples, with the same ``frozen`` the signal's baseline gets.
+    """
+
+    def __init__(self, wrench_solver: PadWrenchSolver, share: float, recent_s: float = RECENT_S) -> None:
+        self.share = share
+        self._wrench_solver = wrench_solver
+        self._bucket_s = recent_s / RECENT_BUCKETS
+        self._model_baseline: SlidingBaseline | None = None
+        self._bound = np.zeros(NUM_JOINTS + 6)
+        self.stop()
+
+    @property
+    def active(self) -> bool:
+        """Whether a motion is being followed (``start`` without a ``stop`` since)."""
+        return self._model_baseline is not None
+
+    def start(self, signal_baseline: SlidingBaseline, model_torque: np.ndarray) -> None:
+        """A motion begins with this sample's τ_model (7,) [N·m]: its baseline is taken over the same
+        samples as the signal's, the arm holding still (τ_model as now) until this one."""
+        self._model_baseline = signal_baseline.filled_like(model_torque)
+
+    def stop(self) -> None:
+        """The motion is over (the next one starts afresh)."""
+        self._model_baseline = None
+        # The running max over recent_s, in buckets: the current one's max and the finished ones'.
+        self._bucket_end = -math.inf
+        self._bucket_max = np.zeros(NUM_JOINTS)
+        self._finished: deque[np.ndarray] = deque(maxlen=RECENT_BUCKETS - 1)
+        self._finished_max = np.zeros(NUM_JOINTS)
+
+    def step(self, t: float, model_torque: np.ndarray, *, frozen: bool) -> np.ndarray:
+        """The bound (13,) at the sample at ``t`` [s] whose τ_model is ``model_torque`` (7,): ε times its
+        change since the baseline's samples on the joints, and that bound's image in the pad wrench.
+        Valid until the next call."""
+        if self._model_baseline is None:
+            raise RuntimeError("ModelErrorEnvelope.step before start")
+        change = np.abs(self._model_baseline.step(t, model_torque, frozen=frozen))
+        if t > self._bucket_end:
+            if self._bucket_end > -math.inf:
+                self._finished.append(self._bucket_max)
+                self._finished_max = np.max(self._finished, axis=0)
+            self._bucket_end = t + self._bucket_s
+            self._bucket_max = change
+        else:
+            self._bucket_max = np.maximum(self._bucket_max, change)
+        bound = self._bound
+        np.multiply(np.maximum(self._bucket_max, self._finished_max), self.share, out=bound[:NUM_JOINTS])
+        bound[NUM_JOINTS:] = self._wrench_solver.wrench_bound(bound[:NUM_JOINTS])
+        return bound
