@@ -191,9 +191,7 @@ def moving_hands_figures(model, log: dict, hands: list) -> dict:
             if touch is not None:
                 touches.append(touch.segment)
     t = robot_log.t
-    found = sum(
-        any(hand.start_s <= s.t_start <= hand.start_s + hand.duration_s for s in touches) for hand in hands
-    )
+    found = sum(any(hand.start_s <= s.t_start <= hand.start_s + hand.duration_s for s in touches) for hand in hands)
     near = np.zeros(len(t), bool)
     for hand in hands:
         near |= (t >= hand.start_s - 0.1) & (t <= hand.start_s + hand.duration_s + 0.1)
@@ -319,7 +317,8 @@ def main() -> None:
     for kind, r in hands.items():
         print(
             f"model error, hands on the swinging arm | {kind}: {r['hands_found']} of {r['hands']} found "
-            f"({r['touches']} touches), contact reported on {r['reported_elsewhere_pct']:.1f} % of the swing's other samples"
+            f"({r['touches']} touches), contact reported on {r['reported_elsewhere_pct']:.1f} % of the swing's "
+            "other samples"
         )
     print(f"stroke with a constant q_commanded bit-identical to one without: {identical}")
     print(f"({time.perf_counter() - started:.0f} s)")

@@ -110,8 +110,8 @@ def test_hands_on_a_moving_arm_off_its_model_are_found(model, q_home):
 def test_the_still_arm_is_untouched_by_it(model, stroke_log):
     """A stroke on the pad of a still arm: the same touches, sample for sample, with the envelope off."""
     log = _stream(stroke_log, "noisy_v")
-    t_on, contact_on, touches_on = _run(model, log)
-    t_off, contact_off, touches_off = _run(model, log, share=0.0)
+    _, contact_on, touches_on = _run(model, log)
+    _, contact_off, touches_off = _run(model, log, share=0.0)
     assert np.array_equal(contact_on, contact_off) and contact_on.any()
     assert [(x.segment.t_start, x.segment.t_end) for x in touches_on] == [
         (x.segment.t_start, x.segment.t_end) for x in touches_off
