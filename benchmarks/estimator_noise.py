@@ -41,14 +41,16 @@ Figures:
   but without the estimator's online fit of it (``ripple_harmonics: []``).
   And hands on the arm while it swings with that model error (taps on links 4
   and 6, a 20 N push on link 3): how many are segmented, and what else is
-  reported as touched.
+  reported as touched. Last, the swing at random poses (the datasets' rule),
+  each with a model error of its own (half drawn within the simulator's
+  bounds, half at corners with random signs), with and without the envelope.
 
 Also checked: the stroke on the still arm with a constant ``q_commanded`` gives
 bit-identical estimates to the same stroke without it (``stroke_commanded_identical``).
 
 Prints a table, then one JSON object on the last line.
 
-    python benchmarks/estimator_noise.py [--seed 0]
+    python benchmarks/estimator_noise.py [--seed 0] [--random-poses 8]
 """
 
 import argparse
@@ -59,7 +61,7 @@ import numpy as np
 
 from digitact.clients.simulation.arm import hold_trajectory, simulate_arm
 from digitact.clients.simulation.arm_touch import ArmTouch, tap
-from digitact.clients.simulation.model_error import ModelPerturbation
+from digitact.clients.simulation.model_error import ModelErrorConfig, ModelPerturbation, draw_perturbation
 from digitact.clients.simulation.pad_force import StrokeForceProfile
 from digitact.clients.simulation.scenarios import (
     contact_window,
@@ -68,13 +70,14 @@ from digitact.clients.simulation.scenarios import (
     simulate_pad_stroke,
 )
 from digitact.clients.simulation.sensors import STREAM_KINDS, SensorConfig, SensorModel, stream_sensor
+from digitact.learning.datasets import pose_set
 from digitact.service.core.motion_hint import HintedLog
 from digitact.service.estimation.accuracy import wrench_accuracy
 from digitact.service.estimation.estimator import ContactEstimator, EstimatorConfig, estimate_log
 from digitact.service.estimation.isolation import NO_CONTACT
 from digitact.service.estimation.observer import MomentumObserverConfig
 from digitact.service.logs import validate_robot_log
-from digitact.service.models import RobotModel
+from digitact.service.models import NUM_JOINTS, RobotModel
 from digitact.service.recognition.online import OnlinePipeline, PipelineConfig
 
 SMOOTH_S = 0.02
@@ -204,9 +207,43 @@ def moving_hands_figures(model, log: dict, hands: list) -> dict:
     }
 
 
+def random_model_error_figures(model, seed: int, count: int) -> dict:
+    """The swing at ``count`` random poses (the datasets' rule), each with a model error of its own:
+    the first half drawn within the simulator's bounds (ModelErrorConfig), the rest at corners with
+    random signs (each link ±3 %, the pad ±10 %, its centre of mass ±5 mm per axis). Per kind of stream:
+    the share of swing samples reported as touched with and without the model-error envelope."""
+    rng = np.random.default_rng(seed + 11)
+    cases = []
+    for i, (_, q) in enumerate(pose_set(model, f"random:{count}", rng)):
+        if i < count // 2:
+            perturbation = draw_perturbation(ModelErrorConfig(), rng)
+        else:
+            signs = rng.choice([-1.0, 1.0], NUM_JOINTS + 4)
+            perturbation = ModelPerturbation(
+                tuple(1.0 + 0.03 * signs[:NUM_JOINTS]), 1.0 + 0.10 * signs[NUM_JOINTS], tuple(0.005 * signs[-3:])
+            )
+        clean = simulate_hold_then_swing(q, perturbation=perturbation)
+        for kind in ("exact", "no_v"):
+            log = stream(clean, kind, 500.0, seed + i, torque_noise_nm=0.05, ripple=True)
+            on = free_motion_figures(model, log, MomentumObserverConfig())["free_reported_contact_pct"]
+            off = free_motion_figures(model, log, MomentumObserverConfig(), model_error_share=0.0)
+            cases.append({"case": i, "kind": kind, "on_pct": on, "off_pct": off["free_reported_contact_pct"]})
+    return {
+        "cases": cases,
+        "clean_on": sum(c["on_pct"] == 0.0 for c in cases),
+        "clean_off": sum(c["off_pct"] == 0.0 for c in cases),
+        "worst_on_pct": max(c["on_pct"] for c in cases),
+        "worst_off_pct": max(c["off_pct"] for c in cases),
+        "runs": len(cases),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    parser.add_argument(
+        "--random-poses", type=int, default=8, help="random poses with a model error each, for the swing"
+    )
     args = parser.parse_args()
     started = time.perf_counter()
     model = RobotModel()
@@ -284,6 +321,8 @@ def main() -> None:
         no_fit = MomentumObserverConfig(ripple_harmonics=[])
         free[f"auto, fit off | {kind}"] = free_motion_figures(model, log, no_fit)
 
+    random_error = random_model_error_figures(model, args.seed, args.random_poses)
+
     # Writing is unaffected: a still arm's constant commanded position changes nothing, bit for bit.
     identical = {}
     for kind in STREAM_KINDS:
@@ -320,10 +359,21 @@ def main() -> None:
             f"({r['touches']} touches), contact reported on {r['reported_elsewhere_pct']:.1f} % of the swing's "
             "other samples"
         )
+    for c in random_error["cases"]:
+        print(
+            f"random pose {c['case']}, its own model error | {c['kind']}: contact reported on "
+            f"{c['on_pct']:.1f} % of the swing (envelope off: {c['off_pct']:.1f} %)"
+        )
+    print(
+        f"random poses and model errors: no contact reported in {random_error['clean_on']} of "
+        f"{random_error['runs']} swings (envelope off: {random_error['clean_off']}); worst "
+        f"{random_error['worst_on_pct']:.1f} % (off: {random_error['worst_off_pct']:.1f} %)"
+    )
     print(f"stroke with a constant q_commanded bit-identical to one without: {identical}")
     print(f"({time.perf_counter() - started:.0f} s)")
     figures = {name: {k: round(v, 4) for k, v in r.items()} for name, r in results.items()}
     figures |= {f"model error, hands on the swinging arm | {kind}": r for kind, r in hands.items()}
+    figures["random poses and model errors"] = {k: v for k, v in random_error.items() if k != "cases"}
     print(json.dumps(figures | {"stroke_commanded_identical": identical}))
 
 

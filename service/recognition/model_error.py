@@ -18,11 +18,26 @@ takes the largest change over the last ``recent_s`` (0.1 s), per joint:
 
     |δτ_j(t) − δτ_j(baseline)| ≤ ε max_{t−0.1 s ≤ t' ≤ t} |τ_model,j(t') − τ_model,j(baseline)|.
 
+The pad is weighed roughly if at all, so its mass gets a share of its own
+(``pad_share``): its weight in the pad's frame, m R_WPᵀ g, turns with the flange,
+and that share of its change since the baseline's samples is added to the
+bound on the pad force (the wrench fit gives a pad's own weight back as a pad
+force, whole).
+
 Measured on a 2 s swing of every joint at home (benchmarks/estimator_noise.py's,
 every link 3 % heavier, the pad 10 %, its centre of mass 5 mm off), against the
 same swing without the error: at ε = 0.08 the bound holds on 99.2 % of the
 samples of joints 1–6 and of Fz (joint 7's error, under 0.02 N·m, is a tenth
 of its contact level); sample by sample (no window) on 64–97 % at 0.05.
+
+Where it falls short: links off in opposite directions. At eight random poses,
+each with a model error of its own (the benchmark's last rows), seven swings
+report no contact either way; the eighth (link 1 3 % lighter, the others 3 %
+heavier, the pad 10 % heavier) reports contact on 26 % (exact joints) and 12 %
+(no v) of its swing, against 70 % and 37 % without the envelope: its Fz error
+comes from the links' opposite errors, which a share of their sum cannot bound.
+A bound from each link's own part of τ_model would (seven more inverse-dynamics
+evaluations per moving sample).
 
 Every estimator gives τ_model without another Drake call: τ̂_ext is τ_model
 (as the estimator evaluated and filtered it) minus the measured torque, so
@@ -38,7 +53,7 @@ from collections import deque
 import numpy as np
 
 from digitact.service.estimation.wrench import PadWrenchSolver
-from digitact.service.models import NUM_JOINTS
+from digitact.service.models import NUM_JOINTS, RobotModel
 from digitact.service.recognition.baseline import SlidingBaseline
 
 __all__ = ["RECENT_S", "ModelErrorEnvelope"]
@@ -57,8 +72,21 @@ class ModelErrorEnvelope:
     then ``step`` at each of the motion's samples, with the same ``frozen`` the signal's baseline gets.
     """
 
-    def __init__(self, wrench_solver: PadWrenchSolver, share: float, recent_s: float = RECENT_S) -> None:
+    def __init__(
+        self,
+        model: RobotModel,
+        wrench_solver: PadWrenchSolver,
+        share: float,
+        pad_share: float,
+        recent_s: float = RECENT_S,
+    ) -> None:
         self.share = share
+        self.pad_share = pad_share
+        self._plant = model.plant
+        self._context = model.create_context()
+        self._pad_frame = model.pad_surface_frame
+        self._world_frame = model.world_frame
+        self._pad_weight_w = model.config.pad_mass_kg * self._plant.gravity_field().gravity_vector()
         self._wrench_solver = wrench_solver
         self._bucket_s = recent_s / RECENT_BUCKETS
         self._model_baseline: SlidingBaseline | None = None
@@ -70,27 +98,34 @@ class ModelErrorEnvelope:
         """Whether a motion is being followed (``start`` without a ``stop`` since)."""
         return self._model_baseline is not None
 
-    def start(self, signal_baseline: SlidingBaseline, model_torque: np.ndarray) -> None:
-        """A motion begins with this sample's τ_model (7,) [N·m]: its baseline is taken over the same
-        samples as the signal's, the arm holding still (τ_model as now) until this one."""
-        self._model_baseline = signal_baseline.filled_like(model_torque)
+    def start(self, signal_baseline: SlidingBaseline, q: np.ndarray, model_torque: np.ndarray) -> None:
+        """A motion begins with this sample (q (7,) [rad], τ_model (7,) [N·m]): the baseline of what the
+        bound follows is taken over the same samples as the signal's, the arm holding still there."""
+        self._model_baseline = signal_baseline.filled_like(self._followed(q, model_torque))
 
     def stop(self) -> None:
         """The motion is over (the next one starts afresh)."""
         self._model_baseline = None
         # The running max over recent_s, in buckets: the current one's max and the finished ones'.
         self._bucket_end = -math.inf
-        self._bucket_max = np.zeros(NUM_JOINTS)
+        self._bucket_max = np.zeros(NUM_JOINTS + 3)
         self._finished: deque[np.ndarray] = deque(maxlen=RECENT_BUCKETS - 1)
-        self._finished_max = np.zeros(NUM_JOINTS)
+        self._finished_max = np.zeros(NUM_JOINTS + 3)
 
-    def step(self, t: float, model_torque: np.ndarray, *, frozen: bool) -> np.ndarray:
-        """The bound (13,) at the sample at ``t`` [s] whose τ_model is ``model_torque`` (7,): ε times its
-        change since the baseline's samples on the joints, and that bound's image in the pad wrench.
-        Valid until the next call."""
+    def _followed(self, q: np.ndarray, model_torque: np.ndarray) -> np.ndarray:
+        """What the bound follows (10,): τ_model (7) and the pad's weight in its own frame (3) at ``q``."""
+        self._plant.SetPositions(self._context, q)
+        R_WP = self._plant.CalcRelativeRotationMatrix(self._context, self._world_frame, self._pad_frame)
+        return np.concatenate([model_torque, R_WP.inverse().multiply(self._pad_weight_w)])
+
+    def step(self, t: float, q: np.ndarray, model_torque: np.ndarray, *, frozen: bool) -> np.ndarray:
+        """The bound (13,) at the sample (t [s], q (7,) [rad], τ_model (7,) [N·m]): ``share`` times
+        τ_model's recent change since the baseline's samples on the joints; on the pad wrench, that
+        bound's image plus ``pad_share`` times the change of the pad's weight (on the forces). Valid
+        until the next call."""
         if self._model_baseline is None:
             raise RuntimeError("ModelErrorEnvelope.step before start")
-        change = np.abs(self._model_baseline.step(t, model_torque, frozen=frozen))
+        change = np.abs(self._model_baseline.step(t, self._followed(q, model_torque), frozen=frozen))
         if t > self._bucket_end:
             if self._bucket_end > -math.inf:
                 self._finished.append(self._bucket_max)
@@ -99,7 +134,9 @@ class ModelErrorEnvelope:
             self._bucket_max = change
         else:
             self._bucket_max = np.maximum(self._bucket_max, change)
+        recent = np.maximum(self._bucket_max, self._finished_max)
         bound = self._bound
-        np.multiply(np.maximum(self._bucket_max, self._finished_max), self.share, out=bound[:NUM_JOINTS])
+        np.multiply(recent[:NUM_JOINTS], self.share, out=bound[:NUM_JOINTS])
         bound[NUM_JOINTS:] = self._wrench_solver.wrench_bound(bound[:NUM_JOINTS])
+        bound[NUM_JOINTS : NUM_JOINTS + 3] += self.pad_share * recent[NUM_JOINTS:]
         return bound

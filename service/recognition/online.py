@@ -71,13 +71,19 @@ class PipelineConfig:
     it off. Measured: a 2 s swing with every link 3 % heavier and the pad 10 % reported contact on 66 %
     of its samples without it, on none with it (benchmarks/estimator_noise.py)."""
 
+    pad_mass_error_share: float = 0.15
+    """While the arm moves, this share of the change in the pad's weight as the pad's frame sees it is
+    not counted as pad force either: the pad's mass is known more roughly than the links' (the
+    simulator's model error draws it within ±10 %, the links within ±3 %)."""
+
     def __post_init__(self) -> None:
         if not self.motion_onset_s >= 0:
             raise ValueError(f"motion_onset_s must be ≥ 0, got {self.motion_onset_s!r}")
         if not self.moving_threshold_factor >= 1:
             raise ValueError(f"moving_threshold_factor must be ≥ 1, got {self.moving_threshold_factor!r}")
-        if not 0 <= self.model_error_share < 1:
-            raise ValueError(f"model_error_share must be in [0, 1), got {self.model_error_share!r}")
+        for name in ("model_error_share", "pad_mass_error_share"):
+            if not 0 <= getattr(self, name) < 1:
+                raise ValueError(f"{name} must be in [0, 1), got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -142,7 +148,11 @@ class OnlinePipeline:
         self.baseline = SlidingBaseline(len(CHANNEL_NAMES), self.config.baseline)
         self.segmenter = Segmenter(self.config.segmenter)
         share = self.config.model_error_share
-        self._model_error = ModelErrorEnvelope(self.estimator.wrench_solver, share) if share > 0 else None
+        self._model_error = (
+            ModelErrorEnvelope(model, self.estimator.wrench_solver, share, self.config.pad_mass_error_share)
+            if share > 0
+            else None
+        )
         self._joint_threshold = np.asarray(self.config.estimator.isolation.joint_threshold_nm, float)
         self._joint_threshold2 = self._joint_threshold**2
         self.reset()
@@ -262,14 +272,14 @@ class OnlinePipeline:
             envelope = self._model_error
             if moving != envelope.active:
                 if moving:  # before the signal's baseline takes this sample: filled over the same samples
-                    envelope.start(self.baseline, tau_measured + raw[:NUM_JOINTS])
+                    envelope.start(self.baseline, q, tau_measured + raw[:NUM_JOINTS])
                 else:
                     envelope.stop()
         corrected = self.baseline.step(t, raw, frozen=was_touching)
         # What is segmented: while moving, the part of each channel beyond what model error can explain.
         signals = corrected
         if moving and envelope is not None:
-            bound = envelope.step(t, tau_measured + raw[:NUM_JOINTS], frozen=was_touching)
+            bound = envelope.step(t, q, tau_measured + raw[:NUM_JOINTS], frozen=was_touching)
             signals = np.copysign(np.maximum(np.abs(corrected) - bound, 0.0), corrected)
         if not self.baseline.ready:
             # Nothing to compare against yet (stream start): no touch can be told from an offset.
