@@ -60,6 +60,10 @@ __all__ = ["RECENT_S", "ModelErrorEnvelope"]
 
 RECENT_S = 0.1
 """How far back the bound looks for τ_model's largest change [s]."""
+PAD_REFRESH_RAD = 0.02
+"""The pad's weight in its frame is evaluated again once q has moved this far (Euclidean) [rad]: its
+direction changes by ≲ 0.02 rad in between, 2 % of the pad's weight and a third of that in the bound
+(its share, 15 %, of 0.34 N: ≤ 0.001 N). A swing at 1 rad/s evaluates it every ~20 ms."""
 RECENT_BUCKETS = 10
 """The running max is kept in this many buckets of RECENT_S / RECENT_BUCKETS (cheap per sample)."""
 
@@ -111,12 +115,22 @@ class ModelErrorEnvelope:
         self._bucket_max = np.zeros(NUM_JOINTS + 3)
         self._finished: deque[np.ndarray] = deque(maxlen=RECENT_BUCKETS - 1)
         self._finished_max = np.zeros(NUM_JOINTS + 3)
+        self._followed_now = np.zeros(NUM_JOINTS + 3)
+        self._q_weight: np.ndarray | None = None
 
     def _followed(self, q: np.ndarray, model_torque: np.ndarray) -> np.ndarray:
-        """What the bound follows (10,): τ_model (7) and the pad's weight in its own frame (3) at ``q``."""
-        self._plant.SetPositions(self._context, q)
-        R_WP = self._plant.CalcRelativeRotationMatrix(self._context, self._world_frame, self._pad_frame)
-        return np.concatenate([model_torque, R_WP.inverse().multiply(self._pad_weight_w)])
+        """What the bound follows (10,): τ_model (7) and the pad's weight in its own frame (3) at ``q``
+        (the weight evaluated again once q has moved PAD_REFRESH_RAD from where it last was: it turns
+        slowly, and a Drake call per moving sample cost as much as the rest of the bound)."""
+        followed = self._followed_now
+        followed[:NUM_JOINTS] = model_torque
+        last = self._q_weight
+        if last is None or (moved := q - last) @ moved > PAD_REFRESH_RAD**2:
+            self._plant.SetPositions(self._context, q)
+            R_WP = self._plant.CalcRelativeRotationMatrix(self._context, self._world_frame, self._pad_frame)
+            followed[NUM_JOINTS:] = R_WP.inverse().multiply(self._pad_weight_w)
+            self._q_weight = q.copy()
+        return followed.copy()
 
     def step(self, t: float, q: np.ndarray, model_torque: np.ndarray, *, frozen: bool) -> np.ndarray:
         """The bound (13,) at the sample (t [s], q (7,) [rad], τ_model (7,) [N·m]): ``share`` times
