@@ -51,6 +51,7 @@ import math
 from collections import deque
 
 import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
 
 from digitact.service.estimation.wrench import PadWrenchSolver
 from digitact.service.models import NUM_JOINTS, RobotModel
@@ -60,10 +61,15 @@ __all__ = ["RECENT_S", "ModelErrorEnvelope"]
 
 RECENT_S = 0.1
 """How far back the bound looks for τ_model's largest change [s]."""
-PAD_REFRESH_RAD = 0.02
-"""The pad's weight in its frame is evaluated again once q has moved this far (Euclidean) [rad]: its
-direction changes by ≲ 0.02 rad in between, 2 % of the pad's weight and a third of that in the bound
-(its share, 15 %, of 0.34 N: ≤ 0.001 N). A swing at 1 rad/s evaluates it every ~20 ms."""
+POSE_REFRESH_RAD = 0.01
+"""The pose's parts of the bound (the pad's weight in its frame, each link's gravity torques) are
+evaluated again once q has moved this far (Euclidean) [rad]: a swing at 1 rad/s evaluates them every
+~10 ms. In between they are off by ≲ 1 % of the pad's weight and ≲ 0.6 N·m of a link's gravity torque
+(∂τ_g/∂q ≲ 60 N·m/rad), a 50th of that in the bound (its share, 3 %)."""
+_LINKS = NUM_JOINTS + 3
+"""Where each link's gravity torques begin in what the bound follows."""
+FOLLOWED = _LINKS + NUM_JOINTS * NUM_JOINTS
+"""What the bound follows: τ_model (7), the pad's weight in its frame (3), each link's gravity torques."""
 RECENT_BUCKETS = 10
 """The running max is kept in this many buckets of RECENT_S / RECENT_BUCKETS (cheap per sample)."""
 
@@ -82,15 +88,24 @@ class ModelErrorEnvelope:
         wrench_solver: PadWrenchSolver,
         share: float,
         pad_share: float,
+        link_share: float,
         recent_s: float = RECENT_S,
     ) -> None:
         self.share = share
         self.pad_share = pad_share
+        self.link_share = link_share
         self._plant = model.plant
         self._context = model.create_context()
         self._pad_frame = model.pad_surface_frame
         self._world_frame = model.world_frame
-        self._pad_weight_w = model.config.pad_mass_kg * self._plant.gravity_field().gravity_vector()
+        gravity = self._plant.gravity_field().gravity_vector()
+        self._pad_weight_w = model.config.pad_mass_kg * gravity
+        # Each link's weight and where it acts (the model's own: constant).
+        self._links = [self._plant.GetBodyByName(f"iiwa_link_{j}") for j in range(1, NUM_JOINTS + 1)]
+        self._link_weights = [
+            link.CalcSpatialInertiaInBodyFrame(self._context).get_mass() * gravity for link in self._links
+        ]
+        self._link_coms = [link.CalcCenterOfMassInBodyFrame(self._context) for link in self._links]
         self._wrench_solver = wrench_solver
         self._bucket_s = recent_s / RECENT_BUCKETS
         self._model_baseline: SlidingBaseline | None = None
@@ -112,24 +127,31 @@ class ModelErrorEnvelope:
         self._model_baseline = None
         # The running max over recent_s, in buckets: the current one's max and the finished ones'.
         self._bucket_end = -math.inf
-        self._bucket_max = np.zeros(NUM_JOINTS + 3)
+        self._bucket_max = np.zeros(FOLLOWED)
         self._finished: deque[np.ndarray] = deque(maxlen=RECENT_BUCKETS - 1)
-        self._finished_max = np.zeros(NUM_JOINTS + 3)
-        self._followed_now = np.zeros(NUM_JOINTS + 3)
-        self._q_weight: np.ndarray | None = None
+        self._finished_max = np.zeros(FOLLOWED)
+        self._followed_now = np.zeros(FOLLOWED)
+        self._q_pose: np.ndarray | None = None
 
     def _followed(self, q: np.ndarray, model_torque: np.ndarray) -> np.ndarray:
-        """What the bound follows (10,): τ_model (7) and the pad's weight in its own frame (3) at ``q``
-        (the weight evaluated again once q has moved PAD_REFRESH_RAD from where it last was: it turns
-        slowly, and a Drake call per moving sample cost as much as the rest of the bound)."""
+        """What the bound follows (FOLLOWED,): τ_model (7), the pad's weight in its own frame (3) and
+        each link's gravity torques (7 × 7) at ``q``. The pose's parts are evaluated again once q has
+        moved POSE_REFRESH_RAD from where they last were: they change slowly, and Drake calls at every
+        moving sample would cost more than the rest of the bound."""
         followed = self._followed_now
         followed[:NUM_JOINTS] = model_torque
-        last = self._q_weight
-        if last is None or (moved := q - last) @ moved > PAD_REFRESH_RAD**2:
-            self._plant.SetPositions(self._context, q)
-            R_WP = self._plant.CalcRelativeRotationMatrix(self._context, self._world_frame, self._pad_frame)
-            followed[NUM_JOINTS:] = R_WP.inverse().multiply(self._pad_weight_w)
-            self._q_weight = q.copy()
+        last = self._q_pose
+        if last is None or (moved := q - last) @ moved > POSE_REFRESH_RAD**2:
+            plant, context, world = self._plant, self._context, self._world_frame
+            plant.SetPositions(context, q)
+            R_WP = plant.CalcRelativeRotationMatrix(context, world, self._pad_frame)
+            followed[NUM_JOINTS:_LINKS] = R_WP.inverse().multiply(self._pad_weight_w)
+            for i, (link, com, weight) in enumerate(zip(self._links, self._link_coms, self._link_weights, strict=True)):
+                J = plant.CalcJacobianTranslationalVelocity(
+                    context, JacobianWrtVariable.kV, link.body_frame(), com, world, world
+                )
+                followed[_LINKS + i * NUM_JOINTS : _LINKS + (i + 1) * NUM_JOINTS] = J.T @ weight
+            self._q_pose = q.copy()
         return followed.copy()
 
     def step(self, t: float, q: np.ndarray, model_torque: np.ndarray, *, frozen: bool) -> np.ndarray:
@@ -150,7 +172,9 @@ class ModelErrorEnvelope:
             self._bucket_max = np.maximum(self._bucket_max, change)
         recent = np.maximum(self._bucket_max, self._finished_max)
         bound = self._bound
-        np.multiply(recent[:NUM_JOINTS], self.share, out=bound[:NUM_JOINTS])
-        bound[NUM_JOINTS:] = self._wrench_solver.wrench_bound(bound[:NUM_JOINTS])
-        bound[NUM_JOINTS : NUM_JOINTS + 3] += self.pad_share * recent[NUM_JOINTS:]
+        joints = bound[:NUM_JOINTS]
+        np.multiply(recent[:NUM_JOINTS], self.share, out=joints)
+        joints += self.link_share * recent[_LINKS:].reshape(NUM_JOINTS, NUM_JOINTS).sum(axis=0)
+        bound[NUM_JOINTS:] = self._wrench_solver.wrench_bound(joints)
+        bound[NUM_JOINTS : NUM_JOINTS + 3] += self.pad_share * recent[NUM_JOINTS:_LINKS]
         return bound

@@ -76,12 +76,17 @@ class PipelineConfig:
     not counted as pad force either: the pad's mass is known more roughly than the links' (the
     simulator's model error draws it within ±10 %, the links within ±3 %)."""
 
+    link_mass_error_share: float = 0.03
+    """While the arm moves, this share of each link's gravity torques' change is not counted as contact
+    either, link by link: links off their model in opposite directions cancel in τ_model, not in their
+    errors (the simulator's model error draws each link's mass within ±3 %)."""
+
     def __post_init__(self) -> None:
         if not self.motion_onset_s >= 0:
             raise ValueError(f"motion_onset_s must be ≥ 0, got {self.motion_onset_s!r}")
         if not self.moving_threshold_factor >= 1:
             raise ValueError(f"moving_threshold_factor must be ≥ 1, got {self.moving_threshold_factor!r}")
-        for name in ("model_error_share", "pad_mass_error_share"):
+        for name in ("model_error_share", "pad_mass_error_share", "link_mass_error_share"):
             if not 0 <= getattr(self, name) < 1:
                 raise ValueError(f"{name} must be in [0, 1), got {getattr(self, name)!r}")
 
@@ -149,7 +154,13 @@ class OnlinePipeline:
         self.segmenter = Segmenter(self.config.segmenter)
         share = self.config.model_error_share
         self._model_error = (
-            ModelErrorEnvelope(model, self.estimator.wrench_solver, share, self.config.pad_mass_error_share)
+            ModelErrorEnvelope(
+                model,
+                self.estimator.wrench_solver,
+                share,
+                self.config.pad_mass_error_share,
+                self.config.link_mass_error_share,
+            )
             if share > 0
             else None
         )
