@@ -43,7 +43,9 @@ Figures:
   and 6, a 20 N push on link 3): how many are segmented, and what else is
   reported as touched. Last, the swing at random poses (the datasets' rule),
   each with a model error of its own (half drawn within the simulator's
-  bounds, half at corners with random signs), with and without the envelope.
+  bounds, half at corners with random signs), with and without the envelope;
+  and the lightest tap on links 2, 4 and 6 the chain finds on the swinging arm,
+  with the exact model and off it, with the envelope and without (its price).
 
 Also checked: the stroke on the still arm with a constant ``q_commanded`` gives
 bit-identical estimates to the same stroke without it (``stroke_commanded_identical``).
@@ -113,6 +115,8 @@ def _delay_ms(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, window: np
     return float(np.argmin(errors) * dt * 1e3)
 
 
+TAP_PEAKS_N = (3.0, 5.0, 10.0, 20.0, 40.0)
+"""The taps tried on the swinging arm, lightest first [N]."""
 MOVING_HANDS = [*tap(4, 1.5), *tap(6, 2.0), ArmTouch(3, 2.5, 0.3, 20.0, "push")]
 """Hands on the arm while it swings (from 1 s): taps on links 4 and 6, a 20 N push on link 3."""
 
@@ -238,6 +242,41 @@ def random_model_error_figures(model, seed: int, count: int) -> dict:
     }
 
 
+def moving_tap_figures(model, seed: int) -> dict:
+    """The lightest tap (80 ms half-sine, of TAP_PEAKS_N) on links 2, 4 and 6 that the online chain
+    segments while the arm swings (the tap at 2 s), with the exact model and with the model off (the
+    corner), with the model-error envelope and without: what the envelope costs and what it buys."""
+    q = home_pose(model)
+    corner = ModelPerturbation((1.03,) * 7, 1.10, (0.005, 0.005, 0.005))
+    off = {"model_error_share": 0.0, "pad_mass_error_share": 0.0, "link_mass_error_share": 0.0}
+    lightest: dict[str, float | None] = {}
+    for link in (2, 4, 6):
+        for model_name, perturbation in (("exact model", None), ("model off", corner)):
+            found = {"envelope": None, "no envelope": None}
+            for peak in TAP_PEAKS_N:
+                kwargs = {} if perturbation is None else {"perturbation": perturbation}
+                clean = simulate_hold_then_swing(q, arm_touches=tap(link, 2.0, peak_n=peak), **kwargs)
+                log = stream(clean, "no_v", 500.0, seed, torque_noise_nm=0.05, ripple=True)
+                for name, settings in (("envelope", {}), ("no envelope", off)):
+                    if found[name] is None and _tap_found(model, log, PipelineConfig(**settings), 2.0):
+                        found[name] = peak
+            for name, peak in found.items():
+                lightest[f"link {link}, {model_name}, {name}"] = peak
+    return lightest
+
+
+def _tap_found(model, log: dict, config: PipelineConfig, start_s: float) -> bool:
+    """Whether the chain segments a touch beginning within 80 ms of ``start_s``."""
+    pipeline = OnlinePipeline(model, config)
+    robot_log = validate_robot_log(log)
+    for batch in robot_log.batches():
+        block = pipeline.estimate(batch)
+        for _, _, touch in pipeline.advance(block, batch.q):
+            if touch is not None and start_s <= touch.segment.t_start <= start_s + 0.08:
+                return True
+    return False
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
@@ -322,6 +361,7 @@ def main() -> None:
         free[f"auto, fit off | {kind}"] = free_motion_figures(model, log, no_fit)
 
     random_error = random_model_error_figures(model, args.seed, args.random_poses)
+    lightest_taps = moving_tap_figures(model, args.seed)
 
     # Writing is unaffected: a still arm's constant commanded position changes nothing, bit for bit.
     identical = {}
@@ -369,11 +409,14 @@ def main() -> None:
         f"{random_error['runs']} swings (envelope off: {random_error['clean_off']}); worst "
         f"{random_error['worst_on_pct']:.1f} % (off: {random_error['worst_off_pct']:.1f} %)"
     )
+    for name, peak in lightest_taps.items():
+        print(f"lightest tap found on the swinging arm, {name}: {'none' if peak is None else f'{peak:g} N'}")
     print(f"stroke with a constant q_commanded bit-identical to one without: {identical}")
     print(f"({time.perf_counter() - started:.0f} s)")
     figures = {name: {k: round(v, 4) for k, v in r.items()} for name, r in results.items()}
     figures |= {f"model error, hands on the swinging arm | {kind}": r for kind, r in hands.items()}
     figures["random poses and model errors"] = {k: v for k, v in random_error.items() if k != "cases"}
+    figures["lightest tap on the swinging arm [N]"] = lightest_taps
     print(json.dumps(figures | {"stroke_commanded_identical": identical}))
 
 

@@ -30,21 +30,19 @@ same swing without the error: at ε = 0.08 the bound holds on 99.2 % of the
 samples of joints 1–6 and of Fz (joint 7's error, under 0.02 N·m, is a tenth
 of its contact level); sample by sample (no window) on 64–97 % at 0.05.
 
-Where it falls short: links off in opposite directions. At eight random poses,
-each with a model error of its own (the benchmark's last rows), seven swings
-report no contact either way; the eighth (link 1 3 % lighter, the others 3 %
-heavier, the pad 10 % heavier) reports contact on 26 % (exact joints) and 12 %
-(no v) of its swing, against 70 % and 37 % without the envelope: its Fz error
-comes from the links' opposite errors, which a share of their sum cannot bound.
-A bound from each link's own part of τ_model would (seven more inverse-dynamics
-evaluations per moving sample).
+Links off in opposite directions cancel in τ_model, not in their errors, so
+each link's gravity torques are bounded link by link too (``link_share``, 3 %:
+the simulator's largest link error). At eight random poses, each with a model
+error of its own (the benchmark's last rows), 15 of 16 swings (two kinds of
+stream) report no contact; one, link 1 3 % lighter and the rest 3 % heavier,
+still reports contact on 21 % of its swing with exact joints (70 % without the
+envelope; 0 % with no v): its inertial errors cancel the same way, and a
+bound for them link by link would need each link's acceleration. With other
+seeds (``--seed 10``, ``--seed 11``: 32 fresh swings) none reports contact.
 
-Every estimator gives τ_model without another Drake call: τ̂_ext is τ_model
-(as the estimator evaluated and filtered it) minus the measured torque, so
-τ_model = τ_measured + τ̂_ext; a contact's own torque is not in it. That bound,
-and its image in the pad wrench through the wrench fit (|A⁺| times it), is what
-``ModelErrorEnvelope`` gives; the pipeline does not count that much of a
-corrected channel as contact while the arm moves.
+The price: a lighter hand on a moving arm goes unseen. On the benchmark's
+swing, a tap must be 20 N on link 2 and 10 N on link 4 to be found (5 N
+without the envelope); on link 6, 3 N either way.
 """
 
 import math
