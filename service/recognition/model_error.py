@@ -18,8 +18,9 @@ takes the largest change over the last ``recent_s`` (0.1 s), per joint:
 
     |δτ_j(t) − δτ_j(baseline)| ≤ ε max_{t−0.1 s ≤ t' ≤ t} |τ_model,j(t') − τ_model,j(baseline)|.
 
-The pad is weighed roughly if at all, so its mass gets a share of its own
-(``pad_share``): its weight in the pad's frame, m R_WPᵀ g, turns with the flange,
+The pad (and a payload on the flange, a gripper) is weighed roughly if at all,
+so its mass gets a share of its own (``pad_share``): its weight in the pad's
+frame, m R_WPᵀ g, turns with the flange,
 and that share of its change since the baseline's samples is added to the
 bound on the pad force (the wrench fit gives a pad's own weight back as a pad
 force, whole).
@@ -97,7 +98,9 @@ class ModelErrorEnvelope:
         self._pad_frame = model.pad_surface_frame
         self._world_frame = model.world_frame
         gravity = self._plant.gravity_field().gravity_vector()
-        self._pad_weight_w = model.config.pad_mass_kg * gravity
+        # What the flange carries, the pad and a payload (a gripper): their weights turn with it alike.
+        payload = model.config.payload
+        self._pad_weight_w = (model.config.pad_mass_kg + (payload.mass_kg if payload else 0.0)) * gravity
         # Each link's weight and where it acts (the model's own: constant).
         self._links = [self._plant.GetBodyByName(f"iiwa_link_{j}") for j in range(1, NUM_JOINTS + 1)]
         self._link_weights = [

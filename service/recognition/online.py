@@ -72,9 +72,10 @@ class PipelineConfig:
     of its samples without it, on none with it (benchmarks/estimator_noise.py)."""
 
     pad_mass_error_share: float = 0.15
-    """While the arm moves, this share of the change in the pad's weight as the pad's frame sees it is
-    not counted as pad force either: the pad's mass is known more roughly than the links' (the
-    simulator's model error draws it within ±10 %, the links within ±3 %)."""
+    """While the arm moves, this share of the change in the weight the flange carries (the pad and the
+    model's payload) as the pad's frame sees it is not counted as pad force either: they are weighed
+    more roughly than the links (the simulator's model error draws the pad within ±10 %, the links
+    within ±3 %)."""
 
     link_mass_error_share: float = 0.03
     """While the arm moves, this share of each link's gravity torques' change is not counted as contact
