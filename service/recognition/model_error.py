@@ -10,36 +10,36 @@ a corrected signal that looks like a press (the iiwa at home, every link 3 %
 heavier and the pad 10 %: joint 2 drifts 0.6 N·m over a 2 s swing, twice its
 contact level, and the pad's Fz 0.8 N).
 
-The error is a share of τ_model, so its change since the baseline's samples is
-bounded by a share ε of τ_model's own change. Not sample by sample: each link's
-error is its own share of its own part of τ_model, and where the parts cancel
-on a joint (τ_model's change crosses zero) their errors need not. So the bound
-takes the largest change over the last ``recent_s`` (0.1 s), per joint:
+Each link's error is its own share of its own part of τ_model, and links off
+in opposite directions cancel in τ_model, not in their errors. So the bound on
+joint j is built link by link, from each link i's weight and inertia as the
+model has them, with ``link_share`` (3 %, the simulator's largest link error):
 
-    |δτ_j(t) − δτ_j(baseline)| ≤ ε max_{t−0.1 s ≤ t' ≤ t} |τ_model,j(t') − τ_model,j(baseline)|.
+    ε_L Σ_i ( |τ_g,i,j(q) − τ_g,i,j(baseline)| + |(M_i(q) q̈)_j| )
+
+(τ_g,i the link's gravity torques, M_i its part of M(q) = Σ_i M_i, q̈ from
+τ_model: M q̈ + C q̇ = τ_model + τ_g, C q̇ counted as inertia), plus ``share``
+(5 %) of τ_model's own change since the baseline's samples, for what the links'
+parts leave out (the Coriolis terms, the filters' remainders). Each term takes
+its largest value over the last ``recent_s`` (0.1 s): an error and its model
+torque need not peak together.
 
 The pad (and a payload on the flange, a gripper) is weighed roughly if at all,
 so its mass gets a share of its own (``pad_share``): its weight in the pad's
-frame, m R_WPᵀ g, turns with the flange,
-and that share of its change since the baseline's samples is added to the
-bound on the pad force (the wrench fit gives a pad's own weight back as a pad
-force, whole).
+frame, m R_WPᵀ g, turns with the flange, and that share of its change since
+the baseline's samples is added to the bound on the pad force (the wrench fit
+gives a pad's own weight back as a pad force, whole).
 
-Measured on a 2 s swing of every joint at home (benchmarks/estimator_noise.py's,
-every link 3 % heavier, the pad 10 %, its centre of mass 5 mm off), against the
-same swing without the error: at ε = 0.08 the bound holds on 99.2 % of the
-samples of joints 1–6 and of Fz (joint 7's error, under 0.02 N·m, is a tenth
-of its contact level); sample by sample (no window) on 64–97 % at 0.05.
-
-Links off in opposite directions cancel in τ_model, not in their errors, so
-each link's gravity torques are bounded link by link too (``link_share``, 3 %:
-the simulator's largest link error). At eight random poses, each with a model
-error of its own (the benchmark's last rows), 15 of 16 swings (two kinds of
-stream) report no contact; one, link 1 3 % lighter and the rest 3 % heavier,
-still reports contact on 21 % of its swing with exact joints (70 % without the
-envelope; 0 % with no v): its inertial errors cancel the same way, and a
-bound for them link by link would need each link's acceleration. With other
-seeds (``--seed 10``, ``--seed 11``: 32 fresh swings) none reports contact.
+Measured (benchmarks/estimator_noise.py): a 2 s swing of every joint at home
+with every link 3 % heavier, the pad 10 %, its centre of mass 5 mm off, reports
+no contact (65.7 % of its samples without the envelope). At random poses, each
+with a model error of its own (half at corners with random signs), no swing of
+48 (``--seed`` 0, 10 and 11 × 8 poses × two kinds of stream) reports contact;
+without the envelope 4 do, on 37–70 % of their samples. The shares were chosen on the
+corner and the first eight poses (``--seed 0``): with the whole's share alone
+(8 %) one of them, link 1 3 % lighter and the rest heavier, still reported
+contact on 21 % of its swing; with the links' gravity bounded link by link but
+not their inertia, too; with the links' parts and 3 % of the whole, on 22 %.
 
 The price: a lighter hand on a moving arm goes unseen. On the benchmark's
 swing, a tap must be 20 N on link 2 and 10 N on link 4 to be found (5 N
@@ -50,6 +50,7 @@ import math
 from collections import deque
 
 import numpy as np
+from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from digitact.service.estimation.wrench import PadWrenchSolver
@@ -60,11 +61,12 @@ __all__ = ["RECENT_S", "ModelErrorEnvelope"]
 
 RECENT_S = 0.1
 """How far back the bound looks for τ_model's largest change [s]."""
-POSE_REFRESH_RAD = 0.01
-"""The pose's parts of the bound (the pad's weight in its frame, each link's gravity torques) are
-evaluated again once q has moved this far (Euclidean) [rad]: a swing at 1 rad/s evaluates them every
-~10 ms. In between they are off by ≲ 1 % of the pad's weight and ≲ 0.6 N·m of a link's gravity torque
-(∂τ_g/∂q ≲ 60 N·m/rad), a 50th of that in the bound (its share, 3 %)."""
+POSE_REFRESH_RAD = 0.02
+"""The pose's parts of the bound (the pad's weight in its frame, each link's gravity torques and part
+of M, τ_g for q̈) are evaluated again once q has moved this far (Euclidean) [rad]: a swing at 1 rad/s
+every ~20 ms, ~150 µs each time. In between they are off by ≲ 2 % of the pad's weight and ≲ 1.2 N·m
+of a gravity torque (∂τ_g/∂q ≲ 60 N·m/rad), ≲ 0.04 N·m in the bound (the links' share, 3 %)."""
+_ORIGIN = np.zeros(3)
 _LINKS = NUM_JOINTS + 3
 """Where each link's gravity torques begin in what the bound follows."""
 FOLLOWED = _LINKS + NUM_JOINTS * NUM_JOINTS
@@ -101,12 +103,22 @@ class ModelErrorEnvelope:
         # What the flange carries, the pad and a payload (a gripper): their weights turn with it alike.
         payload = model.config.payload
         self._pad_weight_w = (model.config.pad_mass_kg + (payload.mass_kg if payload else 0.0)) * gravity
-        # Each link's weight and where it acts (the model's own: constant).
+        self._gravity_w = gravity
         self._links = [self._plant.GetBodyByName(f"iiwa_link_{j}") for j in range(1, NUM_JOINTS + 1)]
-        self._link_weights = [
-            link.CalcSpatialInertiaInBodyFrame(self._context).get_mass() * gravity for link in self._links
-        ]
-        self._link_coms = [link.CalcCenterOfMassInBodyFrame(self._context) for link in self._links]
+        self._link_inertias = [link.CalcSpatialInertiaInBodyFrame(self._context) for link in self._links]
+        self._link_masses = np.array([inertia.get_mass() for inertia in self._link_inertias])
+        self._link_coms = [inertia.get_com() for inertia in self._link_inertias]  # in each link's frame
+        # Each link's part of M(q) and the whole's inverse, at the pose last evaluated (POSE_REFRESH_RAD).
+        self._link_mass_matrices = np.zeros((NUM_JOINTS, NUM_JOINTS, NUM_JOINTS))
+        self._inverse_mass_matrix = np.eye(NUM_JOINTS)
+        self._pose_gravity = np.zeros(NUM_JOINTS)
+        # The joints' bound is one product with the terms: the whole's change (share), each link's
+        # gravity change and the links' inertial torques (link_share); the pad's weight is the force's.
+        weights = np.zeros((NUM_JOINTS, FOLLOWED + NUM_JOINTS))
+        weights[:, :NUM_JOINTS] = share * np.eye(NUM_JOINTS)
+        weights[:, _LINKS:FOLLOWED] = link_share * np.tile(np.eye(NUM_JOINTS), NUM_JOINTS)
+        weights[:, FOLLOWED:] = link_share * np.eye(NUM_JOINTS)
+        self._joint_weights = weights
         self._wrench_solver = wrench_solver
         self._bucket_s = recent_s / RECENT_BUCKETS
         self._model_baseline: SlidingBaseline | None = None
@@ -128,10 +140,11 @@ class ModelErrorEnvelope:
         self._model_baseline = None
         # The running max over recent_s, in buckets: the current one's max and the finished ones'.
         self._bucket_end = -math.inf
-        self._bucket_max = np.zeros(FOLLOWED)
+        self._bucket_max = np.zeros(FOLLOWED + NUM_JOINTS)  # what is followed, and the links' inertial torques
         self._finished: deque[np.ndarray] = deque(maxlen=RECENT_BUCKETS - 1)
-        self._finished_max = np.zeros(FOLLOWED)
+        self._finished_max = np.zeros(FOLLOWED + NUM_JOINTS)
         self._followed_now = np.zeros(FOLLOWED)
+        self._terms = np.zeros(FOLLOWED + NUM_JOINTS)
         self._q_pose: np.ndarray | None = None
 
     def _followed(self, q: np.ndarray, model_torque: np.ndarray) -> np.ndarray:
@@ -147,11 +160,30 @@ class ModelErrorEnvelope:
             plant.SetPositions(context, q)
             R_WP = plant.CalcRelativeRotationMatrix(context, world, self._pad_frame)
             followed[NUM_JOINTS:_LINKS] = R_WP.inverse().multiply(self._pad_weight_w)
-            for i, (link, com, weight) in enumerate(zip(self._links, self._link_coms, self._link_weights, strict=True)):
-                J = plant.CalcJacobianTranslationalVelocity(
-                    context, JacobianWrtVariable.kV, link.body_frame(), com, world, world
-                )
-                followed[_LINKS + i * NUM_JOINTS : _LINKS + (i + 1) * NUM_JOINTS] = J.T @ weight
+            jacobians = np.stack(
+                [
+                    plant.CalcJacobianSpatialVelocity(
+                        context, JacobianWrtVariable.kV, link.body_frame(), _ORIGIN, world, world
+                    )
+                    for link in self._links
+                ]
+            )  # (7 links, 6, 7), rows [ω; v] at each link's origin
+            rotations = [plant.EvalBodyPoseInWorld(context, link).rotation().matrix() for link in self._links]
+            coms = np.stack([R @ com for R, com in zip(rotations, self._link_coms, strict=True)])
+            # Each link's weight as a spatial force at its origin [torque; force], and its part of M(q).
+            weights = self._link_masses[:, None] * self._gravity_w
+            wrenches = np.concatenate([np.cross(coms, weights), weights], axis=1)
+            gravity_parts = np.matmul(jacobians.transpose(0, 2, 1), wrenches[:, :, None])[:, :, 0]
+            followed[_LINKS:FOLLOWED] = gravity_parts.ravel()
+            inertias = np.stack(
+                [
+                    inertia.ReExpress(RotationMatrix(R)).CopyToFullMatrix6()
+                    for inertia, R in zip(self._link_inertias, rotations, strict=True)
+                ]
+            )
+            np.matmul(jacobians.transpose(0, 2, 1) @ inertias, jacobians, out=self._link_mass_matrices)
+            self._inverse_mass_matrix = np.linalg.inv(plant.CalcMassMatrix(context))
+            self._pose_gravity = plant.CalcGravityGeneralizedForces(context)
             self._q_pose = q.copy()
         return followed.copy()
 
@@ -162,20 +194,24 @@ class ModelErrorEnvelope:
         until the next call."""
         if self._model_baseline is None:
             raise RuntimeError("ModelErrorEnvelope.step before start")
-        change = np.abs(self._model_baseline.step(t, self._followed(q, model_torque), frozen=frozen))
+        terms = self._terms  # |changes since the baseline| (FOLLOWED), the links' inertial torques (7)
+        np.abs(self._model_baseline.step(t, self._followed(q, model_torque), frozen=frozen), out=terms[:FOLLOWED])
+        # Each link's inertial torque, |M_i(q) q̈|, with q̈ from τ_model: M q̈ + C q̇ = τ_model + τ_g(q)
+        # (C q̇ taken as inertia too: a bound), τ_g and M at the pose last evaluated (within
+        # POSE_REFRESH_RAD: ≲ 1.2 N·m of τ_g, ≲ 0.04 N·m in the bound). No baseline: a still arm has none.
+        acceleration = self._inverse_mass_matrix @ (model_torque + self._pose_gravity)
+        np.abs(self._link_mass_matrices @ acceleration).sum(axis=0, out=terms[FOLLOWED:])
         if t > self._bucket_end:
             if self._bucket_end > -math.inf:
                 self._finished.append(self._bucket_max)
                 self._finished_max = np.max(self._finished, axis=0)
             self._bucket_end = t + self._bucket_s
-            self._bucket_max = change
+            self._bucket_max = terms.copy()
         else:
-            self._bucket_max = np.maximum(self._bucket_max, change)
+            np.maximum(self._bucket_max, terms, out=self._bucket_max)
         recent = np.maximum(self._bucket_max, self._finished_max)
         bound = self._bound
-        joints = bound[:NUM_JOINTS]
-        np.multiply(recent[:NUM_JOINTS], self.share, out=joints)
-        joints += self.link_share * recent[_LINKS:].reshape(NUM_JOINTS, NUM_JOINTS).sum(axis=0)
-        bound[NUM_JOINTS:] = self._wrench_solver.wrench_bound(joints)
+        np.matmul(self._joint_weights, recent, out=bound[:NUM_JOINTS])
+        bound[NUM_JOINTS:] = self._wrench_solver.wrench_bound(bound[:NUM_JOINTS])
         bound[NUM_JOINTS : NUM_JOINTS + 3] += self.pad_share * recent[NUM_JOINTS:_LINKS]
         return bound

@@ -64,7 +64,7 @@ class PipelineConfig:
     does not (measured: 4 false touches in a 2 s swing at 1×, none at 2×, benchmarks/estimator_noise.py);
     a hand that stops a moving arm pushes well above it."""
 
-    model_error_share: float = 0.08
+    model_error_share: float = 0.05
     """While the arm moves, this share of the change in the model's gravity torques since the baseline's
     samples (and its image in the pad wrench) is not counted as contact: a real robot is off its model by
     a few per cent, and that error follows the pose faster than the baseline (``model_error``). 0 turns
