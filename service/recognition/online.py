@@ -222,7 +222,9 @@ class OnlinePipeline:
         for k, t in enumerate(block.t.tolist()):
             if resets and k in resets:
                 continue
-            yield k, t, step(t, q[k], raw[k], motion[k], None if measured is None else measured[k])
+            # The measured torques only while moving: the model-error envelope's (none while still).
+            moving = motion[k] > 0.0
+            yield k, t, step(t, q[k], raw[k], motion[k], measured[k] if moving and measured is not None else None)
 
     def _note_reset(self, t: float) -> None:
         """The estimator restarted after a non-finite estimate at ``t`` [s] (inputs in range can still
@@ -264,8 +266,9 @@ class OnlinePipeline:
     ) -> Touch | None:
         """Baseline, segmentation and touch bookkeeping for one estimated sample: ``raw`` (13,) is
         [τ_ext | pad wrench] at time ``t`` [s] and positions ``q``; ``motion`` the estimate's motion
-        weight (``ContactEstimate.motion``); ``tau_measured`` (7,) the sample's measured torques (None
-        when the estimate is the robot's own). Returns the touch that ended."""
+        weight (``ContactEstimate.motion``); ``tau_measured`` (7,) the sample's measured torques while
+        the arm moves (None while it holds still, and when the estimate is the robot's own: no
+        model-error envelope then). Returns the touch that ended."""
         self.confirmed_now = False
         was_confirmed = self.touch_confirmed
         self._t_last = t
@@ -279,18 +282,16 @@ class OnlinePipeline:
         # A press's own dynamics can look like motion to the estimator; only a motion outside a touch
         # has a window to drop at its end.
         self._was_moving = moving and not was_touching
-        envelope = None
-        if self._model_error is not None and tau_measured is not None:
-            envelope = self._model_error
-            if moving != envelope.active:
-                if moving:  # before the signal's baseline takes this sample: filled over the same samples
-                    envelope.start(self.baseline, q, tau_measured + raw[:NUM_JOINTS])
-                else:
-                    envelope.stop()
+        envelope = self._model_error
+        if envelope is not None and envelope.active != (tau_measured is not None):
+            if tau_measured is not None:  # before the signal's baseline takes this sample: filled over the same ones
+                envelope.start(self.baseline, q, tau_measured + raw[:NUM_JOINTS])
+            else:
+                envelope.stop()
         corrected = self.baseline.step(t, raw, frozen=was_touching)
         # What is segmented: while moving, the part of each channel beyond what model error can explain.
         signals = corrected
-        if moving and envelope is not None:
+        if tau_measured is not None and envelope is not None:
             bound = envelope.step(t, q, tau_measured + raw[:NUM_JOINTS], frozen=was_touching)
             signals = np.copysign(np.maximum(np.abs(corrected) - bound, 0.0), corrected)
         if not self.baseline.ready:
