@@ -60,7 +60,7 @@ from digitact.service.recognition.baseline import SlidingBaseline
 __all__ = ["RECENT_S", "ModelErrorEnvelope"]
 
 RECENT_S = 0.1
-"""How far back the bound looks for τ_model's largest change [s]."""
+"""How far back the bound looks for each of its terms' largest value [s]."""
 POSE_REFRESH_RAD = 0.02
 """The pose's parts of the bound (the pad's weight in its frame, each link's gravity torques and part
 of M, τ_g for q̈) are evaluated again once q has moved this far (Euclidean) [rad]: a swing at 1 rad/s
@@ -70,7 +70,8 @@ _ORIGIN = np.zeros(3)
 _LINKS = NUM_JOINTS + 3
 """Where each link's gravity torques begin in what the bound follows."""
 FOLLOWED = _LINKS + NUM_JOINTS * NUM_JOINTS
-"""What the bound follows: τ_model (7), the pad's weight in its frame (3), each link's gravity torques."""
+"""What the bound follows from the baseline's samples: τ_model (7), the flange load's weight in the pad's
+frame (3), each link's gravity torques (7 × 7)."""
 RECENT_BUCKETS = 10
 """The running max is kept in this many buckets of RECENT_S / RECENT_BUCKETS (cheap per sample)."""
 
@@ -188,10 +189,11 @@ class ModelErrorEnvelope:
         return followed.copy()
 
     def step(self, t: float, q: np.ndarray, model_torque: np.ndarray, *, frozen: bool) -> np.ndarray:
-        """The bound (13,) at the sample (t [s], q (7,) [rad], τ_model (7,) [N·m]): ``share`` times
-        τ_model's recent change since the baseline's samples on the joints; on the pad wrench, that
-        bound's image plus ``pad_share`` times the change of the pad's weight (on the forces). Valid
-        until the next call."""
+        """The bound (13,) at the sample (t [s], q (7,) [rad], τ_model (7,) [N·m]). On the joints:
+        ``link_share`` times each link's gravity torques' change since the baseline's samples and its
+        inertial torques, summed over the links, plus ``share`` times τ_model's change; on the pad
+        wrench, that bound's image plus ``pad_share`` times the change of the flange load's weight (on
+        the forces). Each term at its largest over the last ``recent_s``. Valid until the next call."""
         if self._model_baseline is None:
             raise RuntimeError("ModelErrorEnvelope.step before start")
         terms = self._terms  # |changes since the baseline| (FOLLOWED), the links' inertial torques (7)
