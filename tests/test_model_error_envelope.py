@@ -8,11 +8,15 @@ model the estimator uses, and the hands' forces are what Drake applied (``arm_to
 
 import numpy as np
 import pytest
+from service_helpers import EventCollector, running_server
 
+from digitact.clients.client import DigiTactClient, RobotSampleBatch
 from digitact.clients.simulation.arm_touch import ArmTouch, tap
 from digitact.clients.simulation.model_error import ModelPerturbation
 from digitact.clients.simulation.scenarios import simulate_hold_then_swing
 from digitact.clients.simulation.sensors import SensorConfig, SensorModel, stream_sensor
+from digitact.service.core.config import ServiceConfig
+from digitact.service.core.core import DigiTactCore
 from digitact.service.logs import validate_robot_log
 from digitact.service.recognition.baseline import BaselineConfig, SlidingBaseline
 from digitact.service.recognition.online import OnlinePipeline, PipelineConfig
@@ -117,6 +121,38 @@ def test_the_still_arm_is_untouched_by_it(model, stroke_log):
         (x.segment.t_start, x.segment.t_end) for x in touches_off
     ]
     assert all(np.array_equal(a.channels, b.channels) for a, b in zip(touches_on, touches_off, strict=True))
+
+
+# --- through the server: what a client that stops the arm on contact sees ------------------------------
+
+
+def _touch_events(model, log: dict, config: ServiceConfig) -> list:
+    """The touch events (contact start and end, taps, pushes) a subscriber gets while ``log`` streams."""
+    with (
+        running_server(DigiTactCore(config, robot_model=model), grace_s=0) as server,
+        DigiTactClient(server.target) as client,
+    ):
+        collector = EventCollector(client, ["swing"], ["touch"])
+        n = len(log["t"])
+        batches = [
+            RobotSampleBatch(log["t"][k : k + 10], log["q"][k : k + 10], tau_measured=log["tau_measured"][k : k + 10])
+            for k in range(0, n, 10)
+        ]
+        for _ in client.stream_robot_state("swing", batches):
+            pass
+        return collector.finish()
+
+
+def test_a_swing_off_the_model_sends_no_contact_start_through_the_server(model, q_home):
+    log = _stream(simulate_hold_then_swing(q_home, perturbation=_corner(1.0)), "no_v")
+    assert _touch_events(model, log, ServiceConfig()) == []
+    # The same stream to a server without the envelope: a contact start a client would stop the arm on.
+    off = ServiceConfig()
+    off.recognizer.pipeline.model_error_share = 0.0
+    off.recognizer.pipeline.link_mass_error_share = 0.0
+    off.recognizer.pipeline.pad_mass_error_share = 0.0
+    events = _touch_events(model, log, off)
+    assert any(getattr(e.payload, "kind", None) == "contact_start" for e in events), events
 
 
 def test_its_share_is_checked():
