@@ -52,7 +52,7 @@ bit-identical estimates to the same stroke without it (``stroke_commanded_identi
 
 Prints a table, then one JSON object on the last line.
 
-    python benchmarks/estimator_noise.py [--seed 0] [--random-poses 8]
+    python benchmarks/estimator_noise.py [--seed 0] [--random-poses 8] [--model-error-scale 1]
 """
 
 import argparse
@@ -211,20 +211,27 @@ def moving_hands_figures(model, log: dict, hands: list) -> dict:
     }
 
 
-def random_model_error_figures(model, seed: int, count: int) -> dict:
+def random_model_error_figures(model, seed: int, count: int, scale: float = 1.0) -> dict:
     """The swing at ``count`` random poses (the datasets' rule), each with a model error of its own:
     the first half drawn within the simulator's bounds (ModelErrorConfig), the rest at corners with
-    random signs (each link ±3 %, the pad ±10 %, its centre of mass ±5 mm per axis). Per kind of stream:
+    random signs (each link ±3 %, the pad ±10 %, its centre of mass ±5 mm per axis); ``scale`` times
+    those bounds (a robot further off its model than the envelope is made for). Per kind of stream:
     the share of swing samples reported as touched with and without the model-error envelope."""
+    bounds = ModelErrorConfig()
+    bounds = ModelErrorConfig(
+        scale * bounds.link_mass_fraction, scale * bounds.pad_mass_fraction, scale * bounds.pad_com_m
+    )
     rng = np.random.default_rng(seed + 11)
     cases = []
     for i, (_, q) in enumerate(pose_set(model, f"random:{count}", rng)):
         if i < count // 2:
-            perturbation = draw_perturbation(ModelErrorConfig(), rng)
+            perturbation = draw_perturbation(bounds, rng)
         else:
             signs = rng.choice([-1.0, 1.0], NUM_JOINTS + 4)
             perturbation = ModelPerturbation(
-                tuple(1.0 + 0.03 * signs[:NUM_JOINTS]), 1.0 + 0.10 * signs[NUM_JOINTS], tuple(0.005 * signs[-3:])
+                tuple(1.0 + bounds.link_mass_fraction * signs[:NUM_JOINTS]),
+                1.0 + bounds.pad_mass_fraction * signs[NUM_JOINTS],
+                tuple(bounds.pad_com_m * signs[-3:]),
             )
         clean = simulate_hold_then_swing(q, perturbation=perturbation)
         for kind in ("exact", "no_v"):
@@ -282,6 +289,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     parser.add_argument(
         "--random-poses", type=int, default=8, help="random poses with a model error each, for the swing"
+    )
+    parser.add_argument(
+        "--model-error-scale", type=float, default=1.0, help="those model errors' bounds times this (default 1)"
     )
     args = parser.parse_args()
     started = time.perf_counter()
@@ -360,7 +370,7 @@ def main() -> None:
         no_fit = MomentumObserverConfig(ripple_harmonics=[])
         free[f"auto, fit off | {kind}"] = free_motion_figures(model, log, no_fit)
 
-    random_error = random_model_error_figures(model, args.seed, args.random_poses)
+    random_error = random_model_error_figures(model, args.seed, args.random_poses, args.model_error_scale)
     lightest_taps = moving_tap_figures(model, args.seed)
 
     # Writing is unaffected: a still arm's constant commanded position changes nothing, bit for bit.
