@@ -35,7 +35,7 @@ Figures:
   the hint read from it by the service's own rule (``motion_hint.HintedLog``);
   with model error (link
   masses +3 %, the pad 10 % heavier: what no estimator can remove; the chain's
-  model-error envelope keeps it from reading as contact, ``model_error_share``,
+  model-error envelope keeps it from reading as contact, ``model_error_envelope``,
   and the same without the envelope), without
   the transmission ripple (whose amplitude is our assumption), and with the ripple
   but without the estimator's online fit of it (``ripple_harmonics: []``).
@@ -149,15 +149,13 @@ def free_motion_figures(
     *,
     hint: bool = False,
     commanded: bool = False,
-    model_error_share: float | None = None,
+    envelope: bool = True,
 ) -> dict:
     """τ_ext over the swing against the still second before, contact samples, segmented touches.
     ``hint``: set_motion_hint at the swing's known start; ``commanded``: the hint from the log's
-    q_commanded, by the service's rule; ``model_error_share``: the pipeline's (None: its default)."""
-    config = PipelineConfig()
+    q_commanded, by the service's rule; ``envelope``: the pipeline's model-error envelope on or off."""
+    config = PipelineConfig(model_error_envelope=envelope)
     config.estimator.observer = observer
-    if model_error_share is not None:
-        config.model_error_share = model_error_share
     pipeline = OnlinePipeline(model, config)
     robot_log = validate_robot_log(log)
     if commanded:
@@ -188,16 +186,7 @@ def moving_hands_figures(model, log: dict, hands: list) -> dict:
     """Hands on the swinging arm (``hands``, ArmTouch): how many the online chain segments as one touch
     that begins within the hand's span, and the share of the swing's other samples (0.1 s from any
     hand's force) it reports as touched."""
-    pipeline = OnlinePipeline(model, PipelineConfig())
-    robot_log = validate_robot_log(log)
-    touching, touches = [], []
-    for batch in robot_log.batches():
-        block = pipeline.estimate(batch)
-        for _, _, touch in pipeline.advance(block, batch.q):
-            touching.append(pipeline.segmenter.in_contact)
-            if touch is not None:
-                touches.append(touch.segment)
-    t = robot_log.t
+    t, touching, touches = _segmented(model, log, PipelineConfig())
     found = sum(any(hand.start_s <= s.t_start <= hand.start_s + hand.duration_s for s in touches) for hand in hands)
     near = np.zeros(len(t), bool)
     for hand in hands:
@@ -207,7 +196,7 @@ def moving_hands_figures(model, log: dict, hands: list) -> dict:
         "hands_found": found,
         "hands": len(hands),
         "touches": len(touches),
-        "reported_elsewhere_pct": 100 * float(np.mean(np.array(touching)[elsewhere])),
+        "reported_elsewhere_pct": 100 * float(np.mean(touching[elsewhere])),
     }
 
 
@@ -217,9 +206,9 @@ def random_model_error_figures(model, seed: int, count: int, scale: float = 1.0)
     random signs (each link ±3 %, the pad ±10 %, its centre of mass ±5 mm per axis); ``scale`` times
     those bounds (a robot further off its model than the envelope is made for). Per kind of stream:
     the share of swing samples reported as touched with and without the model-error envelope."""
-    bounds = ModelErrorConfig()
+    nominal = ModelErrorConfig()
     bounds = ModelErrorConfig(
-        scale * bounds.link_mass_fraction, scale * bounds.pad_mass_fraction, scale * bounds.pad_com_m
+        scale * nominal.link_mass_fraction, scale * nominal.pad_mass_fraction, scale * nominal.pad_com_m
     )
     rng = np.random.default_rng(seed + 11)
     cases = []
@@ -237,7 +226,7 @@ def random_model_error_figures(model, seed: int, count: int, scale: float = 1.0)
         for kind in ("exact", "no_v"):
             log = stream(clean, kind, 500.0, seed + i, torque_noise_nm=0.05, ripple=True)
             on = free_motion_figures(model, log, MomentumObserverConfig())["free_reported_contact_pct"]
-            off = free_motion_figures(model, log, MomentumObserverConfig(), model_error_share=0.0)
+            off = free_motion_figures(model, log, MomentumObserverConfig(), envelope=False)
             cases.append({"case": i, "kind": kind, "on_pct": on, "off_pct": off["free_reported_contact_pct"]})
     return {
         "cases": cases,
@@ -255,7 +244,6 @@ def moving_tap_figures(model, seed: int) -> dict:
     corner), with the model-error envelope and without: what the envelope costs and what it buys."""
     q = home_pose(model)
     corner = ModelPerturbation((1.03,) * 7, 1.10, (0.005, 0.005, 0.005))
-    off = {"model_error_share": 0.0, "pad_mass_error_share": 0.0, "link_mass_error_share": 0.0}
     lightest: dict[str, float | None] = {}
     for link in (2, 4, 6):
         for model_name, perturbation in (("exact model", None), ("model off", corner)):
@@ -264,24 +252,29 @@ def moving_tap_figures(model, seed: int) -> dict:
                 kwargs = {} if perturbation is None else {"perturbation": perturbation}
                 clean = simulate_hold_then_swing(q, arm_touches=tap(link, 2.0, peak_n=peak), **kwargs)
                 log = stream(clean, "no_v", 500.0, seed, torque_noise_nm=0.05, ripple=True)
-                for name, settings in (("envelope", {}), ("no envelope", off)):
-                    if found[name] is None and _tap_found(model, log, PipelineConfig(**settings), 2.0):
-                        found[name] = peak
+                for name, envelope in (("envelope", True), ("no envelope", False)):
+                    if found[name] is None:
+                        _, _, touches = _segmented(model, log, PipelineConfig(model_error_envelope=envelope))
+                        if any(2.0 <= touch.t_start <= 2.08 for touch in touches):  # begins within the tap
+                            found[name] = peak
             for name, peak in found.items():
                 lightest[f"link {link}, {model_name}, {name}"] = peak
     return lightest
 
 
-def _tap_found(model, log: dict, config: PipelineConfig, start_s: float) -> bool:
-    """Whether the chain segments a touch beginning within 80 ms of ``start_s``."""
+def _segmented(model, log: dict, config: PipelineConfig) -> tuple[np.ndarray, np.ndarray, list]:
+    """``log`` through the online chain: (t, whether each sample was reported as touched, the segments
+    of the touches that ended)."""
     pipeline = OnlinePipeline(model, config)
     robot_log = validate_robot_log(log)
+    touching, segments = [], []
     for batch in robot_log.batches():
         block = pipeline.estimate(batch)
         for _, _, touch in pipeline.advance(block, batch.q):
-            if touch is not None and start_s <= touch.segment.t_start <= start_s + 0.08:
-                return True
-    return False
+            touching.append(pipeline.segmenter.in_contact)
+            if touch is not None:
+                segments.append(touch.segment)
+    return robot_log.t, np.array(touching), segments
 
 
 def main() -> None:
@@ -360,7 +353,7 @@ def main() -> None:
         log = stream(clean["free, model error"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
         free[f"auto, model error | {kind}"] = free_motion_figures(model, log, MomentumObserverConfig())
         free[f"auto, model error, envelope off | {kind}"] = free_motion_figures(
-            model, log, MomentumObserverConfig(), model_error_share=0.0
+            model, log, MomentumObserverConfig(), envelope=False
         )
         log = stream(clean["free, model error, hands"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
         hands[kind] = moving_hands_figures(model, log, MOVING_HANDS)

@@ -30,11 +30,9 @@ def _corner(sign: float) -> ModelPerturbation:
     return ModelPerturbation((1.0 + 0.03 * sign,) * 7, 1.0 + 0.10 * sign, (0.005 * sign,) * 3)
 
 
-def _run(model, log: dict, *, share: float | None = None):
+def _run(model, log: dict, *, envelope: bool = True):
     """(t, the reported contact per sample, the touches) of ``log`` through the online chain."""
-    config = PipelineConfig()
-    if share is not None:
-        config.model_error_share = share
+    config = PipelineConfig(model_error_envelope=envelope)
     pipeline = OnlinePipeline(model, config)
     robot_log = validate_robot_log(log)
     times, contact, touches = [], [], []
@@ -86,7 +84,7 @@ def test_a_swing_off_the_model_reports_no_contact(model, q_home, sign):
         assert not contact[swinging].any(), kind
         assert touches == [], kind
         # Without the envelope the same swing reads as a press that never ends: it is what holds.
-        t, contact, _ = _run(model, _stream(clean, kind), share=0.0)
+        t, contact, _ = _run(model, _stream(clean, kind), envelope=False)
         assert contact[t >= SWING_START_S].mean() > 0.2, kind
 
 
@@ -115,7 +113,7 @@ def test_the_still_arm_is_untouched_by_it(model, stroke_log):
     """A stroke on the pad of a still arm: the same touches, sample for sample, with the envelope off."""
     log = _stream(stroke_log, "noisy_v")
     _, contact_on, touches_on = _run(model, log)
-    _, contact_off, touches_off = _run(model, log, share=0.0)
+    _, contact_off, touches_off = _run(model, log, envelope=False)
     assert np.array_equal(contact_on, contact_off) and contact_on.any()
     assert [(x.segment.t_start, x.segment.t_end) for x in touches_on] == [
         (x.segment.t_start, x.segment.t_end) for x in touches_off
@@ -148,9 +146,7 @@ def test_a_swing_off_the_model_sends_no_contact_start_through_the_server(model, 
     assert _touch_events(model, log, ServiceConfig()) == []
     # The same stream to a server without the envelope: a contact start a client would stop the arm on.
     off = ServiceConfig()
-    off.recognizer.pipeline.model_error_share = 0.0
-    off.recognizer.pipeline.link_mass_error_share = 0.0
-    off.recognizer.pipeline.pad_mass_error_share = 0.0
+    off.recognizer.pipeline.model_error_envelope = False
     events = _touch_events(model, log, off)
     assert any(getattr(e.payload, "kind", None) == "contact_start" for e in events), events
 

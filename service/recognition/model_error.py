@@ -124,6 +124,8 @@ class ModelErrorEnvelope:
         self._bucket_s = recent_s / RECENT_BUCKETS
         self._model_baseline: SlidingBaseline | None = None
         self._bound = np.zeros(NUM_JOINTS + 6)
+        self._followed_now = np.zeros(FOLLOWED)  # scratch buffers, reused sample by sample
+        self._terms = np.zeros(FOLLOWED + NUM_JOINTS)
         self.stop()
 
     @property
@@ -144,9 +146,7 @@ class ModelErrorEnvelope:
         self._bucket_max = np.zeros(FOLLOWED + NUM_JOINTS)  # what is followed, and the links' inertial torques
         self._finished: deque[np.ndarray] = deque(maxlen=RECENT_BUCKETS - 1)
         self._finished_max = np.zeros(FOLLOWED + NUM_JOINTS)
-        self._followed_now = np.zeros(FOLLOWED)
-        self._terms = np.zeros(FOLLOWED + NUM_JOINTS)
-        self._q_pose: np.ndarray | None = None
+        self._q_pose: np.ndarray | None = None  # the pose the pose's parts were last evaluated at
 
     def _followed(self, q: np.ndarray, model_torque: np.ndarray) -> np.ndarray:
         """What the bound follows (FOLLOWED,): τ_model (7), the pad's weight in its own frame (3) and

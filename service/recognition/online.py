@@ -64,12 +64,17 @@ class PipelineConfig:
     does not (measured: 4 false touches in a 2 s swing at 1×, none at 2×, benchmarks/estimator_noise.py);
     a hand that stops a moving arm pushes well above it."""
 
+    model_error_envelope: bool = True
+    """While the arm moves, what the robot model's own error can explain is not counted as contact
+    (``model_error``; its shares below): a real robot is off its model by a few per cent, and that error
+    follows the pose faster than the baseline. Measured: a 2 s swing with every link 3 % heavier and the
+    pad 10 % reported contact on 66 % of its samples without it, on none with it
+    (benchmarks/estimator_noise.py). False turns it off (a lighter hand on a moving arm is then seen)."""
+
     model_error_share: float = 0.05
-    """While the arm moves, this share of the change in the model's gravity torques since the baseline's
-    samples (and its image in the pad wrench) is not counted as contact: a real robot is off its model by
-    a few per cent, and that error follows the pose faster than the baseline (``model_error``). 0 turns
-    it off. Measured: a 2 s swing with every link 3 % heavier and the pad 10 % reported contact on 66 %
-    of its samples without it, on none with it (benchmarks/estimator_noise.py)."""
+    """The envelope's share of the recent change in the whole torque the model attributes to the arm's
+    weight and motion (τ_measured + τ̂_ext) since the baseline's samples: what the links' own parts
+    (``link_mass_error_share``) leave out."""
 
     pad_mass_error_share: float = 0.15
     """While the arm moves, this share of the change in the weight the flange carries (the pad and the
@@ -78,9 +83,9 @@ class PipelineConfig:
     within ±3 %)."""
 
     link_mass_error_share: float = 0.03
-    """While the arm moves, this share of each link's gravity torques' change is not counted as contact
-    either, link by link: links off their model in opposite directions cancel in τ_model, not in their
-    errors (the simulator's model error draws each link's mass within ±3 %)."""
+    """While the arm moves, this share of each link's gravity torques' change and of its inertial torques
+    is not counted as contact either, link by link: links off their model in opposite directions cancel
+    in τ_model, not in their errors (the simulator's model error draws each link's mass within ±3 %)."""
 
     def __post_init__(self) -> None:
         if not self.motion_onset_s >= 0:
@@ -153,16 +158,16 @@ class OnlinePipeline:
         self.estimator = ContactEstimator(model, self.config.estimator)
         self.baseline = SlidingBaseline(len(CHANNEL_NAMES), self.config.baseline)
         self.segmenter = Segmenter(self.config.segmenter)
-        share = self.config.model_error_share
+        config = self.config
         self._model_error = (
             ModelErrorEnvelope(
                 model,
                 self.estimator.wrench_solver,
-                share,
-                self.config.pad_mass_error_share,
-                self.config.link_mass_error_share,
+                config.model_error_share,
+                config.pad_mass_error_share,
+                config.link_mass_error_share,
             )
-            if share > 0
+            if config.model_error_envelope
             else None
         )
         self._joint_threshold = np.asarray(self.config.estimator.isolation.joint_threshold_nm, float)
@@ -282,17 +287,22 @@ class OnlinePipeline:
         # A press's own dynamics can look like motion to the estimator; only a motion outside a touch
         # has a window to drop at its end.
         self._was_moving = moving and not was_touching
-        envelope = self._model_error
-        if envelope is not None and envelope.active != (tau_measured is not None):
-            if tau_measured is not None:  # before the signal's baseline takes this sample: filled over the same ones
-                envelope.start(self.baseline, q, tau_measured + raw[:NUM_JOINTS])
+        # The model-error envelope follows a motion (the measured torques come only while the arm moves).
+        envelope, model_torque = self._model_error, None
+        if envelope is not None:
+            if tau_measured is None:
+                if envelope.active:
+                    envelope.stop()
+                envelope = None
             else:
-                envelope.stop()
+                model_torque = tau_measured + raw[:NUM_JOINTS]
+                if not envelope.active:  # before the signal's baseline takes this sample: the same samples
+                    envelope.start(self.baseline, q, model_torque)
         corrected = self.baseline.step(t, raw, frozen=was_touching)
         # What is segmented: while moving, the part of each channel beyond what model error can explain.
         signals = corrected
-        if tau_measured is not None and envelope is not None:
-            bound = envelope.step(t, q, tau_measured + raw[:NUM_JOINTS], frozen=was_touching)
+        if envelope is not None:
+            bound = envelope.step(t, q, model_torque, frozen=was_touching)
             signals = np.copysign(np.maximum(np.abs(corrected) - bound, 0.0), corrected)
         if not self.baseline.ready:
             # Nothing to compare against yet (stream start): no touch can be told from an offset.
