@@ -12,7 +12,13 @@ server and its session workers divided by the robot-samples the server counted
 (``digitact_samples_total``), beside the bare Drake calls per sample (``estimator.py``'s
 ``time_bare_drake``, timed in this process right after the run while the server idles) and their
 ratio. The messages are built and serialized before each run, so this process's own CPU per sample
-(reported too) is what sending them and reading the replies costs. ``--profile`` records the server
+(reported too) is what sending them and reading the replies costs. Of the server's CPU, the part its
+threads spent feeding messages to the sessions (checks, chain, replies: ``digitact_feed_cpu_seconds``)
+is reported per sample as ``feed``; the rest is transport (gRPC, the event loop, parsing, serializing).
+On this 2-core VM the same feed costs ~1.5× what it costs in a process of its own (26 against ~40 µs
+per sample) when the server and the load generator share both cores and their threads migrate between
+them: ``--pin`` puts the server on one core and this process on the other, as robots streaming from
+other machines would leave it. ``--profile`` records the server
 with py-spy in one more run at 8 robots (or the largest run below), so the profiler's cost stays out of
 the figures; the flame graph goes to ``out/profiles/``.
 
@@ -23,7 +29,7 @@ reported beside the service's. End-to-end p99 below the machine's own jitter can
 N passes when nothing is missing, the server's own p99 time per message (its histogram) is ≤ 5 ms and
 the end-to-end median is ≤ 5 ms; N grows until one fails. Prints a table, then one JSON object.
 
-    python benchmarks/service_throughput.py [--batch 10] [--seconds 8] [--robots 1,2,4,8,16,24,32] [--profile]
+    python benchmarks/service_throughput.py [--batch 10] [--seconds 8] [--robots 1,2,4,8,16,24,32] [--profile] [--pin]
 """
 
 import argparse
@@ -120,10 +126,20 @@ print(late[len(late) // 2] * 1e3, late[int(len(late) * 0.99)] * 1e3)
 """
 
 
-def start_server(*arguments: str) -> subprocess.Popen:
-    """``digitact serve`` with ``arguments`` in its own process, its output discarded."""
+def start_server(*arguments: str, cpus: set[int] | None = None) -> subprocess.Popen:
+    """``digitact serve`` with ``arguments`` in its own process, its output discarded; on ``cpus`` only
+    (its threads and session workers with it) when given."""
     command = [sys.executable, "-m", "digitact.cli", "serve", *arguments]
-    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
+    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=pin)
+
+
+def split_cpus() -> tuple[set[int], set[int]]:
+    """(the server's cores, the load generator's): the last core this process may use, and the rest."""
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        raise SystemExit("--pin needs two cores or more: one for the server, the rest for the robots")
+    return {cpus[-1]}, set(cpus[:-1])
 
 
 def start_probe(seconds: float) -> subprocess.Popen:
@@ -131,18 +147,20 @@ def start_probe(seconds: float) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", PROBE, str(seconds)], stdout=subprocess.PIPE, text=True)
 
 
-def server_metrics(metrics_port: int) -> tuple[dict[float, float], float]:
-    """The server's per-message time histogram (cumulative count by bucket bound [s]) and the robot-samples
-    it has received so far."""
+def server_metrics(metrics_port: int) -> tuple[dict[float, float], float, float]:
+    """The server's per-message time histogram (cumulative count by bucket bound [s]), the robot-samples
+    it has received so far and the CPU seconds its threads have spent feeding them to their sessions."""
     text = urllib.request.urlopen(f"http://127.0.0.1:{metrics_port}/metrics", timeout=5).read().decode()
-    histogram, samples = {}, float("nan")
+    histogram, samples, feeding = {}, float("nan"), float("nan")
     for line in text.splitlines():
         if line.startswith("digitact_estimate_seconds_bucket"):
             bound = line.split('le="')[1].split('"')[0]
             histogram[float("inf") if bound == "+Inf" else float(bound)] = float(line.split()[-1])
+        elif line.startswith("digitact_feed_cpu_seconds_total "):
+            feeding = float(line.split()[-1])
         elif line.startswith("digitact_samples_total "):
             samples = float(line.split()[-1])
-    return histogram, samples
+    return histogram, samples, feeding
 
 
 def histogram_percentile(before: dict, after: dict, q: float) -> float:
@@ -301,7 +319,7 @@ def run_load(
     ]
     start_at = time.perf_counter() + 1.0
     robots = [Robot(streams[r % len(streams)], messages[r], batch, start_at) for r in range(n_robots)]
-    histogram0, samples0 = server_metrics(metrics_port)
+    histogram0, samples0, feeding0 = server_metrics(metrics_port)
     probe = start_probe(seconds)
     for robot in robots:
         robot.start()
@@ -312,7 +330,7 @@ def run_load(
         robot.join(seconds + 30)
     cpu_s, own_s = cpu_seconds(server_pid) - cpu0, process_cpu_seconds(os.getpid()) - own0
     wall_s = time.perf_counter() - wall0
-    histogram1, samples1 = server_metrics(metrics_port)
+    histogram1, samples1, feeding1 = server_metrics(metrics_port)
     _, probe_p99 = (float(x) for x in probe.communicate(timeout=60)[0].split())
     profile_path = finish_profiler(profiler, profile) if profiler else None
     for channel in channels:
@@ -343,6 +361,9 @@ def run_load(
         "server_cpu_us_per_sample": round(server_us, 2),
         "bare_drake_us_per_sample": round(bare_us, 2),
         "cpu_ratio": round(server_us / bare_us, 2),
+        # CPU inside the sessions' feed (checks, chain, replies; in this process only): the rest of the
+        # server's CPU is transport (gRPC, the event loop, parsing and serializing).
+        "feed_us_per_sample": round((feeding1 - feeding0) / received * 1e6, 2) if received > 0 else float("nan"),
         "loadgen_cpu_us_per_sample": round(own_s / received * 1e6, 2) if received > 0 else float("nan"),
         "server_rss_mb": rss_mb(server_pid),
         "errors": errors[:3],
@@ -363,6 +384,7 @@ def cpu_figures(rows: list[dict]) -> dict:
         "server_cpu_us_per_sample": chosen["server_cpu_us_per_sample"],
         "bare_drake_us_per_sample": chosen["bare_drake_us_per_sample"],
         "cpu_ratio": chosen["cpu_ratio"],
+        "feed_cpu_us_per_sample": chosen["feed_us_per_sample"],
         "loadgen_cpu_us_per_sample": chosen["loadgen_cpu_us_per_sample"],
     }
 
@@ -374,8 +396,8 @@ def profile_robots(rows: list[dict]) -> int:
 
 HEADER = (
     f"{'robots':>6} {'batch':>5} {'p50 ms':>7} {'p90 ms':>7} {'p99 ms':>7} {'probe p99':>9} {'srv p99':>7} "
-    f"{'missing':>7} {'late':>5} {'srv CPU':>7} {'srv us/smp':>10} {'Drake us':>8} {'ratio':>6} {'gen us/smp':>10} "
-    f"{'RSS MB':>7}"
+    f"{'missing':>7} {'late':>5} {'srv CPU':>7} {'srv us/smp':>10} {'feed us':>7} {'Drake us':>8} {'ratio':>6} "
+    f"{'gen us/smp':>10} {'RSS MB':>7}"
 )
 
 
@@ -383,7 +405,8 @@ def format_row(row: dict) -> str:
     return (
         f"{row['robots']:6d} {row['batch']:5d} {row['p50_ms']:7.2f} {row['p90_ms']:7.2f} {row['p99_ms']:7.2f} "
         f"{row['probe_p99_ms']:9.2f} {row['server_p99_ms']:7.2f} {row['missing']:7d} {row['late_sends']:5d} "
-        f"{row['server_cpu']:7.0%} {row['server_cpu_us_per_sample']:10.1f} {row['bare_drake_us_per_sample']:8.2f} "
+        f"{row['server_cpu']:7.0%} {row['server_cpu_us_per_sample']:10.1f} {row['feed_us_per_sample']:7.1f} "
+        f"{row['bare_drake_us_per_sample']:8.2f} "
         f"{row['cpu_ratio']:6.2f} {row['loadgen_cpu_us_per_sample']:10.1f} {row['server_rss_mb']:7.0f}"
         + (f"  {row['errors']}" if row["errors"] else "")
     )
@@ -420,6 +443,12 @@ def main() -> None:
     parser.add_argument(
         "--profile", action="store_true", help="one more run at 8 robots (or the largest below) under py-spy"
     )
+    parser.add_argument(
+        "--pin",
+        action="store_true",
+        help="the server on one core, the load generator (and probe) on the others, as when robots stream "
+        "from other machines: no thread of the one migrates to the other's core",
+    )
     args = parser.parse_args()
 
     model = RobotModel()
@@ -433,7 +462,11 @@ def main() -> None:
         f"inline_samples: {args.inline_samples}\nsession_workers: {args.workers}\n"
         "service:\n  limits:\n    max_robots: 256\n"
     )
-    server = start_server("--config", str(config), *(["--model", args.model] if args.model else []))
+    server_cpus = None
+    if args.pin:
+        server_cpus, own_cpus = split_cpus()
+        os.sched_setaffinity(0, own_cpus)  # the robots' threads, the probe and the Drake timing after each run
+    server = start_server("--config", str(config), *(["--model", args.model] if args.model else []), cpus=server_cpus)
     target = f"127.0.0.1:{port}"
     try:
         with DigiTactClient(target) as client:
@@ -478,6 +511,7 @@ def main() -> None:
         "chain_threads": args.chain_threads,
         "inline_samples": args.inline_samples,
         "layout": args.layout,
+        "pinned": bool(args.pin),
         "largest_n": best,
         **cpu_figures(rows),
         "runs": rows,

@@ -21,13 +21,18 @@ class ServiceMetrics:
     bad_messages: int = 0
     latency_counts: list[int] = field(default_factory=lambda: [0] * len(LATENCY_BUCKETS))
     latency_sum: float = 0.0
+    feed_cpu_seconds: float = 0.0
+    """CPU time of the threads that fed the messages, while feeding them (the chain, its checks and
+    replies; a session worker's own CPU is not in it)."""
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
-    def observe_message(self, samples: int, seconds: float) -> None:
+    def observe_message(self, samples: int, seconds: float, cpu_seconds: float = 0.0) -> None:
+        """One message fed: its samples, the wall time it took and the feeding thread's CPU time [s]."""
         with self._lock:
             self.samples_in += samples
             self.messages_in += 1
             self.latency_sum += seconds
+            self.feed_cpu_seconds += cpu_seconds
             for i, bound in enumerate(LATENCY_BUCKETS):
                 if seconds <= bound:
                     self.latency_counts[i] += 1
@@ -57,8 +62,11 @@ class _Collector:
         m = self._metrics
         with m._lock:
             samples, messages, bad = m.samples_in, m.messages_in, m.bad_messages
-            counts, total = list(m.latency_counts), m.latency_sum
+            counts, total, feed_cpu = list(m.latency_counts), m.latency_sum, m.feed_cpu_seconds
         yield CounterMetricFamily("digitact_samples", "Robot samples received", value=samples)
+        yield CounterMetricFamily(
+            "digitact_feed_cpu_seconds", "CPU time spent feeding messages to their sessions", value=feed_cpu
+        )
         yield CounterMetricFamily("digitact_state_messages", "RobotState messages received", value=messages)
         yield CounterMetricFamily("digitact_bad_messages", "Messages refused as invalid", value=bad)
         cumulative, buckets = 0, []

@@ -212,13 +212,15 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
         return core
 
     def _feed(self, session: HostedSession, message: pb.RobotState) -> list[pb.WrenchEstimate]:
-        started = time.perf_counter()
+        started, cpu_started = time.perf_counter(), time.thread_time()
         try:
             replies = session.feed_message(message)
         except InvalidArgumentError:
             self.metrics.observe_bad_message()
             raise
-        self.metrics.observe_message(converters.sample_count(message), time.perf_counter() - started)
+        self.metrics.observe_message(
+            converters.sample_count(message), time.perf_counter() - started, time.thread_time() - cpu_started
+        )
         return replies
 
     @streaming

@@ -6,6 +6,7 @@ conversion per message, not per sample, on the path every robot sample takes.
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 
 import numpy as np
 
@@ -25,6 +26,7 @@ MAX_ABS_TIME_S = 1e10
 """Sample times beyond ±this are refused [s] (Unix time is 1.7e9 s; beyond, steps lose precision)."""
 MIN_STEP_S = 1e-7
 """The shortest step between samples [s]: the chain divides by it (10 MHz is no robot's rate)."""
+_LARGEST = np.finfo(float).max
 
 # (name, i, j) -> the path of field ``name`` at sample i, joint j (``samples[i].q[j]`` or ``block.q[i*7+j]``).
 FieldAt = Callable[[str, int, int], str]
@@ -38,6 +40,7 @@ class PhysicalRanges:
     q_upper: np.ndarray
     v_limit: np.ndarray
     tau_limit: np.ndarray
+    _bounds: dict = dataclass_field(default_factory=dict, init=False, repr=False, compare=False)
 
     @staticmethod
     def from_model(model: RobotModel) -> "PhysicalRanges":
@@ -64,6 +67,21 @@ class PhysicalRanges:
             values = getattr(batch, name)
             if values is not None:
                 _within(values, lower, upper, lambda i, j, name=name: field_at(name, i, j), unit, why)
+
+    def block_bounds(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) as (len(names), 1, 7) arrays for the block fields ``names`` (``validate_block``'s
+        one comparison), infinite bounds as ±the largest float so that ±inf and NaN values fail them."""
+        found = self._bounds.get(names)
+        if found is None:
+            position = (self.q_lower, self.q_upper)
+            tau = (-self.tau_limit, self.tau_limit)
+            by_name = {"q": position, "q_commanded": position, "v": (-self.v_limit, self.v_limit),
+                       "tau_measured": tau, "tau_ext": tau}  # fmt: skip
+            shape = (len(names), 1, NUM_JOINTS)
+            lower = np.clip(np.array([by_name[name][0] for name in names]).reshape(shape), -_LARGEST, _LARGEST)
+            upper = np.clip(np.array([by_name[name][1] for name in names]).reshape(shape), -_LARGEST, _LARGEST)
+            found = self._bounds[names] = (lower, upper)
+        return found
 
 
 def _positive_or_inf(limits) -> np.ndarray:
@@ -205,6 +223,10 @@ def validate_block(
         raise InvalidArgumentError("block.t", "empty: a block carries at least one sample")
     if n > max_samples:
         raise InvalidArgumentError("block.t", f"{n} samples in one message, the limit is {max_samples}")
+    accepted = _accepted_block(block, n, last_t, need_tau_measured, need_tau_ext, ranges)
+    if accepted is not None:
+        return accepted
+    # Something is wrong: the field by field checks below find the first bad value and name it.
     t = _times(list(block.t), last_t, lambda i: f"block.t[{i}]")
     batch = SampleBatch(
         t=t,
@@ -217,6 +239,81 @@ def validate_block(
     if ranges is not None:
         ranges.check(batch, lambda name, i, j: f"block.{name}[{i * NUM_JOINTS + j}]")
     return batch
+
+
+def _accepted_block(
+    block, n: int, last_t: float | None, need_tau_measured: bool, need_tau_ext: bool, ranges: PhysicalRanges | None
+) -> SampleBatch | None:
+    """The block as a SampleBatch when every check of ``validate_block`` passes, else None (without saying
+    why). The fast path every good message takes: the packed doubles read straight from the block's wire
+    form, the joint vectors held against every bound at once (a bound of ±the largest float refuses ±inf
+    and NaN too)."""
+    packed = _packed_doubles(block)
+    if packed is None:
+        return None
+    t = packed.pop("t")
+    step_ok = last_t is None or t[0] - last_t >= MIN_STEP_S
+    if not (step_ok and np.abs(t).max() < MAX_ABS_TIME_S and (n == 1 or np.diff(t).min() >= MIN_STEP_S)):
+        return None  # NaN fails every comparison here too
+    if "q" not in packed or (need_tau_measured and "tau_measured" not in packed):
+        return None
+    if need_tau_ext and "tau_ext" not in packed:
+        return None
+    size = n * NUM_JOINTS
+    if any(values.size != size for values in packed.values()):
+        return None
+    present = tuple(packed)
+    lower, upper = _block_bounds(ranges, present)
+    joined = np.concatenate(tuple(packed.values())).reshape(len(present), n, NUM_JOINTS)
+    if not ((joined >= lower) & (joined <= upper)).all():
+        return None
+    return SampleBatch(t=t, **{name: values.reshape(n, NUM_JOINTS) for name, values in packed.items()})
+
+
+_PACKED_FIELD_NAMES = {1: "t", 2: "q", 3: "v", 4: "tau_measured", 5: "tau_ext", 6: "q_commanded"}
+"""SampleBlock's field numbers: each a packed ``repeated double`` (length-delimited, wire type 2)."""
+
+
+def _packed_doubles(block) -> dict[str, np.ndarray] | None:
+    """{field name: (m,) float64} of the block's non-empty fields, read from its wire form (re-serialized
+    here, so always packed, in field order) without a Python float per value; None when the wire form
+    holds anything else (an unknown field), which the field by field path then reads."""
+    data = bytearray(block.SerializeToString())  # writable, so the arrays over it are too
+    out: dict[str, np.ndarray] = {}
+    pos, end = 0, len(data)
+    while pos < end:
+        tag = data[pos]
+        name = _PACKED_FIELD_NAMES.get(tag >> 3)
+        if name is None or tag & 0x7 != 2:
+            return None
+        pos += 1
+        length, shift = 0, 0
+        while True:  # the payload's length, a varint
+            byte = data[pos]
+            pos += 1
+            length |= (byte & 0x7F) << shift
+            if byte < 0x80:
+                break
+            shift += 7
+        if length % 8 or pos + length > end:
+            return None
+        out[name] = np.frombuffer(data, "<f8", length // 8, pos)
+        pos += length
+    return out if "t" in out else None
+
+
+_UNBOUNDED: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _block_bounds(ranges: PhysicalRanges | None, present: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper), (k, 1, 7) for the ``present`` fields; infinite bounds as ±the largest float."""
+    if ranges is not None:
+        return ranges.block_bounds(present)
+    found = _UNBOUNDED.get(present)
+    if found is None:
+        lower = np.full((len(present), 1, NUM_JOINTS), -_LARGEST)
+        found = _UNBOUNDED[present] = (lower, -lower)
+    return found
 
 
 FORCE_LIMIT_N = 1e4

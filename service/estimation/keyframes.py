@@ -63,6 +63,24 @@ class Keyframe:
             return True
         return False
 
+    def all_near(self, q: np.ndarray, v: np.ndarray) -> bool:
+        """``near(q[k], v[k])`` for every row of the (n, 7) ``q`` and ``v``, counted as n calls, when
+        all are near; False (nothing counted) when any is not. The norms are summed for all rows at
+        once, which may round differently from ``near``'s dot products in the last bit, so a row
+        within 1e-9 of a bound is decided by ``near``'s own arithmetic."""
+        key = self.q
+        if key is None or self._off:
+            return False
+        for rows, bound in ((v, self._speed2), (q - key, self._tolerance2)):
+            norms = np.einsum("ij,ij->i", rows, rows)
+            if norms.max() <= bound * (1.0 - 1e-9):
+                continue
+            if not (norms <= bound * (1.0 + 1e-9)).all() or not all(row @ row <= bound for row in rows):
+                return False
+        self.samples += len(q)
+        self.reused += len(q)
+        return True
+
     def move_to(self, q: np.ndarray, gravity: np.ndarray | None = None, mass: np.ndarray | None = None) -> None:
         """Makes ``q`` the keyframe (copied: callers' block views may be reused), with what is known there."""
         self.q = np.array(q, dtype=float)

@@ -399,6 +399,41 @@ class MomentumObserver(BatchObserver):
         self._t_prev, self._v_prev, self._M_prev, self._h_prev = t, v, M, h
         return self._r
 
+    def hold_block(
+        self, t: list[float], steps: list[float], q: np.ndarray, v: np.ndarray, tau: np.ndarray, out: np.ndarray
+    ) -> bool:
+        """``update`` over a whole batch (times ``t``, their ``steps`` from the sample before each,
+        (n, 7) arrays; τ̂_ext into ``out``) at once, when
+        every sample of it holds still near the keyframe and the one before did too; False, with
+        nothing changed, for any other batch (the caller then runs ``update`` sample by sample).
+
+        The numbers are ``update``'s bit for bit: the same operations on each sample, with the
+        element-wise ones done for the batch together and only M Δv/dt and the recursion per sample.
+        A stream's result never depends on how it was cut into batches (tests/test_one_path.py)."""
+        key, n = self.keyframe, len(t)
+        if not (self._fast_path and self._reuse and self._t_prev is not None and self.config.quadrature == "hold"):
+            return False
+        if not min(steps) > 0:
+            return False
+        if not key.all_near(q, v):
+            return False
+        M = key.mass_matrix(self._plant, self._context)
+        previous_v = np.concatenate([self._v_prev[None, :], v[:-1]])
+        previous_tau = np.concatenate([self._tau_prev[None, :], tau[:-1]])
+        accelerations = (v - previous_v) / np.array(steps)[:, None]
+        # M Δv/dt as stacked matrix-vector products (update's numbers; a plain matrix product of the
+        # batch rounds differently), then − τ_g − τ_{k−1}, in update's order.
+        innovations = np.matmul(M, accelerations[:, :, None])[:, :, 0]
+        innovations -= key.gravity
+        innovations -= previous_tau
+        gain, r = self.config.gain, self._r
+        for k in range(n):
+            r = r + smoothing_factor(gain, steps[k]) * (innovations[k] - r)
+            out[k] = r
+        self._r = r
+        self._t_prev, self._v_prev, self._tau_prev = t[-1], v[-1], tau[-1]
+        return True
+
     def _switched(self, fast_path: bool) -> bool:
         """Records which update runs; a stream that starts or stops sending v restarts the observer
         (the two updates keep different history)."""

@@ -46,6 +46,7 @@ drives the filtered acceleration to 0.27–0.49 rad/s², the threshold's 0.3.
 """
 
 import bisect
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import replace
@@ -57,6 +58,7 @@ from digitact.service.estimation.chain_filter import ChainFilter, readout_noise_
 from digitact.service.estimation.keyframes import Keyframe
 from digitact.service.estimation.observer import BatchObserver, MomentumObserver, MomentumObserverConfig
 from digitact.service.models import JOINT_NAMES, NUM_JOINTS, RobotModel
+from digitact.service.samples import SampleBatch
 
 __all__ = [
     "RippleModel",
@@ -632,6 +634,38 @@ class SplitObserver(BatchObserver):
             )
             matched = matched - correction
         return (1.0 - beta) * (self._fast + dynamic) + beta * matched
+
+    def estimate(self, batch: SampleBatch, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``BatchObserver.estimate``; a batch of a clean-v stream that holds still near the keyframe is
+        computed at once (``MomentumObserver.hold_block``: the same numbers, a third of the time)."""
+        held = self._held_block(batch, out)
+        return held if held is not None else super().estimate(batch, out)
+
+    def _held_block(self, batch: SampleBatch, out: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+        """What ``update`` sample by sample gives for the batch, or None (nothing changed) unless the
+        momentum observer runs and takes the whole batch (``hold_block``)."""
+        v = batch.v
+        if not self._use_momentum or v is None or self._v_prev is None or len(batch) < 2:
+            return None
+        t = batch.t.tolist()
+        steps = [t[0] - self._t_prev] + [b - a for a, b in itertools.pairwise(t)]
+        if max(steps) > self.config.max_gap_s:
+            return None
+        out = np.empty((len(t), NUM_JOINTS)) if out is None else out
+        if not self._momentum.hold_block(t, steps, batch.q, v, batch.tau_measured, out):
+            return None
+        # β sample by sample, as _motion_from_velocity tells it (its comparisons, for the batch at once).
+        config = self.config
+        previous_v = np.concatenate([self._v_prev[None, :], v[:-1]])
+        moving = (np.abs(v).max(axis=1) > config.motion_velocity_rad_s) | (
+            np.abs(v - previous_v).max(axis=1) > config.motion_acceleration_rad_s2 * np.array(steps)
+        )
+        motion = np.empty(len(t))
+        for k, (t_k, dt_k, moving_k) in enumerate(zip(t, steps, moving.tolist(), strict=True)):
+            self._set_motion(t_k, dt_k, moving_k)
+            motion[k] = self._beta
+        self._t_prev, self._v_prev = t[-1], v[-1]
+        return out, motion
 
     def _dynamic(self, kinematics: np.ndarray) -> np.ndarray:
         """M(q̂) â + C(q̂, v̂) v̂ by inverse dynamics with no applied forces; ``kinematics`` (3, 7).

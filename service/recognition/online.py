@@ -329,7 +329,7 @@ class OnlinePipeline:
         if signals is not corrected:
             tau2 = signals[:NUM_JOINTS] ** 2
         # max_j |τ_j| / level_j, from squares (level² is kept up to date by the noise estimate).
-        arm_level = math.sqrt(float((tau2 / self._level2).max())) * scale
+        arm_level = math.sqrt(max((tau2 / self._level2).tolist())) * scale  # max of a list: 1/5 of ndarray.max
         ended = self.segmenter.step(t, signals[FZ] * scale, signals[TAU2] * scale, arm_level, learn=not moving)
         if learnt_now:
             self._report_noise_floor(t)
