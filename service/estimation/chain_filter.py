@@ -48,16 +48,6 @@ def _lower_gammas(count: int, z: float) -> list[float]:
     return out
 
 
-def _toeplitz_index(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(rows, columns, diagonal) of the lower triangle of an (order, order) matrix, diagonal by diagonal."""
-    rows = np.concatenate([np.arange(k, order) for k in range(order)])
-    columns = np.concatenate([np.arange(0, order - k) for k in range(order)])
-    return rows, columns, rows - columns
-
-
-_TOEPLITZ_INDEX: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-
-
 def chain_coefficients(order: int, omega: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(Φ, g₀, g₁): x_new = Φ @ x + g₀ ⊗ u_old + g₁ ⊗ u_new over a step ``dt`` [s], the input running
     linearly from u_old to u_new.
@@ -69,22 +59,19 @@ def chain_coefficients(order: int, omega: float, dt: float) -> tuple[np.ndarray,
     g₀ = γ − γ¹ and g₁ = γ¹. Φ: (order, order); g₀, g₁: (order,).
 
     Evaluated at every sample of a jittery stream (no two steps alike), so built from one pass of
-    scalar arithmetic and one indexed store.
+    scalar arithmetic, three arrays made at the end.
     """
     z = omega * dt
     c = [math.exp(-z)]
     for k in range(1, order):
         c.append(c[-1] * z / k)
-    index = _TOEPLITZ_INDEX.get(order)
-    if index is None:
-        index = _TOEPLITZ_INDEX[order] = _toeplitz_index(order)
-    rows, columns, diagonal = index
-    phi = np.zeros((order, order))
-    phi[rows, columns] = np.array(c)[diagonal]
+    # Φ[i, j] = c[i − j] below the diagonal, 0 above: built as Python floats, one array at the end.
+    zeros = [0.0] * order
+    phi = np.array([c[i::-1] + zeros[: order - 1 - i] for i in range(order)])
     gammas = _lower_gammas(order + 1, z)
-    held = np.array(gammas[:order])
-    slope = held - np.array([(i + 1) * gammas[i + 1] for i in range(order)]) / z
-    return phi, held - slope, slope
+    # The same correctly rounded operations as on arrays (a division, then a difference), per float.
+    slope = [gammas[i] - (i + 1) * gammas[i + 1] / z for i in range(order)]
+    return phi, np.array([gammas[i] - slope[i] for i in range(order)]), np.array(slope)
 
 
 class ChainFilter:
@@ -135,7 +122,10 @@ class ChainFilter:
             self.reset(u)
         else:
             phi, g0, g1 = self.coefficients(dt)
-            self.state = phi @ self.state + g0[:, None] * self.last_input + g1[:, None] * u
+            state = phi @ self.state  # then + g₀ ⊗ u_old + g₁ ⊗ u_new, in that order, in place
+            state += g0[:, None] * self.last_input
+            state += g1[:, None] * u
+            self.state = state
             self.last_input = np.array(u, dtype=float)
         return self.state
 

@@ -703,7 +703,7 @@ class SplitObserver(BatchObserver):
     def _update_motion_weight(self, t: float, dt: float) -> None:
         """β: 1 at once when the filtered kinematics show motion; fades to 0 after a still spell."""
         plain = self._readout[1:3] @ self._chain.state[:, :NUM_JOINTS]  # v̂, â with the lead: motion seen soonest
-        speed, acceleration = float(np.abs(plain[0]).max()), float(np.abs(plain[1]).max())
+        speed, acceleration = np.abs(plain).max(axis=1).tolist()
         self._slow = speed * self._inverse_velocity <= 1.0
         self._set_motion(t, dt, speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0)
 
