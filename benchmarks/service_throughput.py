@@ -45,6 +45,7 @@ import threading
 import time
 import urllib.request
 from pathlib import Path
+from types import SimpleNamespace
 
 import grpc
 import numpy as np
@@ -52,6 +53,7 @@ from estimator import time_bare_drake  # benchmarks/ is on sys.path when this sc
 
 from digitact.clients.client import DigiTactClient, RobotSampleBatch, block_to_proto, samples_to_proto
 from digitact.clients.simulation.scenarios import home_pose
+from digitact.clients.simulation.sensors import STREAM_KINDS, SensorConfig, SensorModel, stream_sensor
 from digitact.clients.simulation.sessions import fast_session_log
 from digitact.service.models import RobotModel
 from digitact_client.generated import digitact_pb2 as pb
@@ -180,17 +182,39 @@ def messages_for(log, batch: int, seconds: float, offset: int, layout: str = "bl
     n_total = int(seconds * RATE_HZ)
     n = log.num_samples
     k = (offset + np.arange(n_total)) % n
-    t = np.arange(n_total) / RATE_HZ
-    q, v, tau = log.q[k], log.v[k], log.tau_measured[k]
+    if getattr(log, "own_clock", False):
+        # The log's own steps (a real controller's jitter and drops), the wrap one nominal period.
+        steps = np.diff(log.t, append=log.t[-1] + 1.0 / RATE_HZ)
+        t = np.concatenate([[0.0], np.cumsum(steps[k[:-1]])])
+    else:
+        t = np.arange(n_total) / RATE_HZ
+    q, tau = log.q[k], log.tau_measured[k]
+    v = None if log.v is None else log.v[k]
     out = []
     for k0 in range(0, n_total, batch):
         k1 = min(k0 + batch, n_total)
-        rows = RobotSampleBatch(t[k0:k1], q[k0:k1], v[k0:k1], tau[k0:k1])
+        rows = RobotSampleBatch(t[k0:k1], q[k0:k1], None if v is None else v[k0:k1], tau[k0:k1])
         if layout == "block":
             out.append(pb.RobotState(block=block_to_proto(rows)))
         else:
             out.append(pb.RobotState(samples=pb.SampleList(samples=samples_to_proto(rows))))
     return out
+
+
+def sensed_log(log, kind: str, seed: int):
+    """``log`` as a robot streaming ``kind`` (STREAM_KINDS) at 1 kHz reports it: link-side torques with
+    offsets, drift and ripple, encoder noise, a controller's noisy v or none, a jittered clock with
+    drops (``SensorModel``); its messages keep that clock (``own_clock``)."""
+    clean = {"t": log.t, "q": log.q, "v": log.v, "tau_measured": log.tau_measured}
+    streamed = SensorModel(stream_sensor(SensorConfig(), kind, RATE_HZ), seed=seed).apply(clean)
+    return SimpleNamespace(
+        t=streamed["t"],
+        q=streamed["q"],
+        v=streamed.get("v"),
+        tau_measured=streamed["tau_measured"],
+        num_samples=streamed["t"].size,
+        own_clock=True,
+    )
 
 
 def serialized(messages: list[pb.RobotState], robot_id: str) -> list[tuple[bytes, float]]:
@@ -253,7 +277,9 @@ def bare_drake_us(model: RobotModel, log, samples: int = 3000, chunks: int = 5) 
     the first ``samples`` of ``log`` (the robots' own stream): the lowest of ``chunks`` medians, since a
     VM slowdown of a few hundred ms shifts a whole median (11 → 16 µs here) and the reference is the
     machine's quiet speed."""
-    part = {"q": log.q[:samples], "v": log.v[:samples]}
+    q = log.q[:samples]
+    # The same calls whatever v is (a stream without one times them at rest).
+    part = {"q": q, "v": np.zeros_like(q) if log.v is None else log.v[:samples]}
     return min(float(np.median(time_bare_drake(model, part, 1))) for _ in range(chunks))
 
 
@@ -444,6 +470,13 @@ def main() -> None:
         "--profile", action="store_true", help="one more run at 8 robots (or the largest below) under py-spy"
     )
     parser.add_argument(
+        "--stream",
+        choices=("simulated", *STREAM_KINDS),
+        default="simulated",
+        help="the robots' joint readings: as simulated (uniform 1 kHz, exact q and v), or through the sensor "
+        "model (exact, noisy_v: a controller's noisy v, no_v: KUKA FRI) with its jittered clock",
+    )
+    parser.add_argument(
         "--pin",
         action="store_true",
         help="the server on one core, the load generator (and probe) on the others, as when robots stream "
@@ -454,6 +487,8 @@ def main() -> None:
     model = RobotModel()
     q = home_pose(model)
     logs = [fast_session_log(q, [d, (d + 3) % 10, (d + 6) % 10], seed=100 + d)[0] for d in range(4)]
+    if args.stream != "simulated":
+        logs = [sensed_log(log, args.stream, seed=200 + i) for i, log in enumerate(logs)]
     port = free_port()
     config = Path(os.environ.get("TMPDIR", "/tmp")) / f"digitact-bench-{port}.yaml"
     metrics_port = free_port()
@@ -512,6 +547,7 @@ def main() -> None:
         "inline_samples": args.inline_samples,
         "layout": args.layout,
         "pinned": bool(args.pin),
+        "stream": args.stream,
         "largest_n": best,
         **cpu_figures(rows),
         "runs": rows,

@@ -13,6 +13,7 @@ from digitact.service.estimation.chain_filter import (
     ChainFilter,
     acceleration_noise_gain,
     chain_coefficients,
+    chain_coefficients_for_steps,
     difference_matrix,
 )
 from digitact.service.estimation.estimator import ContactEstimator, EstimatorConfig, estimate_log
@@ -46,6 +47,21 @@ def test_chain_steps_match_the_matrix_exponential_with_a_linear_input():
     np.testing.assert_allclose(phi, E[:order, :order], atol=1e-14)
     np.testing.assert_allclose(g0 + g1, E[:order, order], atol=1e-14)  # a constant input
     np.testing.assert_allclose(g1, E[:order, order + 1] / dt, atol=1e-14)  # the slope's share
+
+
+def test_coefficients_for_a_block_of_steps_are_those_of_each_step_bit_for_bit():
+    """A jittery block's coefficients computed together (``ChainFilter.prepare``) are the very numbers
+    each step computes alone: a stream's estimates must not depend on how it was cut into messages."""
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        order, omega = int(rng.integers(3, 7)), float(rng.uniform(1.0, 400.0))
+        steps = (1e-3 * rng.lognormal(0.0, 1.0, int(rng.integers(2, 40)))).tolist()
+        for dt, together in zip(steps, chain_coefficients_for_steps(order, omega, steps), strict=True):
+            for alone, same in zip(chain_coefficients(order, omega, dt), together, strict=True):
+                np.testing.assert_array_equal(same, alone)
+    chain = ChainFilter(4, 30.0)
+    chain.prepare([1e-3, 1.1e-3, 0.9e-3])
+    assert chain.coefficients(1.1e-3)[0] is chain.coefficients(1.1e-3)[0]  # taken from the cache
 
 
 def test_chain_derivatives_are_the_filter_applied_to_the_derivatives():

@@ -21,6 +21,7 @@ held signal as ω·dt grows (measured: 1 N·m on a swinging arm at 15 Hz and
 100 samples/s); with linear pieces the mismatch is of order (ω·dt)².
 """
 
+import functools
 import math
 
 import numpy as np
@@ -74,6 +75,43 @@ def chain_coefficients(order: int, omega: float, dt: float) -> tuple[np.ndarray,
     return phi, np.array([gammas[i] - slope[i] for i in range(order)]), np.array(slope)
 
 
+@functools.cache
+def _lower_triangle(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, columns, row − column) of an (order, order) matrix's lower triangle."""
+    rows, columns = np.tril_indices(order)
+    return rows, columns, rows - columns
+
+
+def chain_coefficients_for_steps(order: int, omega: float, steps: list[float]) -> list[tuple]:
+    """``chain_coefficients(order, omega, dt)`` for each dt of ``steps``, computed for all of them at
+    once: the same operations in the same order on arrays (e^{−z} from ``math.exp`` per step, every
+    other operation a correctly rounded +, −, × or ÷), so the same numbers bit for bit."""
+    z = omega * np.array(steps, dtype=float)
+    n = z.size
+    decay = np.array([math.exp(-value) for value in z.tolist()])
+    c = np.empty((order, n))
+    c[0] = decay
+    for k in range(1, order):
+        c[k] = c[k - 1] * z / k
+    # _lower_gammas, a row per count
+    gammas = np.empty((order + 1, n))
+    term, total = np.ones(n), np.ones(n)
+    gammas[0] = 1.0 - decay * total
+    for m in range(1, order + 1):
+        term = term * (z / m)
+        total = total + term
+        gammas[m] = 1.0 - decay * total
+    slope = np.empty((order, n))
+    for i in range(order):
+        slope[i] = gammas[i] - (i + 1) * gammas[i + 1] / z
+    held = np.ascontiguousarray((gammas[:order] - slope).T)  # (n, order): a row per step
+    slope = np.ascontiguousarray(slope.T)
+    rows, columns, diagonals = _lower_triangle(order)
+    phi = np.zeros((n, order, order))
+    phi[:, rows, columns] = c[diagonals].T
+    return list(zip(phi, held, slope, strict=True))
+
+
 class ChainFilter:
     """``order`` identical first-order lags of bandwidth ``bandwidth_hz`` in series, on m channels.
 
@@ -115,6 +153,19 @@ class ChainFilter:
                 self._cache.clear()
             cached = self._cache[dt] = chain_coefficients(self.order, self.omega, dt)
         return cached
+
+    def prepare(self, steps: list[float]) -> None:
+        """Computes the coefficients of the step lengths ``steps`` that are not cached yet, together
+        (``chain_coefficients_for_steps``): a block of a jittery stream, whose steps all differ, then
+        costs one pass of array arithmetic instead of one of scalar arithmetic per sample."""
+        cache = self._cache
+        missing = [dt for dt in dict.fromkeys(steps) if dt not in cache and dt > 0]
+        if len(missing) < 2:
+            return  # step() computes a single one as cheaply
+        if len(cache) + len(missing) > 4096:
+            cache.clear()
+        computed = chain_coefficients_for_steps(self.order, self.omega, missing)
+        cache.update(zip(missing, computed, strict=True))
 
     def step(self, dt: float, u: np.ndarray) -> np.ndarray:
         """Feeds ``u`` (m,), reached linearly over the ``dt`` [s] since the previous input; returns the state."""

@@ -639,7 +639,16 @@ class SplitObserver(BatchObserver):
         """``BatchObserver.estimate``; a batch of a clean-v stream that holds still near the keyframe is
         computed at once (``MomentumObserver.hold_block``: the same numbers, a third of the time)."""
         held = self._held_block(batch, out)
-        return held if held is not None else super().estimate(batch, out)
+        if held is not None:
+            return held
+        if not self._use_momentum and len(batch) > 1:
+            # A jittery stream's steps all differ: their filter coefficients for the batch at once.
+            t = batch.t.tolist()
+            steps = [b - a for a, b in itertools.pairwise(t)]
+            if self._t_prev is not None:
+                steps.append(t[0] - self._t_prev)
+            self._chain.prepare([dt for dt in steps if dt <= self.config.max_gap_s])
+        return super().estimate(batch, out)
 
     def _held_block(self, batch: SampleBatch, out: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
         """What ``update`` sample by sample gives for the batch, or None (nothing changed) unless the
