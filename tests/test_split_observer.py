@@ -61,7 +61,7 @@ def test_coefficients_for_a_block_of_steps_are_those_of_each_step_bit_for_bit():
                 np.testing.assert_array_equal(same, alone)
     chain = ChainFilter(4, 30.0)
     chain.prepare([1e-3, 1.1e-3, 0.9e-3])
-    assert chain.coefficients(1.1e-3)[0] is chain.coefficients(1.1e-3)[0]  # taken from the cache
+    assert set(chain._cache) == {1e-3, 1.1e-3, 0.9e-3}  # ready before any step asks
 
 
 def test_chain_derivatives_are_the_filter_applied_to_the_derivatives():
