@@ -155,12 +155,11 @@ def test_a_zero_bound_evaluates_every_sample(model, stroke_log):
         MomentumObserverConfig(keyframe_rad=-1e-4)
 
 
-def test_a_held_block_is_computed_at_once_with_update_s_numbers(model, stroke_log, monkeypatch):
-    """A block of a clean-v stream that holds near its keyframe goes through ``MomentumObserver.hold_block``
-    (one pass for the block, not ``update`` per sample): the same τ̂_ext, wrench and motion weights as
-    one sample per message, bit for bit. About half of a stroke's blocks take it (measured: 47 %; the
-    press gives the arm speed or moves it past the keyframe's bound in the others)."""
-    taken: list[bool] = []
+def test_held_samples_are_computed_at_once_with_update_s_numbers(model, stroke_log, monkeypatch):
+    """The leading samples of a clean-v stream's block that hold near their keyframe go through
+    ``MomentumObserver.hold_block`` (one pass for them, not ``update`` per sample): the same τ̂_ext,
+    wrench and motion weights as one sample per message, bit for bit, and the same keyframe counts."""
+    taken: list[int] = []
     original = MomentumObserver.hold_block
 
     def counting(self, *args):
@@ -170,11 +169,18 @@ def test_a_held_block_is_computed_at_once_with_update_s_numbers(model, stroke_lo
     monkeypatch.setattr(MomentumObserver, "hold_block", counting)
     log = sensed(stroke_log, "exact", 1000.0, seed=4)
     whole = SampleBatch(log["t"], log["q"], log["v"], log["tau_measured"])
-    results = {}
-    for cut in (1, 10):
+    results, counts = {}, {}
+    for cut in (1, 10, 37):
         estimator = ContactEstimator(model, EstimatorConfig())
         blocks = [estimator.estimate(whole[start : start + cut]) for start in range(0, len(whole), cut)]
         results[cut] = np.vstack([np.c_[b.raw, b.residual, b.motion] for b in blocks])
+        counts[cut] = estimator.keyframe_counts
         assert estimator.observer.method_in_use == "momentum"
-    np.testing.assert_array_equal(results[10], results[1])
-    assert len(taken) > 50 and np.mean(taken) > 0.3  # the blocks of 10 (a block of one never asks)
+        if cut == 10:
+            in_blocks = sum(taken)
+    for cut in (10, 37):
+        np.testing.assert_array_equal(results[cut], results[1], err_msg=f"messages of {cut}")
+        assert counts[cut] == counts[1]
+    # Most of a stroke's samples (measured: 66 %, the stream's first noise-learning stretch included,
+    # which runs the split estimator); a block of one never asks.
+    assert in_blocks > 0.5 * len(whole)

@@ -63,23 +63,33 @@ class Keyframe:
             return True
         return False
 
-    def all_near(self, q: np.ndarray, v: np.ndarray) -> bool:
-        """``near(q[k], v[k])`` for every row of the (n, 7) ``q`` and ``v``, counted as n calls, when
-        all are near; False (nothing counted) when any is not. The norms are summed for all rows at
-        once, which may round differently from ``near``'s dot products in the last bit, so a row
-        within 1e-9 of a bound is decided by ``near``'s own arithmetic."""
+    def near_prefix(self, q: np.ndarray, v: np.ndarray) -> int:
+        """How many leading rows of the (n, 7) ``q`` and ``v`` ``near`` would take as near, row after
+        row, without counting them (``count_near`` does). The norms are summed for all rows at once,
+        which may round differently from ``near``'s dot products in the last bit, so a row within 1e-9
+        of a bound is decided by ``near``'s own arithmetic."""
         key = self.q
         if key is None or self._off:
-            return False
-        for rows, bound in ((v, self._speed2), (q - key, self._tolerance2)):
-            norms = np.einsum("ij,ij->i", rows, rows)
-            if norms.max() <= bound * (1.0 - 1e-9):
-                continue
-            if not (norms <= bound * (1.0 + 1e-9)).all() or not all(row @ row <= bound for row in rows):
-                return False
-        self.samples += len(q)
-        self.reused += len(q)
-        return True
+            return 0
+        band_low, band_high = 1.0 - 1e-9, 1.0 + 1e-9
+        # The speed as near() tests it (it fails above the bound: a NaN passes), then the distance
+        # (it passes within the bound: a NaN fails).
+        speed2 = np.einsum("ij,ij->i", v, v)
+        ok = ~(speed2 > self._speed2 * band_low)
+        for i in np.flatnonzero(~ok & ~(speed2 > self._speed2 * band_high)).tolist():
+            ok[i] = not v[i] @ v[i] > self._speed2
+        moved = q - key
+        distance2 = np.einsum("ij,ij->i", moved, moved)
+        close = distance2 <= self._tolerance2 * band_low
+        for i in np.flatnonzero(~close & (distance2 <= self._tolerance2 * band_high)).tolist():
+            close[i] = moved[i] @ moved[i] <= self._tolerance2
+        ok &= close
+        return len(ok) if ok.all() else int(np.argmin(ok))
+
+    def count_near(self, asked: int, near: int) -> None:
+        """Counts ``asked`` ``near`` calls, ``near`` of which reused the keyframe (``near_prefix``)."""
+        self.samples += asked
+        self.reused += near
 
     def move_to(self, q: np.ndarray, gravity: np.ndarray | None = None, mass: np.ndarray | None = None) -> None:
         """Makes ``q`` the keyframe (copied: callers' block views may be reused), with what is known there."""

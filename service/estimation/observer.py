@@ -401,22 +401,26 @@ class MomentumObserver(BatchObserver):
 
     def hold_block(
         self, t: list[float], steps: list[float], q: np.ndarray, v: np.ndarray, tau: np.ndarray, out: np.ndarray
-    ) -> bool:
-        """``update`` over a whole batch (times ``t``, their ``steps`` from the sample before each,
-        (n, 7) arrays; τ̂_ext into ``out``) at once, when
-        every sample of it holds still near the keyframe and the one before did too; False, with
-        nothing changed, for any other batch (the caller then runs ``update`` sample by sample).
+    ) -> int:
+        """``update`` over the leading samples of a batch that hold still near the keyframe, at once:
+        times ``t``, their ``steps`` from the sample before each, (n, 7) arrays, τ̂_ext into ``out``.
+        Returns how many samples it took (0: none, nothing changed); the caller runs ``update`` on the
+        rest. It takes samples while the one before each held near the keyframe: those near it, and
+        the first that is not (which moves the keyframe, as ``update`` does).
 
         The numbers are ``update``'s bit for bit: the same operations on each sample, with the
-        element-wise ones done for the batch together and only M Δv/dt and the recursion per sample.
-        A stream's result never depends on how it was cut into batches (tests/test_one_path.py)."""
-        key, n = self.keyframe, len(t)
+        element-wise ones done for the samples together and only the recursion per sample. A stream's
+        result never depends on how it was cut into batches (tests/test_one_path.py)."""
+        key = self.keyframe
         if not (self._fast_path and self._reuse and self._t_prev is not None and self.config.quadrature == "hold"):
-            return False
+            return 0
         if not min(steps) > 0:
-            return False
-        if not key.all_near(q, v):
-            return False
+            return 0
+        near = key.near_prefix(q, v)
+        if near == 0:
+            return 0  # one sample: update's own path costs no more
+        n = min(near + 1, len(t))
+        q, v, tau, steps = q[:n], v[:n], tau[:n], steps[:n]
         M = key.mass_matrix(self._plant, self._context)
         previous_v = np.concatenate([self._v_prev[None, :], v[:-1]])
         previous_tau = np.concatenate([self._tau_prev[None, :], tau[:-1]])
@@ -431,8 +435,16 @@ class MomentumObserver(BatchObserver):
             r = r + smoothing_factor(gain, steps[k]) * (innovations[k] - r)
             out[k] = r
         self._r = r
-        self._t_prev, self._v_prev, self._tau_prev = t[-1], v[-1], tau[-1]
-        return True
+        key.count_near(n, min(near, n))
+        self._reuse = near >= n
+        if not self._reuse:
+            # The last sample taken strayed from the keyframe: it becomes the keyframe (update's step).
+            plant, context = self._plant, self._context
+            plant.SetPositions(context, q[-1])
+            plant.SetVelocities(context, v[-1])
+            key.move_to(q[-1])
+        self._t_prev, self._v_prev, self._tau_prev = t[n - 1], v[-1], tau[-1]
+        return n
 
     def _switched(self, fast_path: bool) -> bool:
         """Records which update runs; a stream that starts or stops sending v restarts the observer

@@ -636,45 +636,52 @@ class SplitObserver(BatchObserver):
         return (1.0 - beta) * (self._fast + dynamic) + beta * matched
 
     def estimate(self, batch: SampleBatch, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """``BatchObserver.estimate``; a batch of a clean-v stream that holds still near the keyframe is
-        computed at once (``MomentumObserver.hold_block``: the same numbers, a third of the time)."""
-        held = self._held_block(batch, out)
-        if held is not None:
-            return held
-        if not self._use_momentum and len(batch) > 1:
-            # A jittery stream's steps all differ: their filter coefficients for the batch at once.
-            t = batch.t.tolist()
+        """``BatchObserver.estimate``, with two shortcuts that keep its numbers bit for bit: the leading
+        samples of a clean-v stream's batch that hold still near the keyframe are computed at once
+        (``MomentumObserver.hold_block``), and a jittery stream's filter coefficients for the batch's
+        steps together (``ChainFilter.prepare``)."""
+        if len(batch) == 1:  # a stream of one sample per message: nothing to share
+            return super().estimate(batch, out)
+        out = np.empty((len(batch), NUM_JOINTS)) if out is None else out
+        motion = np.empty(len(batch))
+        done = self._held_samples(batch, out, motion)
+        if done == len(batch):
+            return out, motion
+        rest = batch[done:] if done else batch
+        if not self._use_momentum:
+            t = rest.t.tolist()
             steps = [b - a for a, b in itertools.pairwise(t)]
             if self._t_prev is not None:
                 steps.append(t[0] - self._t_prev)
             self._chain.prepare([dt for dt in steps if dt <= self.config.max_gap_s])
-        return super().estimate(batch, out)
+        _, motion[done:] = super().estimate(rest, out[done:])
+        return out, motion
 
-    def _held_block(self, batch: SampleBatch, out: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
-        """What ``update`` sample by sample gives for the batch, or None (nothing changed) unless the
-        momentum observer runs and takes the whole batch (``hold_block``)."""
+    def _held_samples(self, batch: SampleBatch, out: np.ndarray, motion: np.ndarray) -> int:
+        """How many leading samples of the batch the momentum observer took at once (``hold_block``),
+        their τ̂_ext and motion weights written into ``out`` and ``motion``; 0 (nothing changed) unless
+        the momentum observer runs on a clean v."""
         v = batch.v
-        if not self._use_momentum or v is None or self._v_prev is None or len(batch) < 2:
-            return None
+        if not self._use_momentum or v is None or self._v_prev is None:
+            return 0
         t = batch.t.tolist()
         steps = [t[0] - self._t_prev] + [b - a for a, b in itertools.pairwise(t)]
         if max(steps) > self.config.max_gap_s:
-            return None
-        out = np.empty((len(t), NUM_JOINTS)) if out is None else out
-        if not self._momentum.hold_block(t, steps, batch.q, v, batch.tau_measured, out):
-            return None
-        # β sample by sample, as _motion_from_velocity tells it (its comparisons, for the batch at once).
-        config = self.config
+            return 0
+        n = self._momentum.hold_block(t, steps, batch.q, v, batch.tau_measured, out)
+        if n == 0:
+            return 0
+        # β sample by sample, as _motion_from_velocity tells it (its comparisons, for the samples at once).
+        config, v = self.config, v[:n]
         previous_v = np.concatenate([self._v_prev[None, :], v[:-1]])
         moving = (np.abs(v).max(axis=1) > config.motion_velocity_rad_s) | (
-            np.abs(v - previous_v).max(axis=1) > config.motion_acceleration_rad_s2 * np.array(steps)
+            np.abs(v - previous_v).max(axis=1) > config.motion_acceleration_rad_s2 * np.array(steps[:n])
         )
-        motion = np.empty(len(t))
-        for k, (t_k, dt_k, moving_k) in enumerate(zip(t, steps, moving.tolist(), strict=True)):
+        for k, (t_k, dt_k, moving_k) in enumerate(zip(t[:n], steps[:n], moving.tolist(), strict=True)):
             self._set_motion(t_k, dt_k, moving_k)
             motion[k] = self._beta
-        self._t_prev, self._v_prev = t[-1], v[-1]
-        return out, motion
+        self._t_prev, self._v_prev = t[n - 1], v[-1]
+        return n
 
     def _dynamic(self, kinematics: np.ndarray) -> np.ndarray:
         """M(q̂) â + C(q̂, v̂) v̂ by inverse dynamics with no applied forces; ``kinematics`` (3, 7).
