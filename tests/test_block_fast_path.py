@@ -6,7 +6,10 @@ import struct
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
+from digitact.service.core import samples as samples_module
 from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.core.samples import PhysicalRanges, _accepted_block, validate_block
 from digitact_client.generated import digitact_pb2 as pb
@@ -102,3 +105,52 @@ def test_missing_or_short_fields_are_left_to_the_checks(ranges):
     short = pb.SampleBlock(t=arrays["t"].tolist(), q=arrays["q"].ravel().tolist()[:-1], tau_measured=[0.0] * 14)
     with pytest.raises(InvalidArgumentError, match=r"^block.q: 13 values for 2 samples"):
         validate_block(short, None, **OPTIONS, ranges=ranges)
+
+
+# --- any block: the fast path and the field by field checks agree on everything -----------------------
+
+BAD_VALUES = [float("nan"), float("inf"), -float("inf"), 1e300, -200.0, 9.0, 5e-324, -0.0]
+BAD_STEPS = [1e-9, 0.0, -1e-3, float("nan"), float("inf")]
+
+
+@st.composite
+def blocks(draw):
+    """A block (1–6 samples) mostly as a robot sends it, with now and then a bad value, step, length
+    or field (about half of them pass), made from one drawn seed: hypothesis's own choices favour the
+    rare branches."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    n = int(rng.integers(1, 7))
+    steps = np.where(rng.random(n) < 0.03, rng.choice(BAD_STEPS, n), 1e-3)
+    start = rng.choice([2e10, float("nan")]) if rng.random() < 0.03 else rng.choice([0.0, 1.7e9])
+    fields = {}
+    for name in ("q", "v", "tau_measured", "tau_ext", "q_commanded"):
+        if name in ("q", "tau_measured") or rng.random() < 0.5:
+            size = n * 7 if rng.random() > 0.03 else int(rng.integers(0, n * 7 + 2))  # now and then a bad length
+            good = rng.uniform(-1.5, 1.5, size)
+            fields[name] = np.where(rng.random(size) < 0.005, rng.choice(BAD_VALUES, size), good).tolist()
+    last_t = rng.choice([1.7e9, 0.0]) if rng.random() < 0.05 else (None if rng.random() < 0.5 else -1.0)
+    block = pb.SampleBlock(t=(start + np.cumsum(steps)).tolist(), **fields)
+    return block, None if last_t is None else float(last_t), bool(rng.random() < 0.5), bool(rng.random() < 0.1)
+
+
+def _outcome(block, last_t, need_tau_measured, need_tau_ext, ranges):
+    try:
+        batch = validate_block(
+            block, last_t, need_tau_measured=need_tau_measured, need_tau_ext=need_tau_ext, max_samples=100,
+            ranges=ranges,
+        )  # fmt: skip
+    except InvalidArgumentError as error:
+        return ("refused", str(error))
+    return ("accepted", tuple(None if a is None else a.tobytes() for a in batch._arrays()))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(case=blocks(), with_ranges=st.booleans())
+def test_any_block_gets_the_same_answer_with_or_without_the_fast_path(case, with_ranges, ranges, monkeypatch):
+    block, last_t, need_tau_measured, need_tau_ext = case
+    bounds = ranges if with_ranges else None
+    fast = _outcome(block, last_t, need_tau_measured, need_tau_ext, bounds)
+    with monkeypatch.context() as patched:
+        patched.setattr(samples_module, "_accepted_block", lambda *args: None)
+        slow = _outcome(block, last_t, need_tau_measured, need_tau_ext, bounds)
+    assert fast == slow
