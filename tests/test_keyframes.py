@@ -184,3 +184,36 @@ def test_held_samples_are_computed_at_once_with_update_s_numbers(model, stroke_l
     # Most of a stroke's samples (measured: 66 %, the stream's first noise-learning stretch included,
     # which runs the split estimator); a block of one never asks.
     assert in_blocks > 0.5 * len(whole)
+
+
+@pytest.mark.parametrize("kind", ["noisy_v", "no_v"])
+def test_held_samples_of_the_split_estimator_are_computed_at_once(model, stroke_log, monkeypatch, kind):
+    """The split estimator's leading samples of a block that hold still near the keyframe (β = 0) go
+    through ``SplitObserver._held_split_samples``: the same τ̂_ext, wrench and motion weights as one
+    sample per message, bit for bit, with the same keyframe counts; most of a stroke's samples take it
+    (measured: 65 %; the first stretch learns the stream's noise)."""
+    from digitact.service.estimation.split_observer import SplitObserver
+
+    taken: list[int] = []
+    original = SplitObserver._held_split_samples
+
+    def counting(self, *args):
+        taken.append(original(self, *args))
+        return taken[-1]
+
+    monkeypatch.setattr(SplitObserver, "_held_split_samples", counting)
+    log = sensed(stroke_log, kind, 1000.0, seed=5)
+    whole = SampleBatch(log["t"], log["q"], log.get("v"), log["tau_measured"])
+    results, counts = {}, {}
+    for cut in (1, 10, 37):
+        estimator = ContactEstimator(model, EstimatorConfig())
+        blocks = [estimator.estimate(whole[start : start + cut]) for start in range(0, len(whole), cut)]
+        results[cut] = np.vstack([np.c_[b.raw, b.residual, b.motion] for b in blocks])
+        counts[cut] = estimator.keyframe_counts
+        assert estimator.observer.method_in_use == "split"
+        if cut == 10:
+            in_blocks = sum(taken)
+    for cut in (10, 37):
+        np.testing.assert_array_equal(results[cut], results[1], err_msg=f"messages of {cut}")
+        assert counts[cut] == counts[1]
+    assert in_blocks > 0.5 * len(whole), in_blocks / len(whole)

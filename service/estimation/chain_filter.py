@@ -93,17 +93,13 @@ def chain_coefficients_for_steps(order: int, omega: float, steps: list[float]) -
     c[0] = decay
     for k in range(1, order):
         c[k] = c[k - 1] * z / k
-    # _lower_gammas, a row per count
-    gammas = np.empty((order + 1, n))
-    term, total = np.ones(n), np.ones(n)
-    gammas[0] = 1.0 - decay * total
-    for m in range(1, order + 1):
-        term = term * (z / m)
-        total = total + term
-        gammas[m] = 1.0 - decay * total
-    slope = np.empty((order, n))
-    for i in range(order):
-        slope[i] = gammas[i] - (i + 1) * gammas[i + 1] / z
+    # _lower_gammas, a row per count: its running product and sum are accumulations along the rows
+    # (sequential, in its order), not reductions (which numpy sums pairwise).
+    counts = np.arange(1, order + 1, dtype=float)[:, None]
+    terms = np.multiply.accumulate(z / counts, axis=0)
+    totals = np.add.accumulate(np.vstack([np.ones(n), terms]), axis=0)
+    gammas = 1.0 - decay * totals
+    slope = gammas[:order] - counts * gammas[1:] / z
     held = np.ascontiguousarray((gammas[:order] - slope).T)  # (n, order): a row per step
     slope = np.ascontiguousarray(slope.T)
     rows, columns, diagonals = _lower_triangle(order)

@@ -63,7 +63,7 @@ class Keyframe:
             return True
         return False
 
-    def near_prefix(self, q: np.ndarray, v: np.ndarray) -> int:
+    def near_prefix(self, q: np.ndarray, v: np.ndarray | None = None) -> int:
         """How many leading rows of the (n, 7) ``q`` and ``v`` ``near`` would take as near, row after
         row, without counting them (``count_near`` does). The norms are summed for all rows at once,
         which may round differently from ``near``'s dot products in the last bit, so a row within 1e-9
@@ -74,10 +74,12 @@ class Keyframe:
         band_low, band_high = 1.0 - 1e-9, 1.0 + 1e-9
         # The speed as near() tests it (it fails above the bound: a NaN passes), then the distance
         # (it passes within the bound: a NaN fails).
-        speed2 = np.einsum("ij,ij->i", v, v)
-        ok = ~(speed2 > self._speed2 * band_low)
-        for i in np.flatnonzero(~ok & ~(speed2 > self._speed2 * band_high)).tolist():
-            ok[i] = not v[i] @ v[i] > self._speed2
+        ok = np.ones(len(q), dtype=bool)
+        if v is not None:
+            speed2 = np.einsum("ij,ij->i", v, v)
+            ok = ~(speed2 > self._speed2 * band_low)
+            for i in np.flatnonzero(~ok & ~(speed2 > self._speed2 * band_high)).tolist():
+                ok[i] = not v[i] @ v[i] > self._speed2
         moved = q - key
         distance2 = np.einsum("ij,ij->i", moved, moved)
         close = distance2 <= self._tolerance2 * band_low

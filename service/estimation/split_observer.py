@@ -636,10 +636,10 @@ class SplitObserver(BatchObserver):
         return (1.0 - beta) * (self._fast + dynamic) + beta * matched
 
     def estimate(self, batch: SampleBatch, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """``BatchObserver.estimate``, with two shortcuts that keep its numbers bit for bit: the leading
-        samples of a clean-v stream's batch that hold still near the keyframe are computed at once
-        (``MomentumObserver.hold_block``), and a jittery stream's filter coefficients for the batch's
-        steps together (``ChainFilter.prepare``)."""
+        """``BatchObserver.estimate``, with shortcuts that keep its numbers bit for bit: the leading
+        samples of a batch that hold still near the keyframe are computed at once (a clean-v stream's
+        by ``MomentumObserver.hold_block``, the split estimator's by ``_held_split_samples``), and a
+        jittery stream's filter coefficients for the batch's steps together (``ChainFilter.prepare``)."""
         if len(batch) == 1:  # a stream of one sample per message: nothing to share
             return super().estimate(batch, out)
         out = np.empty((len(batch), NUM_JOINTS)) if out is None else out
@@ -647,15 +647,76 @@ class SplitObserver(BatchObserver):
         done = self._held_samples(batch, out, motion)
         if done == len(batch):
             return out, motion
-        rest = batch[done:] if done else batch
         if not self._use_momentum:
-            t = rest.t.tolist()
+            t = batch.t.tolist()
             steps = [b - a for a, b in itertools.pairwise(t)]
             if self._t_prev is not None:
-                steps.append(t[0] - self._t_prev)
+                steps.insert(0, t[0] - self._t_prev)
             self._chain.prepare([dt for dt in steps if dt <= self.config.max_gap_s])
+            if len(steps) == len(t):
+                done = self._held_split_samples(batch, t, steps, out, motion)
+                if done == len(batch):
+                    return out, motion
+        rest = batch[done:] if done else batch
         _, motion[done:] = super().estimate(rest, out[done:])
         return out, motion
+
+    def _held_split_samples(
+        self, batch: SampleBatch, t: list[float], steps: list[float], out: np.ndarray, motion: np.ndarray
+    ) -> int:
+        """How many leading samples of the batch the split estimator took at once, their τ̂_ext and
+        motion weights (0) written into ``out`` and ``motion``: those that hold still near the keyframe
+        while β stays 0 (the fast static path, nothing moving). ``update``'s numbers bit for bit: the
+        filters' recursions run sample by sample as there, the read-outs and M(q_key) â for the samples
+        together as stacked products (rounded as one product each). A sample that shows motion ends the
+        run; the filters are set back to the sample before it, which ``update`` then takes."""
+        key, config = self.keyframe, self.config
+        if (
+            self._learning is not None
+            or self._beta != 0.0
+            or self._motion_hint
+            or not self._slow
+            or self._t_prev is None
+            or not (min(steps) > 0 and max(steps) <= config.max_gap_s)
+        ):
+            return 0
+        n = key.near_prefix(batch.q)
+        if n == 0:
+            return 0
+        chain, gain = self._chain, config.gain
+        start_state, start_input, fast = chain.state, chain.last_input, self._fast
+        # The static torque and the filters' input, as update forms them (held near the keyframe: its τ_g).
+        inputs = np.concatenate([batch.q[:n], -batch.tau_measured[:n] - key.gravity], axis=1)
+        states, fasts = [], []
+        for k in range(n):
+            chain.step(steps[k], inputs[k])
+            states.append(chain.state)
+            fast = fast + (1.0 - math.exp(-gain * steps[k])) * (inputs[k, NUM_JOINTS:] - fast)
+            fasts.append(fast)
+        stacked = np.array(states)
+        # Motion as _update_motion_weight tells it: v̂ and â with the lead, their largest joint.
+        plain = np.abs(np.matmul(self._readout[1:3], stacked[:, :, :NUM_JOINTS])).max(axis=2).tolist()
+        taken = n
+        for k, (speed, acceleration) in enumerate(plain):
+            if speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0:
+                taken = k
+                break
+        if taken < n:  # the filters back to the last sample taken (update takes the moving one)
+            if taken == 0:
+                chain.state, chain.last_input = start_state, start_input
+                return 0
+            chain.state, chain.last_input = states[taken - 1], inputs[taken - 1].copy()
+        kinematics = np.matmul(self._readout, stacked[:taken])[:, 2, :NUM_JOINTS]
+        dynamic = np.matmul(key.mass_matrix(self._plant, self._context), kinematics[:, :, None])[:, :, 0]
+        out[:taken] = np.array(fasts[:taken]) + dynamic
+        motion[:taken] = 0.0
+        self._fast = fasts[taken - 1].copy()
+        key.count_near(taken, taken)
+        self._reuse = True
+        self._t_prev = t[taken - 1]
+        if self.ripple is not None:
+            self.ripple.stop()
+        return taken
 
     def _held_samples(self, batch: SampleBatch, out: np.ndarray, motion: np.ndarray) -> int:
         """How many leading samples of the batch the momentum observer took at once (``hold_block``),
