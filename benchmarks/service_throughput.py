@@ -400,16 +400,21 @@ def run_load(
 
 
 def cpu_figures(rows: list[dict]) -> dict:
-    """The headline CPU figures: from the run with 8 robots, else the largest run below 8, else the first."""
+    """The headline CPU figures: from the run with 8 robots, else the largest run below 8, else the first.
+
+    Their bare Drake calls are the fastest timed after any run of this invocation: the reference is the
+    machine's quiet speed, and a slow second right after one run (11 → 15–18 µs here) would otherwise
+    flatter that run's ratio. Each run's own timing stays in its row."""
     below = [row for row in rows if row["robots"] <= CPU_FIGURES_ROBOTS]
     chosen = max(below, key=lambda row: row["robots"]) if below else (rows[0] if rows else None)
     if chosen is None:
         return {}
+    bare_us = min(row["bare_drake_us_per_sample"] for row in rows)
     return {
         "cpu_figures_robots": chosen["robots"],
         "server_cpu_us_per_sample": chosen["server_cpu_us_per_sample"],
-        "bare_drake_us_per_sample": chosen["bare_drake_us_per_sample"],
-        "cpu_ratio": chosen["cpu_ratio"],
+        "bare_drake_us_per_sample": bare_us,
+        "cpu_ratio": round(chosen["server_cpu_us_per_sample"] / bare_us, 2),
         "feed_cpu_us_per_sample": chosen["feed_us_per_sample"],
         "loadgen_cpu_us_per_sample": chosen["loadgen_cpu_us_per_sample"],
     }
