@@ -155,35 +155,43 @@ def test_a_zero_bound_evaluates_every_sample(model, stroke_log):
         MomentumObserverConfig(keyframe_rad=-1e-4)
 
 
-def test_held_samples_are_computed_at_once_with_update_s_numbers(model, stroke_log, monkeypatch):
-    """The leading samples of a clean-v stream's block that hold near their keyframe go through
-    ``MomentumObserver.hold_block`` (one pass for them, not ``update`` per sample): the same τ̂_ext,
-    wrench and motion weights as one sample per message, bit for bit, and the same keyframe counts."""
+def _shortcut_against_one_by_one(model, whole, monkeypatch, owner, name: str, method: str) -> float:
+    """Feeds ``whole`` one sample per message and in blocks of 10 and 37, counting the samples the
+    shortcut ``owner.name`` takes in blocks of 10; asserts the same estimates, motion weights and keyframe
+    counts bit for bit (the observer running ``method``) and returns the share of samples it took."""
     taken: list[int] = []
-    original = MomentumObserver.hold_block
+    original = getattr(owner, name)
 
     def counting(self, *args):
         taken.append(original(self, *args))
         return taken[-1]
 
-    monkeypatch.setattr(MomentumObserver, "hold_block", counting)
-    log = sensed(stroke_log, "exact", 1000.0, seed=4)
-    whole = SampleBatch(log["t"], log["q"], log["v"], log["tau_measured"])
-    results, counts = {}, {}
+    monkeypatch.setattr(owner, name, counting)
+    results, counts, in_blocks = {}, {}, 0
     for cut in (1, 10, 37):
         estimator = ContactEstimator(model, EstimatorConfig())
         blocks = [estimator.estimate(whole[start : start + cut]) for start in range(0, len(whole), cut)]
         results[cut] = np.vstack([np.c_[b.raw, b.residual, b.motion] for b in blocks])
         counts[cut] = estimator.keyframe_counts
-        assert estimator.observer.method_in_use == "momentum"
+        assert estimator.observer.method_in_use == method
         if cut == 10:
             in_blocks = sum(taken)
     for cut in (10, 37):
         np.testing.assert_array_equal(results[cut], results[1], err_msg=f"messages of {cut}")
         assert counts[cut] == counts[1]
+    return in_blocks / len(whole)
+
+
+def test_held_samples_are_computed_at_once_with_update_s_numbers(model, stroke_log, monkeypatch):
+    """The leading samples of a clean-v stream's block that hold near their keyframe go through
+    ``MomentumObserver.hold_block`` (one pass for them, not ``update`` per sample): the same τ̂_ext,
+    wrench and motion weights as one sample per message, bit for bit, and the same keyframe counts."""
+    log = sensed(stroke_log, "exact", 1000.0, seed=4)
+    whole = SampleBatch(log["t"], log["q"], log["v"], log["tau_measured"])
+    share = _shortcut_against_one_by_one(model, whole, monkeypatch, MomentumObserver, "hold_block", "momentum")
     # Most of a stroke's samples (measured: 66 %, the stream's first noise-learning stretch included,
     # which runs the split estimator); a block of one never asks.
-    assert in_blocks > 0.5 * len(whole)
+    assert share > 0.5
 
 
 @pytest.mark.parametrize("kind", ["noisy_v", "no_v"])
@@ -194,26 +202,6 @@ def test_held_samples_of_the_split_estimator_are_computed_at_once(model, stroke_
     (measured: 65 %; the first stretch learns the stream's noise)."""
     from digitact.service.estimation.split_observer import SplitObserver
 
-    taken: list[int] = []
-    original = SplitObserver._held_split_samples
-
-    def counting(self, *args):
-        taken.append(original(self, *args))
-        return taken[-1]
-
-    monkeypatch.setattr(SplitObserver, "_held_split_samples", counting)
     log = sensed(stroke_log, kind, 1000.0, seed=5)
     whole = SampleBatch(log["t"], log["q"], log.get("v"), log["tau_measured"])
-    results, counts = {}, {}
-    for cut in (1, 10, 37):
-        estimator = ContactEstimator(model, EstimatorConfig())
-        blocks = [estimator.estimate(whole[start : start + cut]) for start in range(0, len(whole), cut)]
-        results[cut] = np.vstack([np.c_[b.raw, b.residual, b.motion] for b in blocks])
-        counts[cut] = estimator.keyframe_counts
-        assert estimator.observer.method_in_use == "split"
-        if cut == 10:
-            in_blocks = sum(taken)
-    for cut in (10, 37):
-        np.testing.assert_array_equal(results[cut], results[1], err_msg=f"messages of {cut}")
-        assert counts[cut] == counts[1]
-    assert in_blocks > 0.5 * len(whole), in_blocks / len(whole)
+    assert _shortcut_against_one_by_one(model, whole, monkeypatch, SplitObserver, "_held_split_samples", "split") > 0.5
