@@ -52,18 +52,21 @@ class PhysicalRanges:
             tau_limit=_positive_or_inf(model.effort_limits) * EFFORT_FACTOR,
         )
 
-    def check(self, batch: "SampleBatch", field_at: FieldAt) -> None:
-        """InvalidArgumentError naming the first value of ``batch`` outside its range: field, value and range."""
+    def fields(self) -> dict[str, tuple[np.ndarray, np.ndarray, str, str]]:
+        """{field: (lower, upper, unit, where the range comes from)} for every joint vector a sample carries."""
         tau = (-self.tau_limit, self.tau_limit, "N·m", f"{EFFORT_FACTOR:g} × the effort limit")
         position = (self.q_lower, self.q_upper, "rad", f"joint limit ± {JOINT_MARGIN_RAD:g}")
-        checks = {
+        return {
             "q": position,
             "q_commanded": position,
             "v": (-self.v_limit, self.v_limit, "rad/s", f"{VELOCITY_FACTOR:g} × the velocity limit"),
             "tau_measured": tau,
             "tau_ext": tau,
         }
-        for name, (lower, upper, unit, why) in checks.items():
+
+    def check(self, batch: "SampleBatch", field_at: FieldAt) -> None:
+        """InvalidArgumentError naming the first value of ``batch`` outside its range: field, value and range."""
+        for name, (lower, upper, unit, why) in self.fields().items():
             values = getattr(batch, name)
             if values is not None:
                 _within(values, lower, upper, lambda i, j, name=name: field_at(name, i, j), unit, why)
@@ -73,13 +76,11 @@ class PhysicalRanges:
         one comparison), infinite bounds as ±the largest float so that ±inf and NaN values fail them."""
         found = self._bounds.get(names)
         if found is None:
-            position = (self.q_lower, self.q_upper)
-            tau = (-self.tau_limit, self.tau_limit)
-            by_name = {"q": position, "q_commanded": position, "v": (-self.v_limit, self.v_limit),
-                       "tau_measured": tau, "tau_ext": tau}  # fmt: skip
-            shape = (len(names), 1, NUM_JOINTS)
-            lower = np.clip(np.array([by_name[name][0] for name in names]).reshape(shape), -_LARGEST, _LARGEST)
-            upper = np.clip(np.array([by_name[name][1] for name in names]).reshape(shape), -_LARGEST, _LARGEST)
+            fields, shape = self.fields(), (len(names), 1, NUM_JOINTS)
+            lower, upper = (
+                np.clip(np.array([fields[name][side] for name in names]).reshape(shape), -_LARGEST, _LARGEST)
+                for side in (0, 1)
+            )
             found = self._bounds[names] = (lower, upper)
         return found
 

@@ -640,23 +640,19 @@ class SplitObserver(BatchObserver):
         samples of a batch that hold still near the keyframe are computed at once (a clean-v stream's
         by ``MomentumObserver.hold_block``, the split estimator's by ``_held_split_samples``), and a
         jittery stream's filter coefficients for the batch's steps together (``ChainFilter.prepare``)."""
-        if len(batch) == 1:  # a stream of one sample per message: nothing to share
+        if len(batch) == 1 or self._t_prev is None:  # one sample per message, or the stream's start
             return super().estimate(batch, out)
         out = np.empty((len(batch), NUM_JOINTS)) if out is None else out
         motion = np.empty(len(batch))
-        done = self._held_samples(batch, out, motion)
+        t = batch.t.tolist()
+        steps = [t[0] - self._t_prev] + [b - a for a, b in itertools.pairwise(t)]  # from the sample before each
+        if self._use_momentum:
+            done = self._held_samples(batch, t, steps, out, motion)
+        else:
+            self._chain.prepare([dt for dt in steps if dt <= self.config.max_gap_s])
+            done = self._held_split_samples(batch, t, steps, out, motion)
         if done == len(batch):
             return out, motion
-        if not self._use_momentum:
-            t = batch.t.tolist()
-            steps = [b - a for a, b in itertools.pairwise(t)]
-            if self._t_prev is not None:
-                steps.insert(0, t[0] - self._t_prev)
-            self._chain.prepare([dt for dt in steps if dt <= self.config.max_gap_s])
-            if len(steps) == len(t):
-                done = self._held_split_samples(batch, t, steps, out, motion)
-                if done == len(batch):
-                    return out, motion
         rest = batch[done:] if done else batch
         _, motion[done:] = super().estimate(rest, out[done:])
         return out, motion
@@ -676,7 +672,6 @@ class SplitObserver(BatchObserver):
             or self._beta != 0.0
             or self._motion_hint
             or not self._slow
-            or self._t_prev is None
             or not (min(steps) > 0 and max(steps) <= config.max_gap_s)
         ):
             return 0
@@ -698,7 +693,7 @@ class SplitObserver(BatchObserver):
         plain = np.abs(np.matmul(self._readout[1:3], stacked[:, :, :NUM_JOINTS])).max(axis=2).tolist()
         taken = n
         for k, (speed, acceleration) in enumerate(plain):
-            if speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0:
+            if self._shows_motion(speed, acceleration):
                 taken = k
                 break
         if taken < n:  # the filters back to the last sample taken (update takes the moving one)
@@ -718,15 +713,15 @@ class SplitObserver(BatchObserver):
             self.ripple.stop()
         return taken
 
-    def _held_samples(self, batch: SampleBatch, out: np.ndarray, motion: np.ndarray) -> int:
+    def _held_samples(
+        self, batch: SampleBatch, t: list[float], steps: list[float], out: np.ndarray, motion: np.ndarray
+    ) -> int:
         """How many leading samples of the batch the momentum observer took at once (``hold_block``),
         their τ̂_ext and motion weights written into ``out`` and ``motion``; 0 (nothing changed) unless
-        the momentum observer runs on a clean v."""
+        it runs on a clean v."""
         v = batch.v
-        if not self._use_momentum or v is None or self._v_prev is None:
+        if v is None or self._v_prev is None:
             return 0
-        t = batch.t.tolist()
-        steps = [t[0] - self._t_prev] + [b - a for a, b in itertools.pairwise(t)]
         if max(steps) > self.config.max_gap_s:
             return 0
         n = self._momentum.hold_block(t, steps, batch.q, v, batch.tau_measured, out)
@@ -782,7 +777,11 @@ class SplitObserver(BatchObserver):
         plain = self._readout[1:3] @ self._chain.state[:, :NUM_JOINTS]  # v̂, â with the lead: motion seen soonest
         speed, acceleration = np.abs(plain).max(axis=1).tolist()
         self._slow = speed * self._inverse_velocity <= 1.0
-        self._set_motion(t, dt, speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0)
+        self._set_motion(t, dt, self._shows_motion(speed, acceleration))
+
+    def _shows_motion(self, speed: float, acceleration: float) -> bool:
+        """Whether the filtered kinematics' largest joint speed [rad/s] or acceleration [rad/s²] is motion."""
+        return speed * self._inverse_velocity > 1.0 or acceleration * self._inverse_acceleration > 1.0
 
     def state_size(self) -> int:
         """Length of ``state_vector`` (for a Drake system's discrete state)."""
