@@ -12,6 +12,7 @@ any DigiTact code. The load is the service benchmark's: ``--streams`` robots eac
 import argparse
 import asyncio
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -43,6 +44,51 @@ def serve(port: int, reply: bool) -> None:
     asyncio.run(run())
 
 
+def floor_cpu_us_per_message(
+    streams: list[list[bytes]], rate_hz: float, *, reply: bool = True, cpus: set[int] | None = None
+) -> float:
+    """Server CPU [µs] per message of the bare server (its own process, on ``cpus`` when given) while one
+    stream per entry of ``streams`` sends those messages, ``rate_hz`` a second each, and reads the replies."""
+    # Only here, not in the bare server process: service_throughput imports the project (Drake, ...).
+    from service_throughput import free_port, process_cpu_seconds  # benchmarks/ is on sys.path
+
+    port = free_port()
+    command = [sys.executable, __file__, "--serve", str(port), *([] if reply else ["--no-reply"])]
+    pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
+    server = subprocess.Popen(command, stdout=subprocess.PIPE, text=True, preexec_fn=pin)
+    try:
+        if server.stdout.readline().strip() != "ready":
+            sys.exit("the bare server did not start")
+        channel = grpc.insecure_channel(f"127.0.0.1:{port}")
+        call = channel.stream_stream(f"/{SERVICE}/{METHOD}")
+        started = time.perf_counter() + 0.5  # every stream open before the first message is due
+
+        def robot(payloads: list[bytes]) -> None:
+            def messages():
+                for i, payload in enumerate(payloads):
+                    delay = started + i / rate_hz - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
+                    yield payload
+
+            for _ in call(messages()):
+                pass
+
+        robots = [threading.Thread(target=robot, args=(payloads,)) for payloads in streams]
+        for thread in robots:
+            thread.start()
+        time.sleep(max(0.0, started - time.perf_counter()))
+        before = process_cpu_seconds(server.pid)
+        for thread in robots:
+            thread.join()
+        used = process_cpu_seconds(server.pid) - before
+        channel.close()
+    finally:
+        server.terminate()
+        server.wait(10)
+    return used / sum(len(payloads) for payloads in streams) * 1e6
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--streams", type=int, default=8)
@@ -55,46 +101,11 @@ def main() -> None:
     if args.serve:
         serve(args.serve, args.reply)
         return
-    # Only here, not in the bare server process: service_throughput imports the project (Drake, ...).
-    from service_throughput import free_port, process_cpu_seconds  # benchmarks/ is on sys.path
-
-    port = free_port()
-    command = [sys.executable, __file__, "--serve", str(port), *([] if args.reply else ["--no-reply"])]
-    server = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
-    try:
-        if server.stdout.readline().strip() != "ready":
-            sys.exit("the bare server did not start")
-        channel = grpc.insecure_channel(f"127.0.0.1:{port}")
-        call = channel.stream_stream(f"/{SERVICE}/{METHOD}")
-        payload, count = b"s" * args.bytes, int(args.rate * args.seconds)
-
-        def robot() -> None:
-            def messages():
-                started = time.perf_counter()
-                for i in range(count):
-                    delay = started + i / args.rate - time.perf_counter()
-                    if delay > 0:
-                        time.sleep(delay)
-                    yield payload
-
-            for _ in call(messages()):
-                pass
-
-        robots = [threading.Thread(target=robot) for _ in range(args.streams)]
-        before = process_cpu_seconds(server.pid)
-        for thread in robots:
-            thread.start()
-        for thread in robots:
-            thread.join()
-        used = process_cpu_seconds(server.pid) - before
-        channel.close()
-    finally:
-        server.terminate()
-        server.wait(10)
-    messages = args.streams * count
-    per_message_us = used / messages * 1e6
+    count = int(args.rate * args.seconds)
+    streams = [[b"s" * args.bytes] * count for _ in range(args.streams)]
+    per_message_us = floor_cpu_us_per_message(streams, args.rate, reply=args.reply)
     print(f"{args.streams} streams × {args.rate:g} messages/s of {args.bytes} bytes, reply: {args.reply}")
-    print(f"server CPU per message: {per_message_us:.0f} µs ({messages} messages, {used:.2f} s CPU)")
+    print(f"server CPU per message: {per_message_us:.0f} µs ({args.streams * count} messages)")
     print(json.dumps({"streams": args.streams, "reply": args.reply, "server_cpu_us_per_message": per_message_us}))
 
 

@@ -18,9 +18,11 @@ is reported per sample as ``feed``; the rest is transport (gRPC, the event loop,
 On this 2-core VM the same feed costs ~1.5× what it costs in a process of its own (26 against ~40 µs
 per sample) when the server and the load generator share both cores and their threads migrate between
 them: ``--pin`` puts the server on one core and this process on the other, as robots streaming from
-other machines would leave it. ``--profile`` records the server
-with py-spy in one more run at 8 robots (or the largest run below), so the profiler's cost stays out of
-the figures; the flame graph goes to ``out/profiles/``.
+other machines would leave it. Last, the headline run's messages go at the same pace to a bare grpc.aio
+server that only reads and answers them (``grpc_floor.py``): its CPU per sample is gRPC's floor
+(``transport_floor_us_per_sample``, and ``transport_floor_ratio`` to bare Drake; ``--no-floor`` skips it).
+``--profile`` records the server with py-spy in one more run at 8 robots (or the largest run below), so
+the profiler's cost stays out of the figures; the flame graph goes to ``out/profiles/``.
 
 This machine is a VM whose vCPUs the host deschedules now and then for tens of milliseconds (a plain
 10 ms sleep loop here wakes > 5 ms late 1-13 % of the time, up to 180 ms, varying from minute to
@@ -50,6 +52,7 @@ from types import SimpleNamespace
 import grpc
 import numpy as np
 from estimator import time_bare_drake  # benchmarks/ is on sys.path when this script runs
+from grpc_floor import floor_cpu_us_per_message
 
 from digitact.clients.client import DigiTactClient, RobotSampleBatch, block_to_proto, samples_to_proto
 from digitact.clients.simulation.scenarios import home_pose
@@ -420,6 +423,26 @@ def cpu_figures(rows: list[dict]) -> dict:
     }
 
 
+def transport_floor(logs, rows: list[dict], args, cpus: set[int] | None) -> dict:
+    """gRPC's own cost for the headline run's load: the same robots' serialized messages, at the same
+    pace, to a bare grpc.aio server that only reads each one and answers it (``grpc_floor.py``), its CPU
+    per sample beside the bare Drake calls of this invocation. What a Python gRPC server spends before
+    any DigiTact code runs, so the part of the CPU target the chain cannot reach."""
+    figures = cpu_figures(rows)
+    if not figures:
+        return {}
+    n = figures["cpu_figures_robots"]
+    streams = []
+    for r in range(n):
+        messages = messages_for(logs[r % len(logs)], args.batch, args.seconds, 997 * r, args.layout)
+        streams.append([data for data, _ in serialized(messages, f"bench-{r}")])
+    per_sample = floor_cpu_us_per_message(streams, RATE_HZ / args.batch, cpus=cpus) / args.batch
+    return {
+        "transport_floor_us_per_sample": round(per_sample, 2),
+        "transport_floor_ratio": round(per_sample / figures["bare_drake_us_per_sample"], 2),
+    }
+
+
 def profile_robots(rows: list[dict]) -> int:
     """N for the profiled run: 8, or the largest run below 8 when 8 was not reached."""
     return cpu_figures(rows).get("cpu_figures_robots", CPU_FIGURES_ROBOTS)
@@ -487,6 +510,12 @@ def main() -> None:
         help="the server on one core, the load generator (and probe) on the others, as when robots stream "
         "from other machines: no thread of the one migrates to the other's core",
     )
+    parser.add_argument(
+        "--no-floor",
+        dest="floor",
+        action="store_false",
+        help="skip the bare gRPC server's run (the transport's floor for the headline run's load)",
+    )
     args = parser.parse_args()
 
     model = RobotModel()
@@ -535,6 +564,7 @@ def main() -> None:
             batch_rows.append(row)
             print(format_row(row), flush=True)
         profile_row = profiled_run(args, target, logs, rows, server.pid, metrics_port, model) if args.profile else None
+        floor = transport_floor(logs, rows, args, server_cpus) if args.floor else {}
     finally:
         server.terminate()
         server.wait(30)
@@ -542,6 +572,12 @@ def main() -> None:
     print(
         f"largest N passing (nothing missing, server p99 <= 5 ms, end-to-end p50 <= 5 ms), batch {args.batch}: {best}"
     )
+    if floor:
+        print(
+            "gRPC's floor (a bare grpc.aio server, the same messages): "
+            f"{floor['transport_floor_us_per_sample']:.1f} µs per sample, "
+            f"{floor['transport_floor_ratio']:.2f} × bare Drake"
+        )
     result = {
         "benchmark": "service_throughput",
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
@@ -555,6 +591,7 @@ def main() -> None:
         "stream": args.stream,
         "largest_n": best,
         **cpu_figures(rows),
+        **floor,
         "runs": rows,
         "batch_comparison": batch_rows,
         "profile_run": profile_row,

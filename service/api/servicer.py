@@ -199,6 +199,8 @@ class DigiTactServicer(digitact_pb2_grpc.DigiTactServicer):
         """Starts serving ``core``, its robot sessions made by ``host``."""
         self.host = host
         self.core = core
+        # Classify's thread (and its warm-up) start now, not on the first Classify call.
+        self._unary.submit(lambda: None)
 
     def close(self) -> None:
         """Waits for the chain work still queued (session closes) and stops the pools."""

@@ -82,6 +82,9 @@ class DigiTactCore:
         # Digits are classified ahead in a thread of their own, so a robot's next messages (one sample
         # a millisecond after the flush hint) are fed meanwhile rather than queued behind 2–4 ms of it.
         self._ahead_pool = ThreadPoolExecutor(1, thread_name_prefix="digitact-ahead", initializer=self.warm_up)
+        # Its thread (and its warm-up) start now: a pool makes its thread at the first submit, which
+        # would put the warm-up's ~10 ms on the first robot's first digit.
+        self._ahead_pool.submit(lambda: None)
         limits = self.config.limits
         self.hub = _event_hub(self.config.events, limits)
         self.commands = CommandRouter(

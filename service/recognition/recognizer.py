@@ -141,11 +141,6 @@ class DigitRecognizer:
         became due, in order (``last_estimate`` is the last sample's)."""
         pipeline = self.pipeline
         segmenter = pipeline.segmenter
-        if segmenter.ending:
-            # The touch ends, unless the signal comes back, with the samples it has now: its digit is
-            # classified ahead here, after the last call's reply (and its flush hint) went out, so that
-            # the call that sees the end only publishes it. The same prediction either way.
-            self._classify_pending()
         block = pipeline.estimate(batch)
         touching = np.zeros(len(block), bool)
         events: list[Event] = []
@@ -161,6 +156,13 @@ class DigitRecognizer:
             ):
                 events += self._events(t, was_touching, touch)
             was_touching = in_contact
+        if segmenter.ending:
+            # The touch ends, unless the signal comes back, with the samples it has now: its digit is
+            # classified ahead from here, so that the call that sees the end only publishes it. Here, in
+            # the call whose samples began the ending, not in the next: with blocks of 10 that next call
+            # comes up to 9 ms into the 10 ms merge gap (5 ms at the median, measured), and the end's
+            # call then waited for the prediction. The same prediction either way.
+            self._classify_pending()
         self._last_block = block
         self.touching = touching
         return block, events
