@@ -13,8 +13,13 @@ for its message (batching); from its send to the server's publish (transport in,
 classification); from the publish to the subscriber. A probe process that only sleeps in 10 ms steps
 runs beside and reports how late this machine wakes it. Prints a table, then one JSON object.
 
+``--background-robots M`` adds M robots that stream as the throughput benchmark's do (fast-physics
+sessions with digits, blocks of 10, serialized beforehand so that they cost this process little), so the
+latency of the drawing robots' digits is measured with 5 + M robots connected; a replay that follows the
+flush hint sample by sample costs too much here to be run for 16 or 32 robots itself.
+
     python benchmarks/digit_latency.py [--robots 5] [--digits 40] [--no-flush-hint] [--chain-threads 4]
-                                       [--watch-samples 10]
+                                       [--watch-samples 10] [--background-robots 0]
 """
 
 import argparse
@@ -27,6 +32,7 @@ import threading
 import time
 from pathlib import Path
 
+import grpc
 import numpy as np
 
 from digitact.clients.client import DigiTactClient
@@ -37,7 +43,15 @@ from digitact.service.models import RobotModel
 from digitact.service.recognition.segmentation import SegmenterConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from service_throughput import free_port, start_probe, start_server
+from service_throughput import (
+    Robot,
+    free_port,
+    messages_for,
+    raw_state_stream,
+    serialized,
+    start_probe,
+    start_server,
+)
 
 SUBSCRIBER = """
 import json, sys, time
@@ -92,6 +106,25 @@ def session(q, digits: int, seed: int):
     return log, labels["label_t_end"], labels["label_digit"]
 
 
+def background_messages(q, robots: int, seconds: float) -> list[list[tuple[bytes, float]]]:
+    """``robots`` streams of ``seconds`` as the throughput benchmark sends them: fast-physics sessions with
+    digits, blocks of 10, serialized now (robot ids ``background-<r>``)."""
+    logs = [fast_session_log(q, [d, (d + 3) % 10, (d + 6) % 10], seed=100 + d)[0] for d in range(min(robots, 4))]
+    return [
+        serialized(messages_for(logs[r % len(logs)], 10, seconds, 997 * r), f"background-{r}") for r in range(robots)
+    ]
+
+
+def start_background(target: str, streams: list[list[tuple[bytes, float]]]) -> list[Robot]:
+    """The background robots' streams, started now (their first block due in a second)."""
+    channels = [grpc.insecure_channel(target) for _ in range(max(1, len(streams) // 8))]
+    start_at = time.perf_counter() + 1.0
+    robots = [Robot(raw_state_stream(channels[r % len(channels)]), m, 10, start_at) for r, m in enumerate(streams)]
+    for robot in robots:
+        robot.start()
+    return robots
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", type=int, default=5, help="robots streaming at once (default %(default)s)")
@@ -111,9 +144,16 @@ def main() -> None:
         action="store_false",
         help="send blocks of 10 throughout, ignoring the replies' flush hint",
     )
+    parser.add_argument(
+        "--background-robots",
+        type=int,
+        default=0,
+        help="more robots streaming pre-serialized blocks of 10 meanwhile (default %(default)s)",
+    )
     args = parser.parse_args()
     q = home_pose(RobotModel())
     sessions = [session(q, args.digits, seed=200 + r) for r in range(args.robots)]
+    background = background_messages(q, args.background_robots, max(log.t[-1] for log, _, _ in sessions) + 2.0)
     port = free_port()
     config = Path(os.environ.get("TMPDIR", "/tmp")) / f"digitact-latency-{port}.yaml"
     config.write_text(f"port: {port}\nchain_threads: {args.chain_threads}\n")
@@ -167,10 +207,15 @@ def main() -> None:
             threads = [
                 threading.Thread(target=stream, args=(f"robot-{r}", log)) for r, (log, _, _) in enumerate(sessions)
             ]
+            others = start_background(target, background)
             for thread in threads:
                 thread.start()
             for thread in threads:
                 thread.join()
+            for other in others:
+                other.join(30)
+            if errors := [repr(other.error) for other in others if other.error]:
+                print(f"background robots failed: {errors[:3]}")
             time.sleep(1.0)
         _, probe_p99 = (float(x) for x in probe.communicate(timeout=60)[0].split())
     finally:
@@ -217,7 +262,11 @@ def main() -> None:
                 stages[stage].append(seconds * 1e3)
     drawn = args.robots * args.digits
     hint = "following the replies' flush hint" if args.flush_hint else "blocks of 10 throughout"
-    print(f"{drawn} digits drawn by {args.robots} robots streaming at 1 kHz in real time ({hint}); {matched} matched")
+    beside = f", beside {args.background_robots} background robots" if args.background_robots else ""
+    print(
+        f"{drawn} digits drawn by {args.robots} robots streaming at 1 kHz in real time ({hint}{beside}); "
+        f"{matched} matched"
+    )
     print(f"{'stage':<46} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7}")
     figures = {}
     for stage, values in stages.items():
@@ -235,6 +284,7 @@ def main() -> None:
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "date": time.strftime("%Y-%m-%d"),
         "robots": args.robots,
+        "background_robots": args.background_robots,
         "digits": matched,
         "flush_hint": args.flush_hint,
         "chain_threads": args.chain_threads,
