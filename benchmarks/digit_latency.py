@@ -19,7 +19,7 @@ latency of the drawing robots' digits is measured with 5 + M robots connected; a
 flush hint sample by sample costs too much here to be run for 16 or 32 robots itself.
 
     python benchmarks/digit_latency.py [--robots 5] [--digits 40] [--no-flush-hint] [--chain-threads 4]
-                                       [--watch-samples 10] [--background-robots 0]
+                                       [--watch-samples 10] [--background-robots 0] [--pin]
 """
 
 import argparse
@@ -49,6 +49,7 @@ from service_throughput import (
     messages_for,
     raw_state_stream,
     serialized,
+    split_cpus,
     start_probe,
     start_server,
 )
@@ -150,14 +151,24 @@ def main() -> None:
         default=0,
         help="more robots streaming pre-serialized blocks of 10 meanwhile (default %(default)s)",
     )
+    parser.add_argument(
+        "--pin",
+        action="store_true",
+        help="the server on one core, the robots, the subscriber and the probe on the others (as robots "
+        "streaming from other machines would leave it)",
+    )
     args = parser.parse_args()
+    server_cpus = None
+    if args.pin:
+        server_cpus, own_cpus = split_cpus()
+        os.sched_setaffinity(0, own_cpus)  # the robots' threads; the subscriber and the probe inherit it
     q = home_pose(RobotModel())
     sessions = [session(q, args.digits, seed=200 + r) for r in range(args.robots)]
     background = background_messages(q, args.background_robots, max(log.t[-1] for log, _, _ in sessions) + 2.0)
     port = free_port()
     config = Path(os.environ.get("TMPDIR", "/tmp")) / f"digitact-latency-{port}.yaml"
     config.write_text(f"port: {port}\nchain_threads: {args.chain_threads}\n")
-    server = start_server("--config", str(config))
+    server = start_server("--config", str(config), cpus=server_cpus)
     target = f"127.0.0.1:{port}"
     sent: dict[str, list[tuple[float, float]]] = {}  # per robot: (last sample's t, wall time sent)
     started_at: dict[str, float] = {}  # per robot: wall time its first sample was due
@@ -285,6 +296,7 @@ def main() -> None:
         "date": time.strftime("%Y-%m-%d"),
         "robots": args.robots,
         "background_robots": args.background_robots,
+        "pinned": bool(args.pin),
         "digits": matched,
         "flush_hint": args.flush_hint,
         "chain_threads": args.chain_threads,
