@@ -20,7 +20,8 @@ per sample) when the server and the load generator share both cores and their th
 them: ``--pin`` puts the server on one core and this process on the other, as robots streaming from
 other machines would leave it. Last, the headline run's messages go at the same pace to a bare grpc.aio
 server that only reads and answers them (``grpc_floor.py``): its CPU per sample is gRPC's floor
-(``transport_floor_us_per_sample``, and ``transport_floor_ratio`` to bare Drake; ``--no-floor`` skips it).
+(``transport_floor_us_per_sample``, and ``transport_floor_ratio`` to bare Drake), and they are fed to as
+many sessions in this process, without gRPC (``in_process_feed_us_per_sample``; ``--no-floor`` skips both).
 ``--profile`` records the server with py-spy in one more run at 8 robots (or the largest run below), so
 the profiler's cost stays out of the figures; the flame graph goes to ``out/profiles/``.
 
@@ -36,6 +37,7 @@ the end-to-end median is ≤ 5 ms; N grows until one fails. Prints a table, then
 
 import argparse
 import json
+import logging
 import os
 import platform
 import shutil
@@ -443,6 +445,41 @@ def transport_floor(logs, rows: list[dict], args, cpus: set[int] | None) -> dict
     }
 
 
+def in_process_feed(logs, rows: list[dict], args) -> dict:
+    """The headline run's feed without a server: the same robots' serialized messages parsed and fed to as
+    many sessions of a service core in this process (no gRPC, no other thread), in the order they were
+    due, its process CPU per sample. Beside the server's ``feed`` it shows what running inside the server
+    adds to the same work."""
+    from digitact.service.api.hosts import LocalSessionHost
+    from digitact.service.core.config import ServiceConfig
+    from digitact.service.core.core import DigiTactCore
+
+    figures = cpu_figures(rows)
+    if not figures:
+        return {}
+    n = figures["cpu_figures_robots"]
+    streams = []
+    for r in range(n):
+        messages = messages_for(logs[r % len(logs)], args.batch, args.seconds, 997 * r, args.layout)
+        streams.append([data for data, _ in serialized(messages, f"bench-{r}")])
+    # The server's own log is discarded (start_server); so is this one's (the cycled logs' wrap is a jump).
+    logging.getLogger("digitact").setLevel(logging.ERROR)
+    core = DigiTactCore(ServiceConfig())
+    host = LocalSessionHost(core)
+    sessions = [core.open_session(f"bench-{r}", "last_sample", factory=host.open) for r in range(n)]
+    parse = pb.RobotState.FromString
+    samples = sum(len(parse(data).block.t) for stream in streams for data in stream)
+    started = time.process_time()
+    for i in range(max(len(stream) for stream in streams)):
+        for session, stream in zip(sessions, streams, strict=True):
+            if i < len(stream):
+                session.feed_message(parse(stream[i]))
+    used = time.process_time() - started
+    for session in sessions:
+        core.close_session(session)
+    return {"in_process_feed_us_per_sample": round(used / samples * 1e6, 2)}
+
+
 def profile_robots(rows: list[dict]) -> int:
     """N for the profiled run: 8, or the largest run below 8 when 8 was not reached."""
     return cpu_figures(rows).get("cpu_figures_robots", CPU_FIGURES_ROBOTS)
@@ -565,6 +602,8 @@ def main() -> None:
             print(format_row(row), flush=True)
         profile_row = profiled_run(args, target, logs, rows, server.pid, metrics_port, model) if args.profile else None
         floor = transport_floor(logs, rows, args, server_cpus) if args.floor else {}
+        if args.floor and args.layout == "block":
+            floor |= in_process_feed(logs, rows, args)
     finally:
         server.terminate()
         server.wait(30)
@@ -577,6 +616,11 @@ def main() -> None:
             "gRPC's floor (a bare grpc.aio server, the same messages): "
             f"{floor['transport_floor_us_per_sample']:.1f} µs per sample, "
             f"{floor['transport_floor_ratio']:.2f} × bare Drake"
+        )
+    if "in_process_feed_us_per_sample" in floor:
+        print(
+            "the same messages fed to as many sessions in one process (no gRPC): "
+            f"{floor['in_process_feed_us_per_sample']:.1f} µs per sample"
         )
     result = {
         "benchmark": "service_throughput",
