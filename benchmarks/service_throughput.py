@@ -425,6 +425,16 @@ def cpu_figures(rows: list[dict]) -> dict:
     }
 
 
+def headline_streams(logs, robots: int, args) -> list[list[bytes]]:
+    """The serialized messages of ``robots`` streams as ``run_load`` builds them (the same logs, offsets
+    and batch), without their send times."""
+    streams = []
+    for r in range(robots):
+        messages = messages_for(logs[r % len(logs)], args.batch, args.seconds, 997 * r, args.layout)
+        streams.append([data for data, _ in serialized(messages, f"bench-{r}")])
+    return streams
+
+
 def transport_floor(logs, rows: list[dict], args, cpus: set[int] | None) -> dict:
     """gRPC's own cost for the headline run's load: the same robots' serialized messages, at the same
     pace, to a bare grpc.aio server that only reads each one and answers it (``grpc_floor.py``), its CPU
@@ -433,11 +443,7 @@ def transport_floor(logs, rows: list[dict], args, cpus: set[int] | None) -> dict
     figures = cpu_figures(rows)
     if not figures:
         return {}
-    n = figures["cpu_figures_robots"]
-    streams = []
-    for r in range(n):
-        messages = messages_for(logs[r % len(logs)], args.batch, args.seconds, 997 * r, args.layout)
-        streams.append([data for data, _ in serialized(messages, f"bench-{r}")])
+    streams = headline_streams(logs, figures["cpu_figures_robots"], args)
     per_sample = floor_cpu_us_per_message(streams, RATE_HZ / args.batch, cpus=cpus) / args.batch
     return {
         "transport_floor_us_per_sample": round(per_sample, 2),
@@ -457,16 +463,12 @@ def in_process_feed(logs, rows: list[dict], args) -> dict:
     figures = cpu_figures(rows)
     if not figures:
         return {}
-    n = figures["cpu_figures_robots"]
-    streams = []
-    for r in range(n):
-        messages = messages_for(logs[r % len(logs)], args.batch, args.seconds, 997 * r, args.layout)
-        streams.append([data for data, _ in serialized(messages, f"bench-{r}")])
+    streams = headline_streams(logs, figures["cpu_figures_robots"], args)
     # The server's own log is discarded (start_server); so is this one's (the cycled logs' wrap is a jump).
     logging.getLogger("digitact").setLevel(logging.ERROR)
     core = DigiTactCore(ServiceConfig())
     host = LocalSessionHost(core)
-    sessions = [core.open_session(f"bench-{r}", "last_sample", factory=host.open) for r in range(n)]
+    sessions = [core.open_session(f"bench-{r}", "last_sample", factory=host.open) for r in range(len(streams))]
     parse = pb.RobotState.FromString
     samples = sum(len(parse(data).block.t) for stream in streams for data in stream)
     started = time.process_time()
