@@ -5,7 +5,7 @@ sends it: blocks of 10 samples, and one sample at a time while the replies' ``fl
 may be ending), as ``digit_latency.py``'s robots and the LCM bridge do; ``--no-flush-hint``: blocks of 10
 throughout. For each digit, the CPU time (this thread's) of the message whose feed published it, beside
 the median of all other messages, and how many digits were classified ahead (while their touch was
-ending, from the start of the message after the one that showed it, in the core's own thread: its CPU
+ending, from the end of the message that showed it, in the core's own thread: its CPU
 is not the feeding thread's, which only waits for it if it is not done). Prints a table, then one JSON
 object.
 
