@@ -49,6 +49,7 @@ from service_throughput import (
     messages_for,
     raw_state_stream,
     serialized,
+    session_logs,
     split_cpus,
     start_probe,
     start_server,
@@ -110,7 +111,7 @@ def session(q, digits: int, seed: int):
 def background_messages(q, robots: int, seconds: float) -> list[list[tuple[bytes, float]]]:
     """``robots`` streams of ``seconds`` as the throughput benchmark sends them: fast-physics sessions with
     digits, blocks of 10, serialized now (robot ids ``background-<r>``)."""
-    logs = [fast_session_log(q, [d, (d + 3) % 10, (d + 6) % 10], seed=100 + d)[0] for d in range(min(robots, 4))]
+    logs = session_logs(q, min(robots, 4))
     return [
         serialized(messages_for(logs[r % len(logs)], 10, seconds, 997 * r), f"background-{r}") for r in range(robots)
     ]

@@ -206,6 +206,11 @@ def messages_for(log, batch: int, seconds: float, offset: int, layout: str = "bl
     return out
 
 
+def session_logs(q: np.ndarray, count: int = 4) -> list:
+    """The robots' fast-physics sessions (three digits each, at ``q``): robot r replays log r % count."""
+    return [fast_session_log(q, [d, (d + 3) % 10, (d + 6) % 10], seed=100 + d)[0] for d in range(count)]
+
+
 def sensed_log(log, kind: str, seed: int):
     """``log`` as a robot streaming ``kind`` (STREAM_KINDS) at 1 kHz reports it: link-side torques with
     offsets, drift and ripple, encoder noise, a controller's noisy v or none, a jittered clock with
@@ -435,42 +440,35 @@ def headline_streams(logs, robots: int, args) -> list[list[bytes]]:
     return streams
 
 
-def transport_floor(logs, rows: list[dict], args, cpus: set[int] | None) -> dict:
-    """gRPC's own cost for the headline run's load: the same robots' serialized messages, at the same
-    pace, to a bare grpc.aio server that only reads each one and answers it (``grpc_floor.py``), its CPU
-    per sample beside the bare Drake calls of this invocation. What a Python gRPC server spends before
-    any DigiTact code runs, so the part of the CPU target the chain cannot reach."""
-    figures = cpu_figures(rows)
-    if not figures:
-        return {}
-    streams = headline_streams(logs, figures["cpu_figures_robots"], args)
+def transport_floor(streams: list[list[bytes]], bare_us: float, args, cpus: set[int] | None) -> dict:
+    """gRPC's own cost for the headline run's load: its robots' ``streams``, at the same pace, to a bare
+    grpc.aio server that only reads each message and answers it (``grpc_floor.py``), its CPU per sample
+    beside ``bare_us``, the bare Drake calls per sample of this invocation. What a Python gRPC server
+    spends before any DigiTact code runs, so the part of the CPU target the chain cannot reach."""
     per_sample = floor_cpu_us_per_message(streams, RATE_HZ / args.batch, cpus=cpus) / args.batch
     return {
         "transport_floor_us_per_sample": round(per_sample, 2),
-        "transport_floor_ratio": round(per_sample / figures["bare_drake_us_per_sample"], 2),
+        "transport_floor_ratio": round(per_sample / bare_us, 2),
     }
 
 
-def in_process_feed(logs, rows: list[dict], args) -> dict:
-    """The headline run's feed without a server: the same robots' serialized messages parsed and fed to as
-    many sessions of a service core in this process (no gRPC, no other thread), in the order they were
-    due, its process CPU per sample. Beside the server's ``feed`` it shows what running inside the server
-    adds to the same work."""
+def in_process_feed(streams: list[list[bytes]]) -> dict:
+    """The headline run's feed without a server: its robots' ``streams`` parsed and fed to as many sessions
+    of a service core in this process (no gRPC, no other thread), in the order they were due, its process
+    CPU per sample. Beside the server's ``feed`` it shows what running inside the server adds to the same
+    work."""
+    from digitact.service.api.converters import sample_count
     from digitact.service.api.hosts import LocalSessionHost
     from digitact.service.core.config import ServiceConfig
     from digitact.service.core.core import DigiTactCore
 
-    figures = cpu_figures(rows)
-    if not figures:
-        return {}
-    streams = headline_streams(logs, figures["cpu_figures_robots"], args)
     # The server's own log is discarded (start_server); so is this one's (the cycled logs' wrap is a jump).
     logging.getLogger("digitact").setLevel(logging.ERROR)
     core = DigiTactCore(ServiceConfig())
     host = LocalSessionHost(core)
     sessions = [core.open_session(f"bench-{r}", "last_sample", factory=host.open) for r in range(len(streams))]
     parse = pb.RobotState.FromString
-    samples = sum(len(parse(data).block.t) for stream in streams for data in stream)
+    samples = sum(sample_count(parse(data)) for stream in streams for data in stream)
     started = time.process_time()
     for i in range(max(len(stream) for stream in streams)):
         for session, stream in zip(sessions, streams, strict=True):
@@ -480,6 +478,16 @@ def in_process_feed(logs, rows: list[dict], args) -> dict:
     for session in sessions:
         core.close_session(session)
     return {"in_process_feed_us_per_sample": round(used / samples * 1e6, 2)}
+
+
+def beside_the_server(logs, rows: list[dict], args, cpus: set[int] | None) -> dict:
+    """The headline run's messages once more, without the server: to the bare gRPC server
+    (``transport_floor``) and to sessions in this process (``in_process_feed``); {} without runs."""
+    figures = cpu_figures(rows)
+    if not figures:
+        return {}
+    streams = headline_streams(logs, figures["cpu_figures_robots"], args)
+    return transport_floor(streams, figures["bare_drake_us_per_sample"], args, cpus) | in_process_feed(streams)
 
 
 def profile_robots(rows: list[dict]) -> int:
@@ -553,13 +561,13 @@ def main() -> None:
         "--no-floor",
         dest="floor",
         action="store_false",
-        help="skip the bare gRPC server's run (the transport's floor for the headline run's load)",
+        help="skip the headline run's messages without the server (gRPC's floor, the feed in this process)",
     )
     args = parser.parse_args()
 
     model = RobotModel()
     q = home_pose(model)
-    logs = [fast_session_log(q, [d, (d + 3) % 10, (d + 6) % 10], seed=100 + d)[0] for d in range(4)]
+    logs = session_logs(q)
     if args.stream != "simulated":
         logs = [sensed_log(log, args.stream, seed=200 + i) for i, log in enumerate(logs)]
     port = free_port()
@@ -603,9 +611,7 @@ def main() -> None:
             batch_rows.append(row)
             print(format_row(row), flush=True)
         profile_row = profiled_run(args, target, logs, rows, server.pid, metrics_port, model) if args.profile else None
-        floor = transport_floor(logs, rows, args, server_cpus) if args.floor else {}
-        if args.floor and args.layout == "block":
-            floor |= in_process_feed(logs, rows, args)
+        beside = beside_the_server(logs, rows, args, server_cpus) if args.floor else {}
     finally:
         server.terminate()
         server.wait(30)
@@ -613,16 +619,15 @@ def main() -> None:
     print(
         f"largest N passing (nothing missing, server p99 <= 5 ms, end-to-end p50 <= 5 ms), batch {args.batch}: {best}"
     )
-    if floor:
+    if beside:
         print(
             "gRPC's floor (a bare grpc.aio server, the same messages): "
-            f"{floor['transport_floor_us_per_sample']:.1f} µs per sample, "
-            f"{floor['transport_floor_ratio']:.2f} × bare Drake"
+            f"{beside['transport_floor_us_per_sample']:.1f} µs per sample, "
+            f"{beside['transport_floor_ratio']:.2f} × bare Drake"
         )
-    if "in_process_feed_us_per_sample" in floor:
         print(
             "the same messages fed to as many sessions in one process (no gRPC): "
-            f"{floor['in_process_feed_us_per_sample']:.1f} µs per sample"
+            f"{beside['in_process_feed_us_per_sample']:.1f} µs per sample"
         )
     result = {
         "benchmark": "service_throughput",
@@ -637,7 +642,7 @@ def main() -> None:
         "stream": args.stream,
         "largest_n": best,
         **cpu_figures(rows),
-        **floor,
+        **beside,
         "runs": rows,
         "batch_comparison": batch_rows,
         "profile_run": profile_row,
