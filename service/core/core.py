@@ -21,6 +21,7 @@ from digitact.service.core.redis_events import RedisEventHub, parse_event_id
 from digitact.service.core.samples import PhysicalRanges, check_channels
 from digitact.service.core.session import REPLY_MODES, RobotSession
 from digitact.service.models import JOINT_NAMES, PAD_SURFACE_FRAME, RobotModel
+from digitact.service.recognition import quiet_run
 from digitact.service.recognition.default_model import default_model_dir
 from digitact.service.recognition.model import DigitModel
 from digitact.service.recognition.online import CHANNEL_NAMES
@@ -98,6 +99,7 @@ class DigiTactCore:
         (allocations, kernel choice: 10 against 1.5 ms, measured): a server pays it in each thread that
         will classify, not on a robot's first digit."""
         self.digit_model.predict(np.zeros((1, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32))
+        quiet_run.warm_up()  # once per process: the chain's compiled kernel, before any robot streams
 
     # --- robot streams -----------------------------------------------------------------------
 

@@ -12,15 +12,16 @@ never ends (measured on a compliant simulated arm: a 6 s cut that swallowed
 the next digit).
 """
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["REFILL_FRACTION", "BaselineConfig", "SlidingBaseline"]
+__all__ = ["INITIAL_CAPACITY", "REFILL_FRACTION", "BaselineConfig", "SlidingBaseline"]
 
 REFILL_FRACTION = 0.9
 """The baseline takes a new value only from a window spanning at least this share of ``window_s``."""
+INITIAL_CAPACITY = 2048
+"""Samples the FIFO holds before it grows (a 0.6 s window and guard at 1 kHz hold 600)."""
 
 
 @dataclass
@@ -34,17 +35,22 @@ class BaselineConfig:
 
 
 class SlidingBaseline:
-    """Per-channel baseline of a multichannel stream with non-uniform timestamps."""
+    """Per-channel baseline of a multichannel stream with non-uniform timestamps.
+
+    Its samples sit in one FIFO of arrays, oldest first: ``[head, split)`` is the averaging window,
+    ``[split, tail)`` the samples still younger than the guard. Arrays, not a deque of tuples, so
+    that the quiet-run kernel (``quiet_run``) steps the same state as ``step``."""
 
     def __init__(self, channels: int, config: BaselineConfig | None = None) -> None:
         self.config = config or BaselineConfig()
         self._channels = channels
+        self._times = np.empty(INITIAL_CAPACITY)
+        self._values = np.empty((INITIAL_CAPACITY, channels))
         self.reset()
 
     def reset(self) -> None:
         """Forgets everything; the next samples start a new baseline."""
-        self._pending: deque[tuple[float, np.ndarray]] = deque()  # younger than the guard
-        self._window: deque[tuple[float, np.ndarray]] = deque()
+        self._head = self._split = self._tail = 0
         self._sum = np.zeros(self._channels)
         self._baseline = np.zeros(self._channels)
         self._has_baseline = False
@@ -52,19 +58,21 @@ class SlidingBaseline:
     def restart(self) -> None:
         """Drops the window but keeps the current value (and readiness) until a new window has filled:
         the samples so far no longer stand for the level (the arm has just stopped moving)."""
-        self._pending.clear()
-        self._window.clear()
+        self._head = self._split = self._tail = 0
         self._sum = np.zeros(self._channels)
 
     def filled_like(self, value: np.ndarray) -> "SlidingBaseline":
         """A baseline of other channels over this one's samples (the same times in its window and
         guard), each of them ``value``: its value is ``value`` and it is as ready as this one. Stepped
         alongside this one from here, it averages the other channels over the same samples."""
-        other = SlidingBaseline(len(value), self.config)
         value = np.array(value, float)
-        other._pending = deque((t, value) for t, _ in self._pending)
-        other._window = deque((t, value) for t, _ in self._window)
-        other._sum = value * len(other._window)
+        other = SlidingBaseline(len(value), self.config)
+        other.make_room(self._tail - self._head)
+        n_window, n = self._split - self._head, self._tail - self._head
+        other._times[:n] = self._times[self._head : self._tail]
+        other._values[:n] = value
+        other._split, other._tail = n_window, n
+        other._sum = value * n_window
         other._baseline = value.copy()
         other._has_baseline = self._has_baseline
         return other
@@ -79,23 +87,48 @@ class SlidingBaseline:
         """The current baseline (zeros before any)."""
         return self._baseline
 
+    def make_room(self, samples: int) -> None:
+        """Room for ``samples`` more appends without moving anything: the held samples moved to the
+        front, the arrays doubled while they would be more than half full."""
+        if self._tail + samples <= len(self._times):
+            return
+        held = self._tail - self._head
+        capacity = len(self._times)
+        while held + samples > capacity // 2:
+            capacity *= 2
+        times, values = np.empty(capacity), np.empty((capacity, self._channels))
+        times[:held] = self._times[self._head : self._tail]
+        values[:held] = self._values[self._head : self._tail]
+        self._times, self._values = times, values
+        self._split -= self._head
+        self._head, self._tail = 0, held
+
     def step(self, t: float, x: np.ndarray, *, frozen: bool) -> np.ndarray:
         """``x`` minus the baseline; ``frozen`` keeps the baseline and drops samples from it (contact)."""
         if frozen:
-            self._pending.clear()
+            self._tail = self._split  # the guard's samples are dropped
             return x - self._baseline
-        self._pending.append((t, x))
+        self.make_room(1)
+        times, values = self._times, self._values
+        tail = self._tail
+        times[tail] = t
+        values[tail] = x
+        self._tail = tail = tail + 1
         guard_edge = t - self.config.guard_s
-        while self._pending and self._pending[0][0] <= guard_edge:
-            sample = self._pending.popleft()
-            self._window.append(sample)
-            self._sum += sample[1]
+        split = self._split
+        while split < tail and times[split] <= guard_edge:
+            self._sum += values[split]
+            split += 1
+        self._split = split
         window_edge = guard_edge - self.config.window_s
-        while self._window and self._window[0][0] < window_edge:
-            self._sum -= self._window.popleft()[1]
+        head = self._head
+        while head < split and times[head] < window_edge:
+            self._sum -= values[head]
+            head += 1
+        self._head = head
         # A new value only from a (nearly) full window: a few samples make a poor baseline, at the
         # stream's start and after a touch (the rebound of a lift-off).
-        if self._window and self._window[-1][0] - self._window[0][0] >= REFILL_FRACTION * self.config.window_s:
-            self._baseline = self._sum / len(self._window)
+        if head < split and times[split - 1] - times[head] >= REFILL_FRACTION * self.config.window_s:
+            self._baseline = self._sum / (split - head)
             self._has_baseline = True
         return x - self._baseline

@@ -16,7 +16,7 @@ zero.
 import logging
 import math
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +25,8 @@ from digitact.service.estimation.estimator import ContactEstimator, EstimateBloc
 from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT, isolate_contact
 from digitact.service.logs import RobotLog
 from digitact.service.models import NUM_JOINTS, RobotModel
-from digitact.service.recognition.baseline import BaselineConfig, SlidingBaseline
+from digitact.service.recognition import quiet_run
+from digitact.service.recognition.baseline import REFILL_FRACTION, BaselineConfig, SlidingBaseline
 from digitact.service.recognition.model_error import ModelErrorEnvelope
 from digitact.service.recognition.segmentation import NoiseLearner, Segment, Segmenter, SegmenterConfig
 from digitact.service.samples import SampleBatch
@@ -38,6 +39,9 @@ RESETS_KEPT = 16
 ESTIMATE_NOT_FINITE = "the contact estimate is not finite (a singular fit or an overflow)"
 """Why the estimator was reset (``take_resets``)."""
 FZ, TAU2 = NUM_JOINTS + 2, 1
+QUIET_RUN_MIN = 2
+"""Samples left in a block from which ``advance_runs`` tries a quiet run at once (one sample is cheaper
+by the general path)."""
 
 logger = logging.getLogger(__name__)
 
@@ -129,13 +133,24 @@ class TouchSamples:
         """Forgets the samples (a new touch begins)."""
         self.n = 0
 
+    def make_room(self, samples: int) -> None:
+        """Room for ``samples`` more appends (the arrays doubled as needed)."""
+        n = self.n
+        capacity = len(self._t)
+        if n + samples <= capacity:
+            return
+        while n + samples > capacity:
+            capacity *= 2
+        grown = [np.empty(capacity), np.empty((capacity, len(CHANNEL_NAMES))), np.empty((capacity, NUM_JOINTS))]
+        for new, old in zip(grown, (self._t, self._x, self._q), strict=True):
+            new[:n] = old[:n]
+        self._t, self._x, self._q = grown
+
     def append(self, t: float, channels: np.ndarray, q: np.ndarray) -> None:
         """One sample: its time [s], corrected channels (13,) and positions (7,)."""
         n = self.n
         if n == len(self._t):
-            self._t = np.concatenate([self._t, np.empty(n)])
-            self._x = np.concatenate([self._x, np.empty((n, len(CHANNEL_NAMES)))])
-            self._q = np.concatenate([self._q, np.empty((n, NUM_JOINTS))])
+            self.make_room(1)
         self._t[n] = t
         self._x[n] = channels
         self._q[n] = q
@@ -172,6 +187,8 @@ class OnlinePipeline:
         )
         self._joint_threshold = np.asarray(self.config.estimator.isolation.joint_threshold_nm, float)
         self._joint_threshold2 = self._joint_threshold**2
+        self._quiet_params = _quiet_params(self.config)
+        quiet_run.warm_up()  # compiled (or loaded) here, not on the stream's first block
         self.reset()
 
     def reset(self) -> None:
@@ -196,6 +213,8 @@ class OnlinePipeline:
         """Times since the reset the estimator's state stopped being finite and it was reset."""
         self._resets: deque[tuple[float, str, int]] = deque(maxlen=RESETS_KEPT)
         self._touch_start: tuple[float, bool] | None = None  # (t, whether the arm was moving then)
+        self.quiet_samples = 0
+        """Samples since the reset taken in quiet runs (``advance_runs``)."""
         self._was_moving = False
         if self._model_error is not None:
             self._model_error.stop()
@@ -220,16 +239,127 @@ class OnlinePipeline:
     def advance(self, block: EstimateBlock, q: np.ndarray) -> Iterator[tuple[int, float, Touch | None]]:
         """Baseline, segmentation and touch bookkeeping for each sample of ``block`` in order (q (n, 7)
         its positions), the samples with non-finite estimates skipped: yields (k, its time [s], the touch
-        that ended with sample k or None) after each, so a caller can act between samples
-        (``DigitRecognizer``)."""
+        that ended with sample k or None) after each, so a caller can act between samples (within a
+        quiet run, ``advance_runs``, after the run: nothing a caller acts on changes inside one)."""
+        times = block.t.tolist()
+        for start, stop, _, touch in self.advance_runs(block, q):
+            for k in range(start, stop):
+                yield k, times[k], touch
+
+    def advance_runs(
+        self, block: EstimateBlock, q: np.ndarray, due: Callable[[], float] = lambda: math.inf
+    ) -> Iterator[tuple[int, int, float, Touch | None]]:
+        """``advance`` in runs: yields (start, stop, the time of sample stop − 1 [s], the touch that ended
+        with it or None) after samples start..stop − 1. A run of several samples is quiet: no touch
+        began or ended in it, none was confirmed (``_advance_quiet``), and none in a touch reaches the
+        time ``due()`` gives (when the caller acts on a touch in progress, asked before each run), so
+        nothing a caller acts on changed within it; each other sample is a run of one
+        (``DigitRecognizer`` acts between them)."""
         raw, motion, resets, measured = block.raw, block.motion.tolist(), block.resets, block.tau_measured
+        times = block.t.tolist()
         step = self._advance_sample
-        for k, t in enumerate(block.t.tolist()):
+        n = len(times)
+        k = 0
+        while k < n:
             if resets and k in resets:
+                k += 1
                 continue
+            stop = next((r for r in sorted(resets) if r > k), n) if resets else n
+            if stop - k >= QUIET_RUN_MIN:
+                taken = self._advance_quiet(block, q, k, stop, due())
+                if taken > k:
+                    yield k, taken, times[taken - 1], None
+                    k = taken
+                    continue
             # The measured torques only while moving: the model-error envelope's (none while still).
             moving = motion[k] > 0.0
-            yield k, t, step(t, q[k], raw[k], motion[k], measured[k] if moving and measured is not None else None)
+            t = times[k]
+            yield (
+                k,
+                k + 1,
+                t,
+                step(t, q[k], raw[k], motion[k], measured[k] if moving and measured is not None else None),
+            )
+            k += 1
+
+    def _advance_quiet(self, block: EstimateBlock, q: np.ndarray, start: int, stop: int, due_t: float) -> int:
+        """Samples ``start``.. (before ``stop``) of ``block`` taken at once while they are quiet
+        (``quiet_run.advance_quiet``: the numbers of ``_advance_sample``); in a touch, none at or past
+        ``due_t`` [s] (when the caller acts on it). Returns the first sample not taken (``start``:
+        none). Takes none unless the state is a quiet one: past the learning periods, the arm not just
+        stopped, no model-error envelope running."""
+        segmenter, baseline, touch = self.segmenter, self.baseline, self._touch
+        if (
+            self._was_moving
+            or segmenter.learning_noise
+            or (self._model_error is not None and self._model_error.active)
+            or not self.config.segmenter.noise_time_constant_s > 0
+        ):
+            return start
+        active = segmenter.in_contact
+        if active and (self._touch_start is None or segmenter._last_above is None):
+            return start
+        samples = stop - start
+        baseline.make_room(samples)
+        segmenter.make_room(samples)
+        touch.make_room(samples)
+        Q = quiet_run
+        variance, (fz_on, tau2_on) = segmenter._variance, segmenter._on
+        state = np.zeros(Q.STATE_SIZE)
+        state[Q.S_K], state[Q.S_UNTIL_RESUM] = segmenter._k, segmenter._until_resum
+        if segmenter._t_prev is not None:
+            state[Q.S_T_PREV], state[Q.S_HAS_T_PREV] = segmenter._t_prev, 1.0
+        if variance is not None:
+            state[Q.S_VAR_FZ], state[Q.S_VAR_TAU2], state[Q.S_HAS_VAR] = *variance, 1.0
+        state[Q.S_FZ_ON], state[Q.S_TAU2_ON] = fz_on, tau2_on
+        state[Q.S_ABOVE_RELEASE] = segmenter.above_release
+        state[Q.J_HAS_VAR] = self._joint_variance is not None
+        if self._noise_t is not None:
+            state[Q.J_NOISE_T], state[Q.J_HAS_NOISE_T] = self._noise_t, 1.0
+        state[Q.S_T_LAST] = self._t_last
+        if active:
+            state[Q.S_ACTIVE], state[Q.S_START_T] = 1.0, segmenter._start[1]
+            state[Q.S_LAST_K], state[Q.S_LAST_T] = segmenter._last_above
+            state[Q.S_CONFIRMED], state[Q.S_TOUCH_T0] = self.touch_confirmed, self._touch_start[0]
+            state[Q.S_DUE_T], state[Q.S_TOUCH_N] = due_t, touch.n
+        b_index = np.array((baseline._head, baseline._split, baseline._tail, baseline._has_baseline), np.int64)
+        w_index = np.array((segmenter._head, segmenter._tail), np.int64)
+        w_sums = np.array(segmenter._sums)
+        b_value = baseline._baseline.copy()
+        j_var = np.empty(NUM_JOINTS) if self._joint_variance is None else self._joint_variance.copy()
+        level2 = self._level2.copy()
+        corrected = np.empty_like(block.raw)  # the run's corrected channels (a touch copies its own)
+        taken = quiet_run.advance_quiet(
+            block.t, block.raw, block.motion, q, start, stop, corrected,
+            baseline._times, baseline._values, b_index, baseline._sum, b_value,
+            segmenter._window, w_index, w_sums,
+            j_var, level2, self._joint_threshold2, touch._t, touch._x, touch._q, state, self._quiet_params,
+        )  # fmt: skip
+        if taken == start:
+            return start
+        baseline._head, baseline._split, baseline._tail, ready = b_index.tolist()
+        baseline._baseline, baseline._has_baseline = b_value, bool(ready)
+        segmenter._head, segmenter._tail = w_index.tolist()
+        segmenter._sums = w_sums.tolist()
+        values = state.tolist()
+        segmenter._k, segmenter._until_resum = int(values[Q.S_K]), int(values[Q.S_UNTIL_RESUM])
+        segmenter._t_prev = values[Q.S_T_PREV] if values[Q.S_HAS_T_PREV] else None
+        learnt = (values[Q.S_VAR_FZ], values[Q.S_VAR_TAU2])
+        if values[Q.S_HAS_VAR] and learnt != variance:
+            segmenter._variance = learnt
+        segmenter._on = (values[Q.S_FZ_ON], values[Q.S_TAU2_ON])
+        segmenter.above_release = bool(values[Q.S_ABOVE_RELEASE])
+        if active:
+            segmenter._last_above = (int(values[Q.S_LAST_K]), values[Q.S_LAST_T])
+            touch.n = int(values[Q.S_TOUCH_N])
+        if values[Q.J_HAS_VAR]:
+            self._joint_variance = j_var
+        self._level2 = level2
+        self._noise_t = values[Q.J_NOISE_T] if values[Q.J_HAS_NOISE_T] else None
+        self._t_last = values[Q.S_T_LAST]
+        self.confirmed_now = False
+        self.quiet_samples += taken - start
+        return taken
 
     def _note_reset(self, t: float) -> None:
         """The estimator restarted after a non-finite estimate at ``t`` [s] (inputs in range can still
@@ -481,6 +611,31 @@ class OnlinePipeline:
             return None
         t, x = _press_span(t, x, self.config.press_span_fraction)
         return segment, t, x
+
+
+def _quiet_params(config: PipelineConfig) -> np.ndarray:
+    """The settings ``quiet_run.advance_quiet`` reads, in its order (a fixed threshold of None as NaN)."""
+    baseline, segmenter = config.baseline, config.segmenter
+    params = np.empty(quiet_run.PARAMS_SIZE)
+    params[:] = (
+        baseline.guard_s,
+        baseline.window_s,
+        REFILL_FRACTION * baseline.window_s,
+        segmenter.smoothing_window_s,
+        segmenter.smoothing_min_samples,
+        segmenter.release_fraction,
+        segmenter.noise_time_constant_s,
+        segmenter.k_sigma,
+        segmenter.fz_floor_n,
+        segmenter.tau2_floor_nm,
+        math.nan if segmenter.fz_threshold_n is None else segmenter.fz_threshold_n,
+        math.nan if segmenter.tau2_threshold_nm is None else segmenter.tau2_threshold_nm,
+        segmenter.k_sigma**2,
+        segmenter.max_duration_s,
+        segmenter.merge_gap_s,
+        config.motion_onset_s,
+    )
+    return params
 
 
 def _press_span(t: np.ndarray, x: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray]:

@@ -21,6 +21,7 @@ series is the window after touch-down, its tail after lift-off dropped.
 """
 
 import logging
+import math
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field
 
@@ -145,8 +146,9 @@ class DigitRecognizer:
         touching = np.zeros(len(block), bool)
         events: list[Event] = []
         was_touching = segmenter.in_contact
-        for k, t, touch in pipeline.advance(block, batch.q):
-            in_contact = touching[k] = segmenter.in_contact
+        for start, stop, t, touch in pipeline.advance_runs(block, batch.q, self._due_in_touch):
+            # A run of several samples is quiet (no touch in it): an event can only come due at its end.
+            in_contact = touching[start:stop] = segmenter.in_contact
             if (
                 touch is not None
                 or in_contact != was_touching
@@ -195,6 +197,10 @@ class DigitRecognizer:
     def _waiting(self) -> bool:
         """Whether an event may come due without a touch ending (a tap or a number waiting)."""
         return self._pending_tap is not None or bool(self._number)
+
+    def _due_in_touch(self) -> float:
+        """When the touch in progress is due here next (its place to be settled) [s]; inf if never."""
+        return self._next_place_try if self._place is None else math.inf
 
     def _place_due(self, t: float) -> bool:
         """Whether the touch in progress' place is to be settled at ``t``."""

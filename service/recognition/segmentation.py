@@ -15,7 +15,6 @@ another from the same noise or level, for ever.
 """
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +23,8 @@ __all__ = ["NoiseLearner", "Segment", "Segmenter", "SegmenterConfig"]
 
 RESUM_EVERY = 1000
 """Samples between exact recomputations of the detection window's running sums."""
+WINDOW_CAPACITY = 256
+"""Rows the detection window's array holds before it grows (a 10 ms window at 1 kHz holds 10)."""
 
 LEARNING_PIECES = 5
 """The learning period is cut into this many stretches of equal time, each with its own variance."""
@@ -189,8 +190,10 @@ class Segmenter:
         threshold): a press still too light to start a touch, which is not learnt as noise."""
         self._start: tuple[int, float] | None = None
         self._last_above: tuple[int, float] | None = None
-        # The detection window: (t, fz, τ₂, arm level) per sample, and the running sums of the three.
-        self._window: deque[tuple[float, float, float, float]] = deque()
+        # The detection window: rows [head, tail) of (t, fz, τ₂, arm level), and the running sums of the
+        # last three. Arrays, not a deque of tuples, so that the quiet-run kernel steps the same state.
+        self._window = np.empty((WINDOW_CAPACITY, 4))
+        self._head = self._tail = 0
         self._sums = [0.0, 0.0, 0.0]
         self._until_resum = RESUM_EVERY
         self._learner = NoiseLearner(self.config.noise_learning_s, 2)
@@ -302,25 +305,44 @@ class Segmenter:
 
     def _smooth(self, t: float, fz: float, tau2: float, arm_level: float) -> tuple[float, float, float]:
         """Means of the three signals over the detection window ending at ``t``."""
+        self.make_room(1)
         window, sums = self._window, self._sums
-        window.append((t, fz, tau2, arm_level))
+        tail = self._tail
+        window[tail] = (t, fz, tau2, arm_level)
+        self._tail = tail = tail + 1
         sums[0] += fz
         sums[1] += tau2
         sums[2] += arm_level
         start = t - self.config.smoothing_window_s
         least = self.config.smoothing_min_samples
-        while len(window) > least and window[0][0] <= start:
-            _, old_fz, old_tau2, old_arm = window.popleft()
+        head = self._head
+        while tail - head > least and window[head, 0] <= start:
+            _, old_fz, old_tau2, old_arm = window[head].tolist()
             sums[0] -= old_fz
             sums[1] -= old_tau2
             sums[2] -= old_arm
+            head += 1
+        self._head = head
         self._until_resum -= 1
         if self._until_resum <= 0:
             # Running sums drift by rounding (and a huge value leaving can take small ones with it).
             self._until_resum = RESUM_EVERY
-            sums[:] = [math.fsum(sample[i] for sample in window) for i in (1, 2, 3)]
-        n = len(window)
+            sums[:] = [math.fsum(window[head:tail, i].tolist()) for i in (1, 2, 3)]
+        n = tail - head
         return sums[0] / n, sums[1] / n, sums[2] / n
+
+    def make_room(self, samples: int) -> None:
+        """Room for ``samples`` more rows in the detection window without moving anything: its rows
+        moved to the front, the array doubled while they would fill more than half of it."""
+        if self._tail + samples <= len(self._window):
+            return
+        held = self._tail - self._head
+        capacity = len(self._window)
+        while held + samples > capacity // 2:
+            capacity *= 2
+        window = np.empty((capacity, 4))
+        window[:held] = self._window[self._head : self._tail]
+        self._window, self._head, self._tail = window, 0, held
 
     def abort(self) -> None:
         """Drops the touch in progress as if it had never started (its samples were something else: the
@@ -328,7 +350,7 @@ class Segmenter:
         started the touch would start it again at once."""
         self._active = False
         self._start = self._last_above = None
-        self._window.clear()
+        self._head = self._tail = 0
         self._sums = [0.0, 0.0, 0.0]
         self._until_resum = RESUM_EVERY
 
