@@ -1,11 +1,14 @@
 """Block forms of the per-sample recursions the online chain runs (the hot path of every stream)."""
 
+import math
 from functools import lru_cache
 
 import numpy as np
 from scipy.signal import lfilter
 
-__all__ = ["first_order_run"]
+from digitact.service.compiled import compiled
+
+__all__ = ["first_order_run", "lag_run"]
 
 SMALL_BLOCK = 64
 """Up to this many samples a uniform-weight run is one small matrix product (cached per weight)."""
@@ -44,3 +47,17 @@ def first_order_run(start: np.ndarray, values: np.ndarray, weights: np.ndarray) 
         y = y + weights[k] * (values[k] - y)
         out[k] = y
     return out
+
+
+@compiled
+def lag_run(start: np.ndarray, values: np.ndarray, steps: np.ndarray, rate: float, out: np.ndarray) -> None:
+    """y_k = y_{k−1} + (1 − e^{−rate·dt_k}) (x_k − y_{k−1}) for k = 0..n−1 from y_{−1} = ``start`` (c,),
+    into ``out`` (n, c): a first-order lag of bandwidth ``rate`` [1/s] over the steps ``steps`` (n,) [s]
+    of ``values`` (n, c). ``observer.smoothing_factor``'s weight and the per-sample update's numbers bit
+    for bit (compiled: one call for a block instead of three numpy operations per sample)."""
+    channels = start.shape[0]
+    for k in range(values.shape[0]):
+        weight = 1.0 - math.exp(-rate * steps[k])
+        for c in range(channels):
+            previous = out[k - 1, c] if k > 0 else start[c]
+            out[k, c] = previous + weight * (values[k, c] - previous)

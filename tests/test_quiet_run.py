@@ -1,7 +1,9 @@
-"""Quiet runs (service/recognition/quiet_run.py): the chain's samples in which nothing happens, taken at
-once by a compiled loop, give the numbers and events of the sample-by-sample path bit for bit, on the
-kinds of stream a real robot sends; and the FIFOs the loop shares with that path (the baseline's, the
-detection window's) keep the samples a plain deque would."""
+"""The compiled loops (service/compiled.py) give the numbers of the code they stand for bit for bit.
+
+Quiet runs (service/recognition/quiet_run.py): the chain's samples in which nothing happens, taken at
+once, give the numbers and events of the sample-by-sample path on the kinds of stream a real robot
+sends, and the FIFOs the loop shares with that path (the baseline's, the detection window's) keep the
+samples a plain deque would. The observers' lag (filters.lag_run) is their per-sample update."""
 
 from collections import deque
 
@@ -11,6 +13,8 @@ import pytest
 from digitact.clients.simulation.sensors import SensorConfig, SensorModel, stream_sensor
 from digitact.clients.simulation.sessions import SessionConfig, plan_session, simulate_session
 from digitact.clients.simulation.writers import Variant, Writer
+from digitact.service.estimation.observer import smoothing_factor
+from digitact.service.filters import lag_run
 from digitact.service.recognition import online, quiet_run
 from digitact.service.recognition.baseline import REFILL_FRACTION, BaselineConfig, SlidingBaseline
 from digitact.service.recognition.default_model import load_default_model
@@ -160,3 +164,17 @@ def test_the_detection_window_grows_and_averages_what_it_holds():
         held = fz[(t > t[k] - config.smoothing_window_s) & (t <= t[k])]
         assert means[0] == pytest.approx(held.mean(), abs=1e-12)
     assert len(segmenter._window) > 256
+
+
+@pytest.mark.parametrize("plain", [False, True])
+def test_lag_run_is_the_per_sample_update_bit_for_bit(plain):
+    rng = np.random.default_rng(5)
+    start, values = rng.normal(size=7), rng.normal(size=(200, 7)) * 10.0 ** rng.integers(-6, 3, (200, 1))
+    steps = rng.uniform(1e-4, 1e-2, 200)
+    expected, y = np.empty_like(values), start
+    for k in range(len(steps)):
+        y = y + smoothing_factor(500.0, float(steps[k])) * (values[k] - y)
+        expected[k] = y
+    out = np.empty_like(values)
+    (lag_run.py_func if plain else lag_run)(start, values, steps, 500.0, out)
+    np.testing.assert_array_equal(out, expected)

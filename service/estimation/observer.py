@@ -17,6 +17,7 @@ import numpy as np
 from pydrake.multibody.tree import MultibodyForces
 
 from digitact.service.estimation.keyframes import Keyframe
+from digitact.service.filters import lag_run
 from digitact.service.models import NUM_JOINTS, RobotModel
 from digitact.service.samples import SampleBatch
 
@@ -430,11 +431,8 @@ class MomentumObserver(BatchObserver):
         innovations = np.matmul(M, accelerations[:, :, None])[:, :, 0]
         innovations -= key.gravity
         innovations -= previous_tau
-        gain, r = self.config.gain, self._r
-        for k in range(n):
-            r = r + smoothing_factor(gain, steps[k]) * (innovations[k] - r)
-            out[k] = r
-        self._r = r
+        lag_run(self._r, innovations, np.array(steps), self.config.gain, out[:n])  # the recursion, compiled
+        self._r = out[n - 1].copy()
         key.count_near(n, min(near, n))
         self._reuse = near >= n
         if not self._reuse:

@@ -57,6 +57,7 @@ from pydrake.multibody.tree import MultibodyForces
 from digitact.service.estimation.chain_filter import ChainFilter, readout_noise_gain
 from digitact.service.estimation.keyframes import Keyframe
 from digitact.service.estimation.observer import BatchObserver, MomentumObserver, MomentumObserverConfig
+from digitact.service.filters import lag_run
 from digitact.service.models import JOINT_NAMES, NUM_JOINTS, RobotModel
 from digitact.service.samples import SampleBatch
 
@@ -682,12 +683,13 @@ class SplitObserver(BatchObserver):
         start_state, start_input, fast = chain.state, chain.last_input, self._fast
         # The static torque and the filters' input, as update forms them (held near the keyframe: its τ_g).
         inputs = np.concatenate([batch.q[:n], -batch.tau_measured[:n] - key.gravity], axis=1)
-        states, fasts = [], []
+        states = []
         for k in range(n):
             chain.step(steps[k], inputs[k])
             states.append(chain.state)
-            fast = fast + (1.0 - math.exp(-gain * steps[k])) * (inputs[k, NUM_JOINTS:] - fast)
-            fasts.append(fast)
+        # The fast path's lag, compiled: 1 − e^{−gain·dt} per step, as update's.
+        fasts = np.empty((n, NUM_JOINTS))
+        lag_run(fast, inputs[:, NUM_JOINTS:], np.array(steps[:n]), gain, fasts)
         stacked = np.array(states)
         # Motion as _update_motion_weight tells it: v̂ and â with the lead, their largest joint.
         plain = np.abs(np.matmul(self._readout[1:3], stacked[:, :, :NUM_JOINTS])).max(axis=2).tolist()
@@ -703,7 +705,7 @@ class SplitObserver(BatchObserver):
             chain.state, chain.last_input = states[taken - 1], inputs[taken - 1].copy()
         kinematics = np.matmul(self._readout, stacked[:taken])[:, 2, :NUM_JOINTS]
         dynamic = np.matmul(key.mass_matrix(self._plant, self._context), kinematics[:, :, None])[:, :, 0]
-        out[:taken] = np.array(fasts[:taken]) + dynamic
+        out[:taken] = fasts[:taken] + dynamic
         motion[:taken] = 0.0
         self._fast = fasts[taken - 1].copy()
         key.count_near(taken, taken)
@@ -733,9 +735,12 @@ class SplitObserver(BatchObserver):
         moving = (np.abs(v).max(axis=1) > config.motion_velocity_rad_s) | (
             np.abs(v - previous_v).max(axis=1) > config.motion_acceleration_rad_s2 * np.array(steps[:n])
         )
-        for k, (t_k, dt_k, moving_k) in enumerate(zip(t[:n], steps[:n], moving.tolist(), strict=True)):
-            self._set_motion(t_k, dt_k, moving_k)
-            motion[k] = self._beta
+        if self._beta == 0.0 and not self._motion_hint and not moving.any():
+            motion[:n] = 0.0  # still, and faded out: _set_motion would change nothing
+        else:
+            for k, (t_k, dt_k, moving_k) in enumerate(zip(t[:n], steps[:n], moving.tolist(), strict=True)):
+                self._set_motion(t_k, dt_k, moving_k)
+                motion[k] = self._beta
         self._t_prev, self._v_prev = t[n - 1], v[-1]
         return n
 

@@ -12,7 +12,7 @@ takes it).
 
 The operations, and their order, are those of ``SlidingBaseline.step``, ``Segmenter.step`` and
 ``OnlinePipeline._advance_sample``, element by element, so every number is theirs bit for bit (no
-fused multiply-adds, no reassociation: numba's default, not fastmath); tests/test_quiet_run.py checks
+fused multiply-adds, no reassociation: ``service.compiled``); tests/test_quiet_run.py checks
 the chain with and without quiet runs, and the compiled loop against the plain one.
 
 numba compiles the loop on its first use in a process (about 5–12 s here) and caches it beside this
@@ -24,15 +24,9 @@ import math
 
 import numpy as np
 
+from digitact.service.compiled import COMPILED, compiled
+
 __all__ = ["COMPILED", "advance_quiet", "warm_up"]
-
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a dependency; the plain loop keeps the numbers
-    njit = None
-
-COMPILED = njit is not None
-"""Whether ``advance_quiet`` runs compiled (numba) rather than as the plain Python loop."""
 
 # Indices into the state vectors the caller packs (see OnlinePipeline._advance_quiet).
 B_HEAD, B_SPLIT, B_TAIL, B_READY = 0, 1, 2, 3
@@ -256,14 +250,9 @@ def _threshold(fixed: float, k_sigma: float, variance: float, floor: float) -> f
     return floor if floor > value else value
 
 
-if njit is not None:
-    # error_model="numpy": a division by zero gives inf or NaN, as numpy's τ²/level² does (the kernel's
-    # float divisions that Python would refuse are guarded by the caller: a time constant > 0, n ≥ 1).
-    _threshold = njit(cache=True, error_model="numpy")(_threshold)
-    _restore = njit(cache=True)(_restore)
-    advance_quiet = njit(cache=True, nogil=True, error_model="numpy")(_advance_quiet)
-else:  # pragma: no cover
-    advance_quiet = _advance_quiet
+_threshold = compiled(_threshold)
+_restore = compiled(_restore)
+advance_quiet = compiled(_advance_quiet)
 
 
 def warm_up() -> None:
