@@ -49,7 +49,15 @@ def first_order_run(start: np.ndarray, values: np.ndarray, weights: np.ndarray) 
     return out
 
 
-@compiled
+def _lag_run_numpy(start: np.ndarray, values: np.ndarray, steps: np.ndarray, rate: float, out: np.ndarray) -> None:
+    """``lag_run`` as the observers' per-sample numpy update (when the compiled loops are off)."""
+    y = start
+    for k, dt in enumerate(steps.tolist()):
+        y = y + (1.0 - math.exp(-rate * dt)) * (values[k] - y)
+        out[k] = y
+
+
+@compiled(fallback=_lag_run_numpy)
 def lag_run(start: np.ndarray, values: np.ndarray, steps: np.ndarray, rate: float, out: np.ndarray) -> None:
     """y_k = y_{k−1} + (1 − e^{−rate·dt_k}) (x_k − y_{k−1}) for k = 0..n−1 from y_{−1} = ``start`` (c,),
     into ``out`` (n, c): a first-order lag of bandwidth ``rate`` [1/s] over the steps ``steps`` (n,) [s]

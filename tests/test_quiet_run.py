@@ -5,6 +5,8 @@ once, give the numbers and events of the sample-by-sample path on the kinds of s
 sends, and the FIFOs the loop shares with that path (the baseline's, the detection window's) keep the
 samples a plain deque would. The observers' lag (filters.lag_run) is their per-sample update."""
 
+import subprocess
+import sys
 from collections import deque
 
 import numpy as np
@@ -13,6 +15,7 @@ import pytest
 from digitact.clients.simulation.sensors import SensorConfig, SensorModel, stream_sensor
 from digitact.clients.simulation.sessions import SessionConfig, plan_session, simulate_session
 from digitact.clients.simulation.writers import Variant, Writer
+from digitact.service import filters
 from digitact.service.estimation.observer import smoothing_factor
 from digitact.service.filters import lag_run
 from digitact.service.recognition import online, quiet_run
@@ -166,8 +169,8 @@ def test_the_detection_window_grows_and_averages_what_it_holds():
     assert len(segmenter._window) > 256
 
 
-@pytest.mark.parametrize("plain", [False, True])
-def test_lag_run_is_the_per_sample_update_bit_for_bit(plain):
+@pytest.mark.parametrize("way", ["compiled", "plain", "numpy"])
+def test_lag_run_is_the_per_sample_update_bit_for_bit(way):
     rng = np.random.default_rng(5)
     start, values = rng.normal(size=7), rng.normal(size=(200, 7)) * 10.0 ** rng.integers(-6, 3, (200, 1))
     steps = rng.uniform(1e-4, 1e-2, 200)
@@ -176,5 +179,17 @@ def test_lag_run_is_the_per_sample_update_bit_for_bit(plain):
         y = y + smoothing_factor(500.0, float(steps[k])) * (values[k] - y)
         expected[k] = y
     out = np.empty_like(values)
-    (lag_run.py_func if plain else lag_run)(start, values, steps, 500.0, out)
+    {"compiled": lag_run, "plain": lag_run.py_func, "numpy": filters._lag_run_numpy}[way](
+        start, values, steps, 500.0, out
+    )
     np.testing.assert_array_equal(out, expected)
+
+
+def test_with_the_compiled_loops_off_numba_is_never_imported():
+    code = (
+        "import sys; from digitact.service.recognition import quiet_run, recognizer; "
+        "print(quiet_run.COMPILED, 'numba' in sys.modules)"
+    )
+    env = {"DIGITACT_COMPILED": "0", "PATH": "/usr/bin:/bin"}
+    result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert result.stdout.split() == ["False", "False"]

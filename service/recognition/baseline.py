@@ -87,6 +87,22 @@ class SlidingBaseline:
         """The current baseline (zeros before any)."""
         return self._baseline
 
+    # --- the state quiet_run.advance_quiet steps (OnlinePipeline._advance_quiet) -------------------
+
+    def fifo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(times (capacity,), values (capacity, channels), the window's running sum): the arrays the
+        quiet-run loop steps in place (``make_room`` first)."""
+        return self._times, self._values, self._sum
+
+    def quiet_index(self) -> np.ndarray:
+        """[head, split, tail, ready] for the quiet-run loop (``quiet_run.B_*``)."""
+        return np.array((self._head, self._split, self._tail, self._has_baseline), np.int64)
+
+    def set_quiet_index(self, index: np.ndarray, value: np.ndarray) -> None:
+        """What the quiet-run loop left: its ``quiet_index`` and the baseline's ``value``."""
+        self._head, self._split, self._tail, ready = index.tolist()
+        self._baseline, self._has_baseline = value, bool(ready)
+
     def make_room(self, samples: int) -> None:
         """Room for ``samples`` more appends without moving anything: the held samples moved to the
         front, the arrays doubled while they would be more than half full."""

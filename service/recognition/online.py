@@ -159,6 +159,10 @@ class TouchSamples:
     def __len__(self) -> int:
         return self.n
 
+    def buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, channels, q) whole (capacity rows): the quiet-run loop appends into them past ``n``."""
+        return self._t, self._x, self._q
+
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t (n,), channels (n, 13), q (n, 7)): views, valid until the next ``append`` or ``clear``."""
         n = self.n
@@ -265,7 +269,7 @@ class OnlinePipeline:
                 k += 1
                 continue
             stop = next((r for r in sorted(resets) if r > k), n) if resets else n
-            if stop - k >= QUIET_RUN_MIN:
+            if stop - k >= QUIET_RUN_MIN and quiet_run.COMPILED:  # in plain Python the loop costs more
                 taken = self._advance_quiet(block, q, k, stop, due())
                 if taken > k:
                     yield k, taken, times[taken - 1], None
@@ -297,60 +301,39 @@ class OnlinePipeline:
         ):
             return start
         active = segmenter.in_contact
-        if active and (self._touch_start is None or segmenter._last_above is None):
+        if active and self._touch_start is None:
             return start
         samples = stop - start
         baseline.make_room(samples)
         segmenter.make_room(samples)
         touch.make_room(samples)
         Q = quiet_run
-        variance, (fz_on, tau2_on) = segmenter._variance, segmenter._on
         state = np.zeros(Q.STATE_SIZE)
-        state[Q.S_K], state[Q.S_UNTIL_RESUM] = segmenter._k, segmenter._until_resum
-        if segmenter._t_prev is not None:
-            state[Q.S_T_PREV], state[Q.S_HAS_T_PREV] = segmenter._t_prev, 1.0
-        if variance is not None:
-            state[Q.S_VAR_FZ], state[Q.S_VAR_TAU2], state[Q.S_HAS_VAR] = *variance, 1.0
-        state[Q.S_FZ_ON], state[Q.S_TAU2_ON] = fz_on, tau2_on
-        state[Q.S_ABOVE_RELEASE] = segmenter.above_release
+        segmenter.write_quiet_state(state)
         state[Q.J_HAS_VAR] = self._joint_variance is not None
         if self._noise_t is not None:
             state[Q.J_NOISE_T], state[Q.J_HAS_NOISE_T] = self._noise_t, 1.0
         state[Q.S_T_LAST] = self._t_last
         if active:
-            state[Q.S_ACTIVE], state[Q.S_START_T] = 1.0, segmenter._start[1]
-            state[Q.S_LAST_K], state[Q.S_LAST_T] = segmenter._last_above
             state[Q.S_CONFIRMED], state[Q.S_TOUCH_T0] = self.touch_confirmed, self._touch_start[0]
             state[Q.S_DUE_T], state[Q.S_TOUCH_N] = due_t, touch.n
-        b_index = np.array((baseline._head, baseline._split, baseline._tail, baseline._has_baseline), np.int64)
-        w_index = np.array((segmenter._head, segmenter._tail), np.int64)
-        w_sums = np.array(segmenter._sums)
-        b_value = baseline._baseline.copy()
+        b_index, b_value = baseline.quiet_index(), baseline.value.copy()
+        w_index, w_sums = segmenter.quiet_window()
         j_var = np.empty(NUM_JOINTS) if self._joint_variance is None else self._joint_variance.copy()
         level2 = self._level2.copy()
         corrected = np.empty_like(block.raw)  # the run's corrected channels (a touch copies its own)
+        b_times, b_values, b_sum = baseline.fifo()
         taken = quiet_run.advance_quiet(
             block.t, block.raw, block.motion, q, start, stop, corrected,
-            baseline._times, baseline._values, b_index, baseline._sum, b_value,
-            segmenter._window, w_index, w_sums,
-            j_var, level2, self._joint_threshold2, touch._t, touch._x, touch._q, state, self._quiet_params,
+            b_times, b_values, b_index, b_sum, b_value, segmenter.window_rows(), w_index, w_sums,
+            j_var, level2, self._joint_threshold2, *touch.buffers(), state, self._quiet_params,
         )  # fmt: skip
         if taken == start:
             return start
-        baseline._head, baseline._split, baseline._tail, ready = b_index.tolist()
-        baseline._baseline, baseline._has_baseline = b_value, bool(ready)
-        segmenter._head, segmenter._tail = w_index.tolist()
-        segmenter._sums = w_sums.tolist()
+        baseline.set_quiet_index(b_index, b_value)
         values = state.tolist()
-        segmenter._k, segmenter._until_resum = int(values[Q.S_K]), int(values[Q.S_UNTIL_RESUM])
-        segmenter._t_prev = values[Q.S_T_PREV] if values[Q.S_HAS_T_PREV] else None
-        learnt = (values[Q.S_VAR_FZ], values[Q.S_VAR_TAU2])
-        if values[Q.S_HAS_VAR] and learnt != variance:
-            segmenter._variance = learnt
-        segmenter._on = (values[Q.S_FZ_ON], values[Q.S_TAU2_ON])
-        segmenter.above_release = bool(values[Q.S_ABOVE_RELEASE])
+        segmenter.read_quiet_state(values, w_index, w_sums)
         if active:
-            segmenter._last_above = (int(values[Q.S_LAST_K]), values[Q.S_LAST_T])
             touch.n = int(values[Q.S_TOUCH_N])
         if values[Q.J_HAS_VAR]:
             self._joint_variance = j_var

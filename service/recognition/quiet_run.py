@@ -5,19 +5,19 @@ on without ending. For each of them ``OnlinePipeline`` would step the baseline, 
 the segmenter's idle noise (or keep the touch's samples), work out the arm level and find that nothing
 starts or ends: a dozen small numpy operations per sample, which cost more than the observer's own
 (issue 19). ``advance_quiet`` does the same arithmetic for a run of such samples in one compiled loop
-(numba; without it the same loop runs in Python) and stops at the first sample that needs the general
-path: one that moves, that is due a resum of the detection window, that would start, end or confirm a
-touch, or that the caller is due to act on (the state is set back to before it, and the general path
-takes it).
+and stops at the first sample that needs the general path: one that moves, that is due a resum of the
+detection window, that would start, end or confirm a touch, or that the caller is due to act on (the
+state is set back to before it, and the general path takes it). With the compiled loops off
+(``service.compiled``) the chain takes no quiet runs: in plain Python the loop costs more than numpy.
 
 The operations, and their order, are those of ``SlidingBaseline.step``, ``Segmenter.step`` and
 ``OnlinePipeline._advance_sample``, element by element, so every number is theirs bit for bit (no
 fused multiply-adds, no reassociation: ``service.compiled``); tests/test_quiet_run.py checks
 the chain with and without quiet runs, and the compiled loop against the plain one.
 
-numba compiles the loop on its first use in a process (about 5–12 s here) and caches it beside this
-file (``__pycache__``); a later process loads it in about 0.4 s. ``warm_up`` does that at a server's
-startup.
+numba compiles the loop on its first use in a process (about 12 s on this machine) and caches it
+beside this file (``__pycache__``); a later process loads it in about 0.4 s. ``warm_up`` does that at
+a server's startup.
 """
 
 import math
@@ -259,7 +259,7 @@ def warm_up() -> None:
     """Compiles ``advance_quiet`` (or loads it from numba's cache) now, with a run of one idle sample:
     a server does it at startup, not on a robot's first block (the first compile takes seconds)."""
     global _warm
-    if _warm:
+    if _warm or not COMPILED:
         return
     channels = 13
     state, params = np.zeros(STATE_SIZE), np.zeros(PARAMS_SIZE)

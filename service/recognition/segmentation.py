@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from digitact.service.recognition import quiet_run
+
 __all__ = ["NoiseLearner", "Segment", "Segmenter", "SegmenterConfig"]
 
 RESUM_EVERY = 1000
@@ -330,6 +332,46 @@ class Segmenter:
             sums[:] = [math.fsum(window[head:tail, i].tolist()) for i in (1, 2, 3)]
         n = tail - head
         return sums[0] / n, sums[1] / n, sums[2] / n
+
+    # --- the state quiet_run.advance_quiet steps (OnlinePipeline._advance_quiet) -------------------
+
+    def window_rows(self) -> np.ndarray:
+        """The detection window's array (capacity, 4): the quiet-run loop appends past its tail
+        (``make_room`` first)."""
+        return self._window
+
+    def quiet_window(self) -> tuple[np.ndarray, np.ndarray]:
+        """([head, tail], the running sums (3,)) of the detection window, for the quiet-run loop."""
+        return np.array((self._head, self._tail), np.int64), np.array(self._sums)
+
+    def write_quiet_state(self, state: np.ndarray) -> None:
+        """The segmenter's scalars into the quiet-run loop's ``state`` (``quiet_run.S_*``)."""
+        Q = quiet_run
+        state[Q.S_K], state[Q.S_UNTIL_RESUM] = self._k, self._until_resum
+        if self._t_prev is not None:
+            state[Q.S_T_PREV], state[Q.S_HAS_T_PREV] = self._t_prev, 1.0
+        if self._variance is not None:
+            state[Q.S_VAR_FZ], state[Q.S_VAR_TAU2], state[Q.S_HAS_VAR] = *self._variance, 1.0
+        state[Q.S_FZ_ON], state[Q.S_TAU2_ON] = self._on
+        state[Q.S_ABOVE_RELEASE] = self.above_release
+        if self._active:
+            state[Q.S_ACTIVE], state[Q.S_START_T] = 1.0, self._start[1]
+            state[Q.S_LAST_K], state[Q.S_LAST_T] = self._last_above
+
+    def read_quiet_state(self, values: list[float], window: np.ndarray, sums: np.ndarray) -> None:
+        """What the quiet-run loop left: its ``state`` (as a list), the window's [head, tail] and sums."""
+        Q = quiet_run
+        self._head, self._tail = window.tolist()
+        self._sums = sums.tolist()
+        self._k, self._until_resum = int(values[Q.S_K]), int(values[Q.S_UNTIL_RESUM])
+        self._t_prev = values[Q.S_T_PREV] if values[Q.S_HAS_T_PREV] else None
+        learnt = (values[Q.S_VAR_FZ], values[Q.S_VAR_TAU2])
+        if values[Q.S_HAS_VAR] and learnt != self._variance:
+            self._variance = learnt
+        self._on = (values[Q.S_FZ_ON], values[Q.S_TAU2_ON])
+        self.above_release = bool(values[Q.S_ABOVE_RELEASE])
+        if self._active:
+            self._last_above = (int(values[Q.S_LAST_K]), values[Q.S_LAST_T])
 
     def make_room(self, samples: int) -> None:
         """Room for ``samples`` more rows in the detection window without moving anything: its rows
