@@ -47,9 +47,13 @@ ENV PATH=/opt/digitact/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
     DIGITACT_SECRETS_DIR=/run/secrets \
-    DIGITACT_PORT=50051
+    DIGITACT_PORT=50051 \
+    NUMBA_CACHE_DIR=/var/lib/digitact/numba-cache
 USER digitact
 WORKDIR /var/lib/digitact
+# The chain's compiled loops (numba, service/compiled.py), compiled into the image as the user that runs
+# it: a container then loads them at startup (~0.4 s) instead of compiling them (seconds).
+RUN python3 -c "from digitact.service.recognition import quiet_run; quiet_run.warm_up()"
 EXPOSE 50051
 # Non-loopback addresses need TLS and a token: mount them at /run/secrets/ (tls.crt, tls.key, token,
 # optionally ca.crt), readable by uid 10001. See docs/container.md.

@@ -3,39 +3,62 @@
 The loops compiled here are recursions that numpy cannot run for a block at once (each sample needs the
 one before). They are written as plain Python over arrays, with the operations of the numpy code they
 stand for in the same order (no fastmath: no fused multiply-adds, no reassociation), so compiled or not
-they give that code's numbers bit for bit. numba compiles a loop on its first call in a process (seconds)
-and caches it beside its module (``__pycache__``); a later process loads it (~0.4 s).
+they give that code's numbers bit for bit. numba is imported, and a loop compiled, on the loop's first
+call in a process (a process that never runs the chain never loads it); the compiled code is cached
+beside its module (``__pycache__``), so a later process loads it (~0.4 s) instead of compiling it
+(seconds).
 
 numba costs a process ~160 MB of memory once it has loaded its loops (its compiler and type system,
 measured). ``DIGITACT_COMPILED=0`` in the environment turns the loops off: numba is then never imported,
 and the chain runs the per-sample numpy code the loops stand for (the same numbers, more CPU per sample).
 """
 
+import importlib.util
 import os
 from collections.abc import Callable
 
 __all__ = ["COMPILED", "compiled"]
 
-if os.environ.get("DIGITACT_COMPILED", "1").strip() == "0":
-    njit = None
-else:
-    try:
-        from numba import njit
-    except ImportError:  # pragma: no cover - numba is a dependency; the numpy code keeps the numbers
-        njit = None
-
-COMPILED = njit is not None
+COMPILED = os.environ.get("DIGITACT_COMPILED", "1").strip() != "0" and importlib.util.find_spec("numba") is not None
 """Whether the loops run compiled (numba installed and not turned off by ``DIGITACT_COMPILED=0``)."""
 
 
+class _Compiled:
+    """A loop compiled by numba on its first call (numba imported then, not with this module)."""
+
+    def __init__(self, function: Callable) -> None:
+        self.py_func = function
+        self.__name__ = function.__name__
+        self.__doc__ = function.__doc__
+        self._dispatcher: Callable | None = None
+
+    def __call__(self, *args):
+        dispatcher = self._dispatcher
+        if dispatcher is None:
+            from numba import njit
+
+            # error_model="numpy": a division by zero gives inf or NaN, as numpy's do.
+            dispatcher = self._dispatcher = njit(cache=True, nogil=True, error_model="numpy")(self.py_func)
+        return dispatcher(*args)
+
+    @property
+    def dispatcher(self) -> Callable:
+        """numba's dispatcher (compiling on first use): what another compiled loop calls."""
+        if self._dispatcher is None:
+            from numba import njit
+
+            self._dispatcher = njit(cache=True, nogil=True, error_model="numpy")(self.py_func)
+        return self._dispatcher
+
+
 def compiled(function: Callable | None = None, *, fallback: Callable | None = None) -> Callable:
-    """``function`` compiled by numba (cached; a division by zero gives inf or NaN, as numpy's do); when
-    the loops are off, ``fallback`` (the numpy code it stands for), or ``function`` itself. The plain
-    function stays reachable as ``.py_func`` either way (tests compare the two)."""
+    """``function`` compiled by numba on its first call; when the loops are off, ``fallback`` (the numpy
+    code it stands for) or ``function`` itself. The plain function stays reachable as ``.py_func``
+    either way (tests compare the two)."""
     if function is None:
         return lambda f: compiled(f, fallback=fallback)
-    if njit is None:
+    if not COMPILED:
         chosen = fallback or function
         chosen.py_func = function
         return chosen
-    return njit(cache=True, nogil=True, error_model="numpy")(function)
+    return _Compiled(function)

@@ -30,8 +30,8 @@ PACKAGES = {
 LAYERS = ("api", "core", "recognition", "estimation", "models")
 # The service's modules outside the four sub-packages sit in the bottom layer with the robot model: they
 # are the foundation everything else reads (the robot model, the chain's sample type, the robot-log format and
-# its readers, filters, config files, atomic writes).
-MODELS_LAYER = ("models", "samples", "filters", "logs", "atomic_files", "config_files", "recordings")
+# its readers, filters and the compiled loops' helper, config files, atomic writes).
+MODELS_LAYER = ("models", "samples", "filters", "compiled", "logs", "atomic_files", "config_files", "recordings")
 
 # Third-party packages the light client must not need (it installs with grpcio, protobuf and numpy only).
 HEAVY = ("torch", "pydrake", "scipy")

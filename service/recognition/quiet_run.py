@@ -25,6 +25,7 @@ import math
 import numpy as np
 
 from digitact.service.compiled import COMPILED, compiled
+from digitact.service.filters import lag_run
 
 __all__ = ["COMPILED", "advance_quiet", "warm_up"]
 
@@ -83,6 +84,7 @@ def _advance_quiet(
     saved_b_index, saved_b_sum, saved_b_value = b_index.copy(), b_sum.copy(), b_value.copy()
     saved_w_index, saved_w_sums = w_index.copy(), w_sums.copy()
     saved_j_var, saved_j_level2, saved_state = j_var.copy(), j_level2.copy(), state.copy()
+    stopped = False
     k = start
     while k < stop:
         if motion[k] > 0.0 or state[S_UNTIL_RESUM] <= 1.0:
@@ -192,10 +194,8 @@ def _advance_quiet(
             if abs(fz) > release * fz_on or abs(tau2_k) > release * tau2_on or arm > release:
                 state[S_LAST_K], state[S_LAST_T] = state[S_K], t_k
             if t_k - state[S_START_T] >= params[P_MAX_DURATION] or t_k - state[S_LAST_T] > params[P_MERGE_GAP]:
-                _restore(b_index, b_sum, b_value, w_index, w_sums, j_var, j_level2, state,
-                         saved_b_index, saved_b_sum, saved_b_value, saved_w_index, saved_w_sums,
-                         saved_j_var, saved_j_level2, saved_state)  # fmt: skip
-                return k - 1
+                stopped = True  # the touch ends here
+                break
             # TouchSamples.append.
             n_touch = int(state[S_TOUCH_N])
             touch_t[n_touch] = t_k
@@ -209,11 +209,8 @@ def _advance_quiet(
         light = abs(fz) > release * fz_on
         state[S_ABOVE_RELEASE] = 1.0 if (light and not above_start) else 0.0
         if above_start:
-            # A touch starts here: the general path takes this sample, from the state before it.
-            _restore(b_index, b_sum, b_value, w_index, w_sums, j_var, j_level2, state,
-                     saved_b_index, saved_b_sum, saved_b_value, saved_w_index, saved_w_sums,
-                     saved_j_var, saved_j_level2, saved_state)  # fmt: skip
-            return k - 1
+            stopped = True  # a touch starts here
+            break
         if not light:
             # Segmenter._learn_noise and _update_thresholds.
             if state[S_HAS_VAR] == 0.0:
@@ -225,42 +222,37 @@ def _advance_quiet(
                 v_fz, v_tau2 = state[S_VAR_FZ], state[S_VAR_TAU2]
                 state[S_VAR_FZ] = v_fz + weight * (fz * fz - v_fz)
                 state[S_VAR_TAU2] = v_tau2 + weight * (tau2_k * tau2_k - v_tau2)
-            state[S_FZ_ON] = _threshold(params[P_FZ_FIXED], k_sigma, state[S_VAR_FZ], params[P_FZ_FLOOR])
-            state[S_TAU2_ON] = _threshold(params[P_TAU2_FIXED], k_sigma, state[S_VAR_TAU2], params[P_TAU2_FLOOR])
+            # _update_thresholds: a fixed threshold unless NaN (none), else max(k σ, floor), the first of
+            # the two unless the floor is larger (Python's max).
+            for slot, fixed, floor, variance in (
+                (S_FZ_ON, params[P_FZ_FIXED], params[P_FZ_FLOOR], state[S_VAR_FZ]),
+                (S_TAU2_ON, params[P_TAU2_FIXED], params[P_TAU2_FLOOR], state[S_VAR_TAU2]),
+            ):
+                if fixed == fixed:
+                    state[slot] = fixed
+                else:
+                    value = k_sigma * math.sqrt(variance)
+                    state[slot] = floor if floor > value else value
+    if stopped:
+        # The sample k − 1 needs the general path: the state back to before it, which takes it from there.
+        b_index[:], b_sum[:], b_value[:] = saved_b_index, saved_b_sum, saved_b_value
+        w_index[:], w_sums[:] = saved_w_index, saved_w_sums
+        j_var[:], j_level2[:], state[:] = saved_j_var, saved_j_level2, saved_state
+        return k - 1
     return k
 
 
-def _restore(
-    b_index, b_sum, b_value, w_index, w_sums, j_var, j_level2, state,
-    saved_b_index, saved_b_sum, saved_b_value, saved_w_index, saved_w_sums, saved_j_var, saved_j_level2, saved_state,
-) -> None:  # fmt: skip
-    """Sets the state arrays back to their saved copies (the sample before the one that needs the
-    general path)."""
-    b_index[:], b_sum[:], b_value[:] = saved_b_index, saved_b_sum, saved_b_value
-    w_index[:], w_sums[:] = saved_w_index, saved_w_sums
-    j_var[:], j_level2[:], state[:] = saved_j_var, saved_j_level2, saved_state
-
-
-def _threshold(fixed: float, k_sigma: float, variance: float, floor: float) -> float:
-    """A start threshold as ``Segmenter._update_thresholds`` sets it: ``fixed`` unless NaN (none), else
-    max(k σ, floor), the first of the two unless the floor is larger (Python's max)."""
-    if fixed == fixed:
-        return fixed
-    value = k_sigma * math.sqrt(variance)
-    return floor if floor > value else value
-
-
-_threshold = compiled(_threshold)
-_restore = compiled(_restore)
 advance_quiet = compiled(_advance_quiet)
 
 
 def warm_up() -> None:
-    """Compiles ``advance_quiet`` (or loads it from numba's cache) now, with a run of one idle sample:
-    a server does it at startup, not on a robot's first block (the first compile takes seconds)."""
+    """Compiles the chain's loops (or loads them from numba's cache) now: ``advance_quiet`` with a run of
+    one idle sample, ``filters.lag_run`` with one step. A server does it at startup, not on a robot's
+    first block (the first compile takes seconds)."""
     global _warm
     if _warm or not COMPILED:
         return
+    lag_run(np.zeros(NUM_JOINTS), np.zeros((1, NUM_JOINTS)), np.full(1, 1e-3), 1.0, np.zeros((1, NUM_JOINTS)))
     channels = 13
     state, params = np.zeros(STATE_SIZE), np.zeros(PARAMS_SIZE)
     state[S_UNTIL_RESUM] = 2.0
