@@ -64,12 +64,16 @@ def main() -> None:
     for batch in arrays:
         recognizer.feed(batch)
     chain_us = (time.process_time() - started) / samples * 1e6
+    # The samples the chain took in quiet runs (compiled: nothing started or ended in them).
+    quiet_share = recognizer.pipeline.quiet_samples / samples
 
     print(f"{samples} samples in messages of {args.batch}, process CPU per sample:")
     print(f"  parse + checks + conversions + chain + reply: {fed_us:6.1f} µs")
     print(f"  the chain alone (recognizer.feed):            {chain_us:6.1f} µs")
     print(f"  on top of the chain:                          {fed_us - chain_us:6.1f} µs")
+    print(f"  samples the chain took in quiet runs:         {100 * quiet_share:6.1f} %")
     figures = {"batch": args.batch, "samples": samples, "feed_us": fed_us, "chain_us": chain_us}
+    figures["quiet_share"] = round(quiet_share, 4)
     print(json.dumps(figures | {"commanded": args.commanded}))
 
 
