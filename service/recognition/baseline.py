@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["INITIAL_CAPACITY", "REFILL_FRACTION", "BaselineConfig", "SlidingBaseline"]
+__all__ = ["INITIAL_CAPACITY", "REFILL_FRACTION", "BaselineConfig", "SlidingBaseline", "fifo_with_room"]
 
 REFILL_FRACTION = 0.9
 """The baseline takes a new value only from a window spanning at least this share of ``window_s``."""
@@ -32,6 +32,24 @@ class BaselineConfig:
     """Length of the averaging window [s]."""
     guard_s: float = 0.1
     """How far in the past the window ends [s]: longer than the time a touch takes to be detected."""
+
+
+def fifo_with_room(arrays: list[np.ndarray], head: int, tail: int, samples: int) -> list[np.ndarray] | None:
+    """A FIFO held in rows [head, tail) of ``arrays`` (the same length each) with room for ``samples``
+    more rows: None when they fit already, else new arrays with the held rows moved to the front,
+    doubled while those would fill more than half of them."""
+    capacity = len(arrays[0])
+    if tail + samples <= capacity:
+        return None
+    held = tail - head
+    while held + samples > capacity // 2:
+        capacity *= 2
+    moved = []
+    for array in arrays:
+        new = np.empty((capacity, *array.shape[1:]))
+        new[:held] = array[head:tail]
+        moved.append(new)
+    return moved
 
 
 class SlidingBaseline:
@@ -104,20 +122,12 @@ class SlidingBaseline:
         self._baseline, self._has_baseline = value, bool(ready)
 
     def make_room(self, samples: int) -> None:
-        """Room for ``samples`` more appends without moving anything: the held samples moved to the
-        front, the arrays doubled while they would be more than half full."""
-        if self._tail + samples <= len(self._times):
-            return
-        held = self._tail - self._head
-        capacity = len(self._times)
-        while held + samples > capacity // 2:
-            capacity *= 2
-        times, values = np.empty(capacity), np.empty((capacity, self._channels))
-        times[:held] = self._times[self._head : self._tail]
-        values[:held] = self._values[self._head : self._tail]
-        self._times, self._values = times, values
-        self._split -= self._head
-        self._head, self._tail = 0, held
+        """Room for ``samples`` more appends without moving anything (``fifo_with_room``)."""
+        moved = fifo_with_room([self._times, self._values], self._head, self._tail, samples)
+        if moved is not None:
+            self._times, self._values = moved
+            self._split -= self._head
+            self._head, self._tail = 0, self._tail - self._head
 
     def step(self, t: float, x: np.ndarray, *, frozen: bool) -> np.ndarray:
         """``x`` minus the baseline; ``frozen`` keeps the baseline and drops samples from it (contact)."""

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from digitact.service.recognition import quiet_run
+from digitact.service.recognition.baseline import fifo_with_room
 
 __all__ = ["NoiseLearner", "Segment", "Segmenter", "SegmenterConfig"]
 
@@ -374,17 +375,11 @@ class Segmenter:
             self._last_above = (int(values[Q.S_LAST_K]), values[Q.S_LAST_T])
 
     def make_room(self, samples: int) -> None:
-        """Room for ``samples`` more rows in the detection window without moving anything: its rows
-        moved to the front, the array doubled while they would fill more than half of it."""
-        if self._tail + samples <= len(self._window):
-            return
-        held = self._tail - self._head
-        capacity = len(self._window)
-        while held + samples > capacity // 2:
-            capacity *= 2
-        window = np.empty((capacity, 4))
-        window[:held] = self._window[self._head : self._tail]
-        self._window, self._head, self._tail = window, 0, held
+        """Room for ``samples`` more rows in the detection window without moving anything
+        (``baseline.fifo_with_room``)."""
+        moved = fifo_with_room([self._window], self._head, self._tail, samples)
+        if moved is not None:
+            self._window, self._head, self._tail = moved[0], 0, self._tail - self._head
 
     def abort(self) -> None:
         """Drops the touch in progress as if it had never started (its samples were something else: the
