@@ -24,12 +24,15 @@ COMPILED = os.environ.get("DIGITACT_COMPILED", "1").strip() != "0" and importlib
 
 
 class _Compiled:
-    """A loop compiled by numba on its first call (numba imported then, not with this module)."""
+    """A loop compiled by numba on its first call (numba imported then, not with this module), for one
+    signature: arrays of any layout, so a strided view and a contiguous array share the compiled code
+    and ``warm_up`` calls compile (or load) the only version a stream will use."""
 
-    def __init__(self, function: Callable) -> None:
+    def __init__(self, function: Callable, signature: str) -> None:
         self.py_func = function
         self.__name__ = function.__name__
         self.__doc__ = function.__doc__
+        self._signature = signature
         self._dispatcher: Callable | None = None
 
     def __call__(self, *args):
@@ -38,27 +41,22 @@ class _Compiled:
             from numba import njit
 
             # error_model="numpy": a division by zero gives inf or NaN, as numpy's do.
-            dispatcher = self._dispatcher = njit(cache=True, nogil=True, error_model="numpy")(self.py_func)
+            options = {"cache": True, "nogil": True, "error_model": "numpy"}
+            dispatcher = self._dispatcher = njit(self._signature, **options)(self.py_func)
         return dispatcher(*args)
 
-    @property
-    def dispatcher(self) -> Callable:
-        """numba's dispatcher (compiling on first use): what another compiled loop calls."""
-        if self._dispatcher is None:
-            from numba import njit
 
-            self._dispatcher = njit(cache=True, nogil=True, error_model="numpy")(self.py_func)
-        return self._dispatcher
+def compiled(signature: str, *, fallback: Callable | None = None) -> Callable[[Callable], Callable]:
+    """A decorator: the function compiled by numba for ``signature`` (numba's notation, e.g.
+    ``"void(float64[:], float64)"``; ``[:]`` takes any layout) on its first call; when the loops are
+    off, ``fallback`` (the numpy code it stands for) or the function itself. The plain function stays
+    reachable as ``.py_func`` either way (tests compare the two)."""
 
+    def decorate(function: Callable) -> Callable:
+        if not COMPILED:
+            chosen = fallback or function
+            chosen.py_func = function
+            return chosen
+        return _Compiled(function, signature)
 
-def compiled(function: Callable | None = None, *, fallback: Callable | None = None) -> Callable:
-    """``function`` compiled by numba on its first call; when the loops are off, ``fallback`` (the numpy
-    code it stands for) or ``function`` itself. The plain function stays reachable as ``.py_func``
-    either way (tests compare the two)."""
-    if function is None:
-        return lambda f: compiled(f, fallback=fallback)
-    if not COMPILED:
-        chosen = fallback or function
-        chosen.py_func = function
-        return chosen
-    return _Compiled(function)
+    return decorate

@@ -57,7 +57,7 @@ def _lag_run_numpy(start: np.ndarray, values: np.ndarray, steps: np.ndarray, rat
         out[k] = y
 
 
-@compiled(fallback=_lag_run_numpy)
+@compiled("void(float64[:], float64[:, :], float64[:], float64, float64[:, :])", fallback=_lag_run_numpy)
 def lag_run(start: np.ndarray, values: np.ndarray, steps: np.ndarray, rate: float, out: np.ndarray) -> None:
     """y_k = y_{k−1} + (1 − e^{−rate·dt_k}) (x_k − y_{k−1}) for k = 0..n−1 from y_{−1} = ``start`` (c,),
     into ``out`` (n, c): a first-order lag of bandwidth ``rate`` [1/s] over the steps ``steps`` (n,) [s]

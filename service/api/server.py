@@ -24,7 +24,6 @@ from digitact.service.api.servicer import DigiTactServicer
 from digitact.service.api.workers import SessionWorkers
 from digitact.service.core.config import ServerConfig
 from digitact.service.core.core import DigiTactCore
-from digitact.service.recognition import quiet_run
 from digitact_client.generated import digitact_pb2, digitact_pb2_grpc
 
 __all__ = ["SERVICE_NAME", "DigiTactServer", "ServerSetupError", "is_loopback", "read_token"]
@@ -189,11 +188,9 @@ class DigiTactServer:
         if config.metrics_port:
             self.metrics.serve_http(config.metrics_address, config.metrics_port, lambda: self.servicer.core)
         core = self._core_factory() if self._core_factory else DigiTactCore(config.service)
-        # The chain's compiled loops (seconds the first time ever, ~0.4 s from numba's cache) before any
-        # stream can arrive, and before the freeze below, which then keeps numba's objects out of it too.
-        quiet_run.warm_up()
-        # Everything loaded so far (torch, Drake, the models) lives as long as the server: keep it out of
-        # the cyclic collector's full passes, which otherwise stall every stream for 100+ ms now and then.
+        # Everything loaded so far (torch, Drake, the models, the chain's compiled loops) lives as long as
+        # the server: keep it out of the cyclic collector's full passes, which otherwise stall every stream
+        # for 100+ ms now and then.
         gc.collect()
         gc.freeze()
         if config.session_workers > 0:

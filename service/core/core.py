@@ -80,6 +80,7 @@ class DigiTactCore:
         self.ranges = PhysicalRanges.from_model(self.robot_model)
         CommandedMotion(self.config.motion_hint)  # a bad commanded_step_rad is refused here, not at a robot's start
         self.warm_up()
+        quiet_run.warm_up()  # once per process: the chain's compiled loops, before any robot streams
         # Digits are classified ahead in a thread of their own, so a robot's next messages (one sample
         # a millisecond after the flush hint) are fed meanwhile rather than queued behind 2–4 ms of it.
         self._ahead_pool = ThreadPoolExecutor(1, thread_name_prefix="digitact-ahead", initializer=self.warm_up)
@@ -99,7 +100,6 @@ class DigiTactCore:
         (allocations, kernel choice: 10 against 1.5 ms, measured): a server pays it in each thread that
         will classify, not on a robot's first digit."""
         self.digit_model.predict(np.zeros((1, SEGMENT_LENGTH, len(CHANNEL_NAMES)), np.float32))
-        quiet_run.warm_up()  # once per process: the chain's compiled kernel, before any robot streams
 
     # --- robot streams -----------------------------------------------------------------------
 

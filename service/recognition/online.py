@@ -26,7 +26,7 @@ from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT, isola
 from digitact.service.logs import RobotLog
 from digitact.service.models import NUM_JOINTS, RobotModel
 from digitact.service.recognition import quiet_run
-from digitact.service.recognition.baseline import REFILL_FRACTION, BaselineConfig, SlidingBaseline
+from digitact.service.recognition.baseline import REFILL_FRACTION, BaselineConfig, SlidingBaseline, fifo_with_room
 from digitact.service.recognition.model_error import ModelErrorEnvelope
 from digitact.service.recognition.segmentation import NoiseLearner, Segment, Segmenter, SegmenterConfig
 from digitact.service.samples import SampleBatch
@@ -134,17 +134,10 @@ class TouchSamples:
         self.n = 0
 
     def make_room(self, samples: int) -> None:
-        """Room for ``samples`` more appends (the arrays doubled as needed)."""
-        n = self.n
-        capacity = len(self._t)
-        if n + samples <= capacity:
-            return
-        while n + samples > capacity:
-            capacity *= 2
-        grown = [np.empty(capacity), np.empty((capacity, len(CHANNEL_NAMES))), np.empty((capacity, NUM_JOINTS))]
-        for new, old in zip(grown, (self._t, self._x, self._q), strict=True):
-            new[:n] = old[:n]
-        self._t, self._x, self._q = grown
+        """Room for ``samples`` more appends (``baseline.fifo_with_room``: the arrays doubled as needed)."""
+        grown = fifo_with_room([self._t, self._x, self._q], 0, self.n, samples)
+        if grown is not None:
+            self._t, self._x, self._q = grown
 
     def append(self, t: float, channels: np.ndarray, q: np.ndarray) -> None:
         """One sample: its time [s], corrected channels (13,) and positions (7,)."""

@@ -242,7 +242,13 @@ def _advance_quiet(
     return k
 
 
-advance_quiet = compiled(_advance_quiet)
+_A1, _A2 = "float64[:]", "float64[:, :]"
+advance_quiet = compiled(
+    f"int64({_A1}, {_A2}, {_A1}, {_A2}, int64, int64, {_A2}, "  # t, raw, motion, q, start, stop, corrected
+    f"{_A1}, {_A2}, int64[:], {_A1}, {_A1}, "  # the baseline's times, values, index, sum, value
+    f"{_A2}, int64[:], {_A1}, "  # the detection window, its index and sums
+    f"{_A1}, {_A1}, {_A1}, {_A1}, {_A2}, {_A2}, {_A1}, {_A1})"  # joints, the touch's buffers, state, params
+)(_advance_quiet)
 
 
 def warm_up() -> None:
