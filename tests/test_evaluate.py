@@ -11,6 +11,7 @@ def test_evaluate_writes_the_papers_tables_and_figures(tmp_path, capsys):
     assert main(["evaluate", "--scale", "tiny", "--workers", "2", "-o", str(out)]) == 0
     report = (out / "report.md").read_text()
     assert "## Table 1" in report and "## Table 2" in report
+    assert "2 epochs, fast physics" in report  # the tiny scale's quasi-static contact keeps this test short
     assert re.search(r"\| Single-user \| F, M \| 30 \|", report)
     assert re.search(r"\| Multi-user \| F, M \| 30 \|", report)
     for name in ("rev. aug. (paper)", "rot. aug. (paper)", "rev. aug. (ours)", "rot. aug. (ours)"):

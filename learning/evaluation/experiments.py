@@ -42,12 +42,16 @@ class ExperimentScale:
     """Test digits per class and condition (the paper: 10)."""
     random_poses: int
     epochs: int
+    physics: str = "full"
+    """The simulated contact of Tables 1 and 2's sets: ``full`` (hydroelastic finger on the pad) or ``fast``
+    (quasi-static, ~20× quicker; the stream matrix always uses it)."""
 
 
 SCALES = {
     "paper": ExperimentScale(per_digit_single=150, per_digit_test=10, random_poses=5, epochs=500),
     "small": ExperimentScale(per_digit_single=15, per_digit_test=3, random_poses=2, epochs=150),
-    "tiny": ExperimentScale(per_digit_single=3, per_digit_test=1, random_poses=1, epochs=2),  # tests only
+    # Tests only: every table and figure produced in well under a minute (full physics took 4 min here).
+    "tiny": ExperimentScale(per_digit_single=3, per_digit_test=1, random_poses=1, epochs=2, physics="fast"),
 }
 
 
@@ -123,8 +127,16 @@ def run_experiments(out: Path, scale: ExperimentScale, *, seed: int = 0, workers
     of Tables 1 and 2 (+ extra angles)."""
     out = Path(out)
     # The writers: user1 alone, or user1..user3; user4 never trains.
-    single = DatasetSpec(users=1, per_digit=scale.per_digit_single, seed=seed + 1, writer_seed=WRITER_SEED)
-    multi = DatasetSpec(users=3, per_digit=max(scale.per_digit_single // 3, 1), seed=seed + 2, writer_seed=WRITER_SEED)
+    single = DatasetSpec(
+        users=1, per_digit=scale.per_digit_single, seed=seed + 1, writer_seed=WRITER_SEED, physics=scale.physics
+    )
+    multi = DatasetSpec(
+        users=3,
+        per_digit=max(scale.per_digit_single // 3, 1),
+        seed=seed + 2,
+        writer_seed=WRITER_SEED,
+        physics=scale.physics,
+    )
     progress("simulating the training sets")
     train_single = _dataset(out, "train_single", single, workers)
     train_multi = _dataset(out, "train_multi", multi, workers)
@@ -139,6 +151,7 @@ def run_experiments(out: Path, scale: ExperimentScale, *, seed: int = 0, workers
             first_user=1 if trained else 4,
             variants=variants,
             poses=poses,
+            physics=scale.physics,
         )
         return _dataset(out, name, spec, workers)
 

@@ -130,8 +130,8 @@ def write_report(results: dict, out: Path) -> Path:
         "",
         f"Written by `digitact evaluate`. Scale: {scale['per_digit_single']} training digits per class for the",
         f"single-writer set, {scale['per_digit_test']} test digits per class and condition, "
-        f"{scale['random_poses']} random poses, {scale['epochs']} epochs; Bi-LSTM with 23 hidden units on the "
-        "wrench, Adam 0.002, 70/30 split, as the paper.",
+        f"{scale['random_poses']} random poses, {scale['epochs']} epochs, {scale['physics']} physics; "
+        "Bi-LSTM with 23 hidden units on the wrench, Adam 0.002, 70/30 split, as the paper.",
         "",
         "## Table 1: single-user and multi-user training",
         "",
