@@ -17,7 +17,7 @@ import importlib.util
 import os
 from collections.abc import Callable
 
-__all__ = ["COMPILED", "compiled"]
+__all__ = ["COMPILED", "compiled", "fma"]
 
 COMPILED = os.environ.get("DIGITACT_COMPILED", "1").strip() != "0" and importlib.util.find_spec("numba") is not None
 """Whether the loops run compiled (numba installed and not turned off by ``DIGITACT_COMPILED=0``)."""
@@ -40,6 +40,8 @@ class _Compiled:
         if dispatcher is None:
             from numba import njit
 
+            _register_fma()
+
             # error_model="numpy": a division by zero gives inf or NaN, as numpy's do.
             options = {"cache": True, "nogil": True, "error_model": "numpy"}
             dispatcher = self._dispatcher = njit(self._signature, **options)(self.py_func)
@@ -60,3 +62,43 @@ def compiled(signature: str, *, fallback: Callable | None = None) -> Callable[[C
         return _Compiled(function, signature)
 
     return decorate
+
+
+def fma(a: float, b: float, c: float) -> float:
+    """a·b + c rounded once (IEEE 754's fused multiply-add), as BLAS kernels accumulate a product's terms.
+    Compiled, the processor's instruction (LLVM's ``llvm.fma``); in plain Python, exact rationals rounded
+    once (slow: for tests of a loop's plain form)."""
+    from fractions import Fraction
+
+    return float(Fraction(a) * Fraction(b) + Fraction(c))
+
+
+_fma_registered = False
+
+
+def _register_fma() -> None:
+    """Teaches numba ``fma`` (once, when the first loop compiles): a call to LLVM's fused multiply-add."""
+    global _fma_registered
+    if _fma_registered:
+        return
+    from llvmlite import ir
+    from numba.core import types
+    from numba.extending import intrinsic, overload
+
+    @intrinsic
+    def _llvm_fma(typingctx, a, b, c):
+        signature = types.float64(types.float64, types.float64, types.float64)
+
+        def codegen(context, builder, sig, args):
+            double = ir.DoubleType()
+            function_type = ir.FunctionType(double, [double, double, double])
+            function = builder.module.declare_intrinsic("llvm.fma", [double], function_type)
+            return builder.call(function, args)
+
+        return signature, codegen
+
+    @overload(fma)
+    def _fma_overload(a, b, c):
+        return lambda a, b, c: _llvm_fma(float(a), float(b), float(c))
+
+    _fma_registered = True

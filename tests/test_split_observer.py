@@ -9,6 +9,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from digitact.clients.simulation.arm import simulate_arm
 from digitact.clients.simulation.sensors import SensorConfig, SensorModel, stream_sensor
+from digitact.service.estimation import chain_filter
 from digitact.service.estimation.chain_filter import (
     ChainFilter,
     acceleration_noise_gain,
@@ -62,6 +63,35 @@ def test_coefficients_for_a_block_of_steps_are_those_of_each_step_bit_for_bit():
     chain = ChainFilter(4, 30.0)
     chain.prepare([1e-3, 1.1e-3, 0.9e-3])
     assert set(chain._cache) == {1e-3, 1.1e-3, 0.9e-3}  # ready before any step asks
+
+
+@pytest.mark.parametrize("way", ["compiled", "plain", "step by step"])
+def test_a_run_of_steps_is_each_step_bit_for_bit(way, monkeypatch):
+    """``ChainFilter.run`` (a held block's filter, compiled) gives ``step``'s numbers: its coefficients by
+    the same operations, Φ @ x accumulated as numpy's BLAS does it (fused multiply-adds in order) at the
+    split observer's shape, step by step at a shape where BLAS accumulates otherwise. The split
+    observer's shape must run compiled here: else a real robot's held samples cost ~8 µs more each."""
+    if way == "compiled" and chain_filter.COMPILED:
+        message = "chain_run differs from numpy's BLAS here at the split observer's 4 x 14"
+        assert chain_filter.compiled_run_matches(4, 14), message
+    if way == "plain":
+        monkeypatch.setattr(chain_filter, "chain_run", chain_filter.chain_run.py_func)
+        monkeypatch.setattr(chain_filter, "compiled_run_matches", lambda order, channels: (order, channels) == (4, 14))
+    if way == "step by step":
+        monkeypatch.setattr(chain_filter, "compiled_run_matches", lambda order, channels: False)
+    rng = np.random.default_rng(11)
+    for trial in range(4 if way == "plain" else 40):
+        order, m = (4, 14) if trial % 2 == 0 else (int(rng.integers(3, 7)), int(rng.integers(1, 15)))
+        omega, n = float(rng.uniform(1.0, 400.0)), int(rng.integers(1, 6 if way == "plain" else 60))
+        steps = 1e-3 * rng.lognormal(0.0, 1.0, n)
+        inputs = rng.normal(size=(n, m)) * np.logspace(-2, 3, m)
+        stepped, run = ChainFilter(order, omega), ChainFilter(order, omega)
+        for chain in (stepped, run):
+            chain.reset(inputs[0] * 0.5)
+        expected = np.array([stepped.step(dt, u).copy() for dt, u in zip(steps.tolist(), inputs, strict=True)])
+        np.testing.assert_array_equal(run.run(steps, inputs), expected)
+        np.testing.assert_array_equal(run.state, stepped.state)
+        np.testing.assert_array_equal(run.last_input, stepped.last_input)
 
 
 def test_chain_derivatives_are_the_filter_applied_to_the_derivatives():

@@ -27,6 +27,8 @@ import math
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 
+from digitact.service.compiled import COMPILED, compiled, fma
+
 __all__ = [
     "ChainFilter",
     "acceleration_noise_gain",
@@ -163,6 +165,17 @@ class ChainFilter:
         computed = chain_coefficients_for_steps(self.order, self.omega, missing)
         cache.update(zip(missing, computed, strict=True))
 
+    def run(self, steps: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        """``step`` for each of ``steps`` (n,) [s] and ``inputs`` (n, m) in turn; returns the n states
+        (n, order, m), the filter left at the last. Compiled where that gives ``step``'s numbers bit for bit
+        on this machine for this shape (``compiled_run_matches``), else step by step."""
+        if self.state is None or not compiled_run_matches(self.order, inputs.shape[1]):
+            return np.array([self.step(dt, u).copy() for dt, u in zip(steps.tolist(), inputs, strict=True)])
+        states = np.empty((len(steps), self.order, inputs.shape[1]))
+        chain_run(self.order, self.omega, steps, self.state, self.last_input, inputs, states)
+        self.state, self.last_input = states[-1].copy(), inputs[-1].copy()
+        return states
+
     def step(self, dt: float, u: np.ndarray) -> np.ndarray:
         """Feeds ``u`` (m,), reached linearly over the ``dt`` [s] since the previous input; returns the state."""
         if self.state is None:
@@ -183,6 +196,85 @@ class ChainFilter:
     def derivatives(self, count: int = 3) -> np.ndarray:
         """(count, m): H[u], H[u̇], H[ü], … (at most ``order`` of them)."""
         return self.difference_matrix[:count] @ self.state
+
+
+@compiled("void(int64, float64, float64[:], float64[:, :], float64[:], float64[:, :], float64[:, :, :])")
+def chain_run(
+    order: int,
+    omega: float,
+    steps: np.ndarray,
+    state: np.ndarray,
+    last_input: np.ndarray,
+    inputs: np.ndarray,
+    states: np.ndarray,
+) -> None:
+    """``ChainFilter.step`` over a block, from ``state`` (order, m) and ``last_input`` (m,): the state after
+    each of ``steps`` (n,) [s] and ``inputs`` (n, m) into ``states`` (n, order, m). Each step's coefficients
+    by ``chain_coefficients``' operations in its order; Φ @ x as the BLAS kernel numpy calls accumulates it
+    (one fused multiply-add per term, in column order, from zero), then + g₀ u_old and + g₁ u_new, each
+    product rounded and added. So the same numbers, where the BLAS kernel accumulates so
+    (``compiled_run_matches`` checks)."""
+    m = state.shape[1]
+    c = np.empty(order)
+    gammas = np.empty(order + 1)
+    held = np.empty(order)
+    slope = np.empty(order)
+    for s in range(steps.shape[0]):
+        z = omega * steps[s]
+        decay = math.exp(-z)
+        c[0] = decay
+        for k in range(1, order):
+            c[k] = c[k - 1] * z / k
+        term, total = 1.0, 1.0
+        gammas[0] = 1.0 - decay * total
+        for k in range(1, order + 1):
+            term = term * (z / k)
+            total = total + term
+            gammas[k] = 1.0 - decay * total
+        for i in range(order):
+            slope[i] = gammas[i] - (i + 1) * gammas[i + 1] / z
+            held[i] = gammas[i] - slope[i]
+        u = inputs[s]
+        for i in range(order):
+            for j in range(m):
+                accumulated = 0.0
+                for k in range(order):
+                    previous = states[s - 1, k, j] if s > 0 else state[k, j]
+                    accumulated = fma(c[i - k] if k <= i else 0.0, previous, accumulated)
+                old = inputs[s - 1, j] if s > 0 else last_input[j]
+                accumulated = accumulated + held[i] * old
+                states[s, i, j] = accumulated + slope[i] * u[j]
+
+
+_run_matches: dict[tuple[int, int], bool] = {}
+
+
+def compiled_run_matches(order: int = 4, channels: int = 14) -> bool:
+    """Whether ``chain_run`` gives ``ChainFilter.step``'s numbers bit for bit here for a chain of ``order``
+    on ``channels``: checked once per process and shape on jittery steps of random inputs. BLAS picks its
+    kernel by machine and shape; it holds where the kernel accumulates the small product Φ @ x with fused
+    multiply-adds in order (OpenBLAS's Haswell kernel at the split observer's 4 × 14, measured). False
+    with the loops off."""
+    shape = (order, channels)
+    found = _run_matches.get(shape)
+    if found is None:
+        found = _run_matches[shape] = COMPILED and _check_run(order, channels)
+    return found
+
+
+def _check_run(order: int, channels: int) -> bool:
+    rng = np.random.default_rng(7)
+    n = 64
+    stepped = ChainFilter(order, 20.0)
+    stepped.reset(rng.normal(size=channels))
+    stepped.step(1e-3, rng.normal(size=channels))
+    start, last = stepped.state.copy(), stepped.last_input.copy()
+    steps = rng.uniform(2e-4, 1e-2, n)
+    inputs = rng.normal(size=(n, channels)) * np.logspace(-3, 3, channels)
+    expected = np.array([stepped.step(dt, u).copy() for dt, u in zip(steps.tolist(), inputs, strict=True)])
+    states = np.empty((n, order, channels))
+    chain_run(order, stepped.omega, steps, start, last, inputs, states)
+    return bool(np.array_equal(states, expected))
 
 
 def difference_matrix(order: int, omega: float) -> np.ndarray:

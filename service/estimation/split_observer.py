@@ -650,8 +650,9 @@ class SplitObserver(BatchObserver):
         if self._use_momentum:
             done = self._held_samples(batch, t, steps, out, motion)
         else:
-            self._chain.prepare([dt for dt in steps if dt <= self.config.max_gap_s])
             done = self._held_split_samples(batch, t, steps, out, motion)
+            if done < len(batch):  # the coefficients of the steps update takes (the held run needs none)
+                self._chain.prepare([dt for dt in steps[done:] if dt <= self.config.max_gap_s])
         if done == len(batch):
             return out, motion
         rest = batch[done:] if done else batch
@@ -664,9 +665,10 @@ class SplitObserver(BatchObserver):
         """How many leading samples of the batch the split estimator took at once, their τ̂_ext and
         motion weights (0) written into ``out`` and ``motion``: those that hold still near the keyframe
         while β stays 0 (the fast static path, nothing moving). ``update``'s numbers bit for bit: the
-        filters' recursions run sample by sample as there, the read-outs and M(q_key) â for the samples
-        together as stacked products (rounded as one product each). A sample that shows motion ends the
-        run; the filters are set back to the sample before it, which ``update`` then takes."""
+        filters' recursions run sample by sample as there (the chain's compiled: ``ChainFilter.run``),
+        the read-outs and M(q_key) â for the samples together as stacked products (rounded as one
+        product each). A sample that shows motion ends the run; the filters are set back to the sample
+        before it, which ``update`` then takes."""
         key, config = self.keyframe, self.config
         if (
             self._learning is not None
@@ -683,14 +685,11 @@ class SplitObserver(BatchObserver):
         start_state, start_input, fast = chain.state, chain.last_input, self._fast
         # The static torque and the filters' input, as update forms them (held near the keyframe: its τ_g).
         inputs = np.concatenate([batch.q[:n], -batch.tau_measured[:n] - key.gravity], axis=1)
-        states = []
-        for k in range(n):
-            chain.step(steps[k], inputs[k])
-            states.append(chain.state)
+        held_steps = np.array(steps[:n])
+        stacked = chain.run(held_steps, inputs)  # (n, order, 14): the state after each sample
         # The fast path's lag, compiled: 1 − e^{−gain·dt} per step, as update's.
         fasts = np.empty((n, NUM_JOINTS))
-        lag_run(fast, inputs[:, NUM_JOINTS:], np.array(steps[:n]), gain, fasts)
-        stacked = np.array(states)
+        lag_run(fast, inputs[:, NUM_JOINTS:], held_steps, gain, fasts)
         # Motion as _update_motion_weight tells it: v̂ and â with the lead, their largest joint.
         plain = np.abs(np.matmul(self._readout[1:3], stacked[:, :, :NUM_JOINTS])).max(axis=2).tolist()
         taken = n
@@ -702,7 +701,7 @@ class SplitObserver(BatchObserver):
             if taken == 0:
                 chain.state, chain.last_input = start_state, start_input
                 return 0
-            chain.state, chain.last_input = states[taken - 1], inputs[taken - 1].copy()
+            chain.state, chain.last_input = stacked[taken - 1].copy(), inputs[taken - 1].copy()
         kinematics = np.matmul(self._readout, stacked[:taken])[:, 2, :NUM_JOINTS]
         dynamic = np.matmul(key.mass_matrix(self._plant, self._context), kinematics[:, :, None])[:, :, 0]
         out[:taken] = fasts[:taken] + dynamic
