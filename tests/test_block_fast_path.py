@@ -154,3 +154,6 @@ def test_any_block_gets_the_same_answer_with_or_without_the_fast_path(case, with
         patched.setattr(samples_module, "_accepted_block", lambda *args: None)
         slow = _outcome(block, last_t, need_tau_measured, need_tau_ext, bounds)
     assert fast == slow
+    with monkeypatch.context() as patched:  # the compiled check's numpy form (the loops off) agrees too
+        patched.setattr(samples_module, "block_within", samples_module._block_within_numpy)
+        assert _outcome(block, last_t, need_tau_measured, need_tau_ext, bounds) == fast

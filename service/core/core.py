@@ -18,7 +18,7 @@ from digitact.service.core.errors import AlreadyExistsError, InvalidArgumentErro
 from digitact.service.core.fanout import EventHub, Subscription
 from digitact.service.core.motion_hint import CommandedMotion
 from digitact.service.core.redis_events import RedisEventHub, parse_event_id
-from digitact.service.core.samples import PhysicalRanges, check_channels
+from digitact.service.core.samples import PhysicalRanges, check_channels, warm_up_checks
 from digitact.service.core.session import REPLY_MODES, RobotSession
 from digitact.service.models import JOINT_NAMES, PAD_SURFACE_FRAME, RobotModel
 from digitact.service.recognition import quiet_run
@@ -81,6 +81,7 @@ class DigiTactCore:
         CommandedMotion(self.config.motion_hint)  # a bad commanded_step_rad is refused here, not at a robot's start
         self.warm_up()
         quiet_run.warm_up()  # once per process: the chain's compiled loops, before any robot streams
+        warm_up_checks()  # and the edge's
         # Digits are classified ahead in a thread of their own, so a robot's next messages (one sample
         # a millisecond after the flush hint) are fed meanwhile rather than queued behind 2–4 ms of it.
         self._ahead_pool = ThreadPoolExecutor(1, thread_name_prefix="digitact-ahead", initializer=self.warm_up)

@@ -4,12 +4,14 @@ A message's samples are checked and converted together, as (n, 7) arrays: one
 conversion per message, not per sample, on the path every robot sample takes.
 """
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from dataclasses import field as dataclass_field
 
 import numpy as np
 
+from digitact.service.compiled import compiled
 from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.models import NUM_JOINTS, RobotModel
 from digitact.service.samples import SampleBatch
@@ -253,9 +255,6 @@ def _accepted_block(
     if packed is None:
         return None
     t = packed.pop("t")
-    step_ok = last_t is None or t[0] - last_t >= MIN_STEP_S
-    if not (step_ok and np.abs(t).max() < MAX_ABS_TIME_S and (n == 1 or np.diff(t).min() >= MIN_STEP_S)):
-        return None  # NaN fails every comparison here too
     if "q" not in packed or (need_tau_measured and "tau_measured" not in packed):
         return None
     if need_tau_ext and "tau_ext" not in packed:
@@ -266,9 +265,47 @@ def _accepted_block(
     present = tuple(packed)
     lower, upper = _block_bounds(ranges, present)
     joined = np.concatenate(tuple(packed.values())).reshape(len(present), n, NUM_JOINTS)
-    if not ((joined >= lower) & (joined <= upper)).all():
+    if not block_within(t, math.nan if last_t is None else last_t, joined, lower, upper):
         return None
     return SampleBatch(t=t, **{name: values.reshape(n, NUM_JOINTS) for name, values in packed.items()})
+
+
+def _block_within_numpy(t: np.ndarray, last_t: float, joined: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+    """``block_within`` in numpy (the compiled loops off)."""
+    step_ok = math.isnan(last_t) or t[0] - last_t >= MIN_STEP_S
+    if not (step_ok and np.abs(t).max() < MAX_ABS_TIME_S and (t.size == 1 or np.diff(t).min() >= MIN_STEP_S)):
+        return False  # NaN fails every comparison here too
+    return bool(((joined >= lower) & (joined <= upper)).all())
+
+
+@compiled(
+    "boolean(float64[:], float64, float64[:, :, :], float64[:, :, :], float64[:, :, :])", fallback=_block_within_numpy
+)
+def block_within(t: np.ndarray, last_t: float, joined: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+    """Whether a block passes every check of its values at once: times within ±``MAX_ABS_TIME_S``, each
+    at least ``MIN_STEP_S`` after the one before (``last_t``, NaN for none, before the first), and every
+    value of ``joined`` (fields, n, 7) within its field's and joint's [lower, upper] (fields, 1, 7). NaN
+    fails every comparison. One compiled pass instead of eight numpy calls on a message's small arrays."""
+    for i in range(t.shape[0]):
+        if not (-MAX_ABS_TIME_S < t[i] < MAX_ABS_TIME_S):
+            return False
+        previous = t[i - 1] if i > 0 else last_t
+        if (i > 0 or last_t == last_t) and not (t[i] - previous >= MIN_STEP_S):
+            return False
+    for f in range(joined.shape[0]):
+        for k in range(joined.shape[1]):
+            for j in range(joined.shape[2]):
+                value = joined[f, k, j]
+                if not (lower[f, 0, j] <= value <= upper[f, 0, j]):
+                    return False
+    return True
+
+
+def warm_up_checks() -> None:
+    """Compiles ``block_within`` (or loads it from numba's cache) now, not on a robot's first message."""
+    block_within(
+        np.zeros(1), math.nan, np.zeros((1, 1, NUM_JOINTS)), np.zeros((1, 1, NUM_JOINTS)), np.ones((1, 1, NUM_JOINTS))
+    )
 
 
 _PACKED_FIELD_NAMES = {1: "t", 2: "q", 3: "v", 4: "tau_measured", 5: "tau_ext", 6: "q_commanded"}
