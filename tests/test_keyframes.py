@@ -205,3 +205,34 @@ def test_held_samples_of_the_split_estimator_are_computed_at_once(model, stroke_
     log = sensed(stroke_log, kind, 1000.0, seed=5)
     whole = SampleBatch(log["t"], log["q"], log.get("v"), log["tau_measured"])
     assert _shortcut_against_one_by_one(model, whole, monkeypatch, SplitObserver, "_held_split_samples", "split") > 0.5
+
+
+@pytest.mark.parametrize("way", ["compiled", "plain", "numpy"])
+@pytest.mark.parametrize("with_v", [True, False])
+def test_near_prefix_is_near_row_after_row(way, with_v, monkeypatch):
+    """``near_prefix`` (the rows clearly near at once, compiled) answers as ``near`` called row by row,
+    also for rows within rounding of either bound, NaN and infinite rows."""
+    from digitact.service.estimation import keyframes
+
+    forms = {"plain": keyframes.clearly_near_rows.py_func, "numpy": keyframes._clearly_near_rows_numpy}
+    if way in forms:
+        monkeypatch.setattr(keyframes, "clearly_near_rows", forms[way])
+    rng = np.random.default_rng(5)
+    bound, speed = 1e-4, 0.02
+    for _ in range(400):
+        key = Keyframe(bound, speed)
+        key.move_to(rng.normal(size=7))
+        n = int(rng.integers(1, 12))
+        direction = rng.normal(size=(n, 7))
+        direction /= np.linalg.norm(direction, axis=1)[:, None]
+        # Mostly inside, some within 1e-9 of the bound (inside or out: near itself decides), beyond it, NaN.
+        radius = np.where(rng.random(n) < 0.85, rng.uniform(0, 0.9, n), rng.choice([1 - 1e-11, 1.0, 1 + 1e-11, 1.5], n))
+        q = key.q + direction * (bound * radius)[:, None]
+        v = rng.normal(size=(n, 7)) * 1e-3
+        v[rng.random(n) < 0.05] *= speed / 1e-3 / np.linalg.norm(v[0])
+        if rng.random() < 0.1:
+            (q if rng.random() < 0.5 else v)[rng.integers(n), rng.integers(7)] = rng.choice([np.nan, np.inf])
+        expected = 0
+        while expected < n and Keyframe.near(key, q[expected], v[expected] if with_v else None):
+            expected += 1
+        assert key.near_prefix(q, v if with_v else None) == expected

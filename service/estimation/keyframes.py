@@ -14,7 +14,9 @@ there on the iiwa), the filtered joint speeds within it for the split estimator.
 
 import numpy as np
 
-__all__ = ["Keyframe"]
+from digitact.service.compiled import compiled
+
+__all__ = ["Keyframe", "clearly_near_rows"]
 
 
 class Keyframe:
@@ -65,28 +67,26 @@ class Keyframe:
 
     def near_prefix(self, q: np.ndarray, v: np.ndarray | None = None) -> int:
         """How many leading rows of the (n, 7) ``q`` and ``v`` ``near`` would take as near, row after
-        row, without counting them (``count_near`` does). The norms are summed for all rows at once,
-        which may round differently from ``near``'s dot products in the last bit, so a row within 1e-9
-        of a bound is decided by ``near``'s own arithmetic."""
+        row, without counting them (``count_near`` does). The rows clearly near (``clearly_near_rows``,
+        compiled: sums that may round differently from ``near``'s dot products in the last bit, held to
+        bounds 1e-9 inside ``near``'s) are taken at once; the first row that is not is decided by
+        ``near``'s own arithmetic, and the scan goes on past it if it is near after all."""
         key = self.q
         if key is None or self._off:
             return 0
-        band_low, band_high = 1.0 - 1e-9, 1.0 + 1e-9
-        # The speed as near() tests it (it fails above the bound: a NaN passes), then the distance
-        # (it passes within the bound: a NaN fails).
-        ok = np.ones(len(q), dtype=bool)
-        if v is not None:
-            speed2 = np.einsum("ij,ij->i", v, v)
-            ok = ~(speed2 > self._speed2 * band_low)
-            for i in np.flatnonzero(~ok & ~(speed2 > self._speed2 * band_high)).tolist():
-                ok[i] = not v[i] @ v[i] > self._speed2
-        moved = q - key
-        distance2 = np.einsum("ij,ij->i", moved, moved)
-        close = distance2 <= self._tolerance2 * band_low
-        for i in np.flatnonzero(~close & (distance2 <= self._tolerance2 * band_high)).tolist():
-            close[i] = moved[i] @ moved[i] <= self._tolerance2
-        ok &= close
-        return len(ok) if ok.all() else int(np.argmin(ok))
+        n, start = len(q), 0
+        speed_bound, distance_bound = self._speed2 * (1.0 - 1e-9), self._tolerance2 * (1.0 - 1e-9)
+        has_v = v is not None
+        while True:
+            rows = q[start:]
+            start += clearly_near_rows(rows, key, v[start:] if has_v else rows, has_v, speed_bound, distance_bound)
+            if start == n:
+                return n
+            # Near the bound (or beyond it, or not a number): near's own arithmetic decides.
+            moved = q[start] - key
+            if (has_v and v[start] @ v[start] > self._speed2) or not moved @ moved <= self._tolerance2:
+                return start
+            start += 1
 
     def count_near(self, asked: int, near: int) -> None:
         """Counts ``asked`` ``near`` calls, ``near`` of which reused the keyframe (``near_prefix``)."""
@@ -109,3 +109,38 @@ class Keyframe:
     def reuse_fraction(self) -> float:
         """The fraction of samples that reused the keyframe (0 before any)."""
         return self.reused / self.samples if self.samples else 0.0
+
+
+def _clearly_near_rows_numpy(
+    q: np.ndarray, key: np.ndarray, v: np.ndarray, has_v: bool, speed_bound: float, distance_bound: float
+) -> int:
+    """``clearly_near_rows`` in numpy (the compiled loops off)."""
+    ok = ~(np.einsum("ij,ij->i", v, v) > speed_bound) if has_v else np.ones(len(q), dtype=bool)
+    moved = q - key
+    ok &= np.einsum("ij,ij->i", moved, moved) <= distance_bound
+    return len(ok) if ok.all() else int(np.argmin(ok))
+
+
+@compiled(
+    "int64(float64[:, :], float64[:], float64[:, :], boolean, float64, float64)", fallback=_clearly_near_rows_numpy
+)
+def clearly_near_rows(
+    q: np.ndarray, key: np.ndarray, v: np.ndarray, has_v: bool, speed_bound: float, distance_bound: float
+) -> int:
+    """How many leading rows of ``q`` (n, 7) lie within ``distance_bound`` (squared norm) of ``key`` with,
+    if ``has_v``, the row of ``v`` within ``speed_bound`` (squared norm; a NaN speed passes it, a NaN
+    distance fails): the rows ``Keyframe.near_prefix`` takes without a second look."""
+    for i in range(q.shape[0]):
+        if has_v:
+            speed2 = 0.0
+            for j in range(v.shape[1]):
+                speed2 += v[i, j] * v[i, j]
+            if speed2 > speed_bound:
+                return i
+        distance2 = 0.0
+        for j in range(q.shape[1]):
+            moved = q[i, j] - key[j]
+            distance2 += moved * moved
+        if not distance2 <= distance_bound:
+            return i
+    return q.shape[0]

@@ -26,6 +26,7 @@ import numpy as np
 
 from digitact.service.compiled import COMPILED, compiled
 from digitact.service.estimation.chain_filter import compiled_run_matches
+from digitact.service.estimation.keyframes import clearly_near_rows
 from digitact.service.filters import lag_run
 
 __all__ = ["COMPILED", "advance_quiet", "warm_up"]
@@ -254,13 +255,15 @@ advance_quiet = compiled(
 
 def warm_up() -> None:
     """Compiles the chain's loops (or loads them from numba's cache) now: ``advance_quiet`` with a run of
-    one idle sample, ``filters.lag_run`` with one step, ``chain_filter.chain_run`` (with its check). A
-    server does it at startup, not on a robot's first block (the first compile takes seconds)."""
+    one idle sample, ``filters.lag_run`` with one step, ``chain_filter.chain_run`` (with its check) and
+    ``keyframes.clearly_near_rows``. A server does it at startup, not on a robot's first block (the first
+    compile takes seconds)."""
     global _warm
     if _warm or not COMPILED:
         return
     lag_run(np.zeros(NUM_JOINTS), np.zeros((1, NUM_JOINTS)), np.full(1, 1e-3), 1.0, np.zeros((1, NUM_JOINTS)))
     compiled_run_matches()  # compiles the chain filter's run, and checks it against numpy's BLAS here
+    clearly_near_rows(np.zeros((1, NUM_JOINTS)), np.zeros(NUM_JOINTS), np.zeros((1, NUM_JOINTS)), True, 1.0, 1.0)
     channels = 13
     state, params = np.zeros(STATE_SIZE), np.zeros(PARAMS_SIZE)
     state[S_UNTIL_RESUM] = 2.0
