@@ -7,9 +7,12 @@ parsing, the edge's checks, the conversions and the replies cost on top of the c
 spends beyond this (``service_throughput.py``'s CPU per robot-sample) is gRPC's per-message work.
 
 With ``--commanded`` every message also carries ``q_commanded`` (the held arm's constant commanded
-position, as a robot streams it): what its checks and the motion-hint rule add at the edge.
+position, as a robot streams it): what its checks and the motion-hint rule add at the edge. With
+``--stream`` the session is streamed as a real robot's sensors report it (``service_throughput.py``'s
+``--stream``: link-side torques with noise, encoder noise, a jittered clock; ``noisy_v`` a controller's
+noisy v, ``no_v`` none, which the split estimator takes).
 
-    python benchmarks/feed_cost.py [--batch 10] [--seconds 12] [--commanded]
+    python benchmarks/feed_cost.py [--batch 10] [--seconds 12] [--commanded] [--stream noisy_v]
 """
 
 import argparse
@@ -17,9 +20,10 @@ import json
 import time
 
 import numpy as np
-from service_throughput import messages_for  # benchmarks/ is on sys.path when this script runs
+from service_throughput import messages_for, sensed_log  # benchmarks/ is on sys.path when this script runs
 
 from digitact.clients.simulation.scenarios import home_pose
+from digitact.clients.simulation.sensors import STREAM_KINDS
 from digitact.clients.simulation.sessions import fast_session_log
 from digitact.service.api.hosts import LocalSessionHost
 from digitact.service.core.config import ServiceConfig
@@ -35,9 +39,17 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=10)
     parser.add_argument("--seconds", type=float, default=12.0)
     parser.add_argument("--commanded", action="store_true", help="messages carry q_commanded too")
+    parser.add_argument(
+        "--stream",
+        choices=["simulated", *STREAM_KINDS],
+        default="simulated",
+        help="the simulator's own stream (default), or as a robot streaming this kind reports it",
+    )
     args = parser.parse_args()
     model = RobotModel()
     log = fast_session_log(home_pose(model), [1, 2, 3], seed=3)[0]
+    if args.stream != "simulated":
+        log = sensed_log(log, args.stream, seed=1)
     messages = messages_for(log, args.batch, args.seconds, 0)
     if args.commanded:
         for message in messages:
@@ -74,11 +86,14 @@ def main() -> None:
     print(f"  samples the chain took in quiet runs:         {100 * quiet_share:6.1f} %")
     figures = {"batch": args.batch, "samples": samples, "feed_us": fed_us, "chain_us": chain_us}
     figures["quiet_share"] = round(quiet_share, 4)
-    print(json.dumps(figures | {"commanded": args.commanded}))
+    print(json.dumps(figures | {"commanded": args.commanded, "stream": args.stream}))
 
 
-def columns(values, n: int) -> np.ndarray:
-    """A repeated field as a float array: (n,) for one value per sample, else (n, values / n)."""
+def columns(values, n: int) -> np.ndarray | None:
+    """A repeated field as a float array: (n,) for one value per sample, else (n, values / n); None
+    for an empty one (a stream without v)."""
+    if len(values) == 0:
+        return None
     array = np.asarray(values, float)
     return array if array.size == n else array.reshape(n, -1)
 
