@@ -65,16 +65,30 @@ def test_coefficients_for_a_block_of_steps_are_those_of_each_step_bit_for_bit():
     assert set(chain._cache) == {1e-3, 1.1e-3, 0.9e-3}  # ready before any step asks
 
 
+MEASURED_FMA_KERNELS = {"Haswell", "Zen"}
+"""OpenBLAS kernels whose small products ``chain_run`` was measured to reproduce (an AMD EPYC, 2026-12-25;
+Zen runs Haswell's). On another (Sandybridge's has no fused multiply-add) the run steps in numpy."""
+
+
+def _blas_kernels() -> set[str]:
+    from threadpoolctl import threadpool_info
+
+    return {str(info.get("architecture")) for info in threadpool_info() if info.get("internal_api") == "openblas"}
+
+
 @pytest.mark.parametrize("way", ["compiled", "plain", "step by step"])
 def test_a_run_of_steps_is_each_step_bit_for_bit(way, monkeypatch):
     """``ChainFilter.run`` (a held block's filter, compiled) gives ``step``'s numbers: its coefficients by
     the same operations, Φ @ x accumulated as numpy's BLAS does it (fused multiply-adds in order) at the
-    split observer's shape, step by step at a shape where BLAS accumulates otherwise. The split
-    observer's shape must run compiled here: else a real robot's held samples cost ~8 µs more each."""
-    if way == "compiled" and chain_filter.COMPILED:
+    split observer's shape, step by step at a shape or on a machine where BLAS accumulates otherwise.
+    On the kernels measured the split observer's shape must run compiled: else a real robot's held
+    samples cost ~8 µs more each."""
+    if way == "compiled" and chain_filter.COMPILED and _blas_kernels() <= MEASURED_FMA_KERNELS:
         message = "chain_run differs from numpy's BLAS here at the split observer's 4 x 14"
         assert chain_filter.compiled_run_matches(4, 14), message
     if way == "plain":
+        if not _blas_kernels() <= MEASURED_FMA_KERNELS:
+            pytest.skip(f"the plain loop mirrors the kernels measured, not {sorted(_blas_kernels())}")
         monkeypatch.setattr(chain_filter, "chain_run", chain_filter.chain_run.py_func)
         monkeypatch.setattr(chain_filter, "compiled_run_matches", lambda order, channels: (order, channels) == (4, 14))
     if way == "step by step":
