@@ -57,6 +57,7 @@ def run(model, digit_model, log: dict, cut: int) -> dict:
         estimates.append(np.c_[block.raw, block.residual])
         touching.append(recognizer.touching.copy())
         links.append(recognizer.contact_links())
+        assert recognizer.last_contact_link() == int(links[-1][-1])  # what a last_sample reply carries
     events += [event.as_dict() for event in recognizer.finish()]
     pipeline = recognizer.pipeline
     return {

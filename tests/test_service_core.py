@@ -293,6 +293,28 @@ def test_a_session_refuses_an_absurd_sample_and_goes_on_with_good_ones(core, q_h
 # --- a non-finite estimate is never sent: the estimator restarts ------------------------------------------
 
 
+@pytest.mark.parametrize("field", ["tau_ext", "wrench", "residual"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_an_estimate_is_finite_only_when_every_number_is(field, bad):
+    from digitact.service.estimation.estimator import ContactEstimate
+
+    def estimate(**values):
+        numbers = {"tau_ext": np.full(7, 0.5), "wrench": np.full(6, -2.0), "residual": 0.1} | values
+        return ContactEstimate(1.0, **numbers, contact_point=(0.0, 0.0), contact_link=-1)
+
+    assert estimate().is_finite()
+    # Finite numbers whose sum overflows (the one-sum shortcut's blind spot: beyond any arm's) are finite.
+    with np.errstate(over="ignore"):
+        assert estimate(tau_ext=np.full(7, 1e308), wrench=np.full(6, 1e308)).is_finite()
+    value = getattr(estimate(), field)
+    if isinstance(value, np.ndarray):
+        value = value.copy()
+        value[3] = bad
+    else:
+        value = bad
+    assert not estimate(**{field: value}).is_finite()
+
+
 def _poison_once(observer, from_row: int = 0):
     """Makes the observer's step give NaN once, at the ``from_row``-th sample from now (as a state gone
     bad would); the samples after it are its own again."""

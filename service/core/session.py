@@ -115,7 +115,7 @@ class RobotSession:
             return [block.estimate(k, contact_link=int(links[k])) for k in range(len(block)) if finite[k]]
         if self.reply_mode == "last_sample":
             last = self.recognizer.last_estimate
-            return [last.with_contact_link(int(self.recognizer.contact_links()[-1]))] if last.is_finite() else []
+            return [last.with_contact_link(self.recognizer.last_contact_link())] if last.is_finite() else []
         return []
 
     @property

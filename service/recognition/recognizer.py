@@ -188,6 +188,15 @@ class DigitRecognizer:
         self._ahead = (segment, prediction)
         self.classified_ahead += 1
 
+    def last_contact_link(self) -> int:
+        """``contact_links()[-1]`` without the array: the chain's word on the last call's last sample."""
+        touching = self.touching
+        if not (len(touching) and touching[-1]):
+            return NO_CONTACT
+        if self.pipeline.segmenter.in_contact:
+            return UNKNOWN_CONTACT if self._place is None else int(self._place)
+        return int(_known(self.last_touch_link))
+
     @property
     def last_estimate(self) -> ContactEstimate | None:
         """The last sample's estimate (None before any)."""
