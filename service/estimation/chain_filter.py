@@ -166,7 +166,7 @@ class ChainFilter:
         cache.update(zip(missing, computed, strict=True))
 
     def run(self, steps: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-        """``step`` for each of ``steps`` (n,) [s] and ``inputs`` (n, m) in turn; returns the n states
+        """``step`` for each of ``steps`` (n,) [s, each > 0] and ``inputs`` (n, m) in turn; returns the n states
         (n, order, m), the filter left at the last. Compiled where that gives ``step``'s numbers bit for bit
         on this machine for this shape (``compiled_run_matches``), else step by step."""
         if self.state is None or not compiled_run_matches(self.order, inputs.shape[1]):
