@@ -54,8 +54,7 @@ WORKDIR /var/lib/digitact
 # The chain's compiled loops (numba, service/compiled.py), compiled into the image as the user that runs
 # it: a container then loads them at startup (~0.4 s) instead of compiling them (seconds). Should that
 # fail, the image still works: the loops then compile on the server's first start.
-RUN python3 -c "from digitact.service.recognition import quiet_run; from digitact.service.core import samples; \
-quiet_run.warm_up(); samples.warm_up_checks()" \
+RUN python3 -c "import digitact.service.core.core; from digitact.service import compiled; compiled.warm_up()" \
     || echo "the compiled loops were not compiled into the image: they compile at the first start"
 EXPOSE 50051
 # Non-loopback addresses need TLS and a token: mount them at /run/secrets/ (tls.crt, tls.key, token,

@@ -15,9 +15,10 @@ and the chain runs the per-sample numpy code the loops stand for (the same numbe
 
 import importlib.util
 import os
+import threading
 from collections.abc import Callable
 
-__all__ = ["COMPILED", "compiled", "fma"]
+__all__ = ["COMPILED", "compiled", "fma", "warm_up", "warms_up"]
 
 COMPILED = os.environ.get("DIGITACT_COMPILED", "1").strip() != "0" and importlib.util.find_spec("numba") is not None
 """Whether the loops run compiled (numba installed and not turned off by ``DIGITACT_COMPILED=0``)."""
@@ -62,6 +63,28 @@ def compiled(signature: str, *, fallback: Callable | None = None) -> Callable[[C
         return _Compiled(function, signature)
 
     return decorate
+
+
+_warm_ups: list[Callable[[], None]] = []
+_warm_lock = threading.Lock()
+
+
+def warms_up(function: Callable[[], None]) -> Callable[[], None]:
+    """A decorator: ``function`` (no arguments) calls its module's compiled loops once, so ``warm_up``
+    compiles them (or loads them from numba's cache). Returns it unchanged."""
+    _warm_ups.append(function)
+    return function
+
+
+def warm_up() -> None:
+    """Compiles (or loads) every compiled loop of the modules imported so far, each module's once per
+    process: a server does it at startup, not on a robot's first block (a first compile takes seconds).
+    Nothing with the loops off."""
+    if not COMPILED:
+        return
+    with _warm_lock:
+        while _warm_ups:
+            _warm_ups.pop(0)()
 
 
 def fma(a: float, b: float, c: float) -> float:

@@ -6,7 +6,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.signal import lfilter
 
-from digitact.service.compiled import compiled
+from digitact.service.compiled import compiled, warms_up
 
 __all__ = ["first_order_run", "lag_run"]
 
@@ -69,3 +69,8 @@ def lag_run(start: np.ndarray, values: np.ndarray, steps: np.ndarray, rate: floa
         for c in range(channels):
             previous = out[k - 1, c] if k > 0 else start[c]
             out[k, c] = previous + weight * (values[k, c] - previous)
+
+
+@warms_up
+def _warm_up_lag_run() -> None:
+    lag_run(np.zeros(7), np.zeros((1, 7)), np.full(1, 1e-3), 1.0, np.zeros((1, 7)))

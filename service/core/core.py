@@ -12,16 +12,16 @@ import numpy as np
 import torch
 
 from digitact import __version__
+from digitact.service import compiled
 from digitact.service.core.commands import Command, CommandInbox, CommandRouter
 from digitact.service.core.config import EVENT_BACKENDS, EventsConfig, LimitsConfig, ServiceConfig
 from digitact.service.core.errors import AlreadyExistsError, InvalidArgumentError, ResourceExhaustedError
 from digitact.service.core.fanout import EventHub, Subscription
 from digitact.service.core.motion_hint import CommandedMotion
 from digitact.service.core.redis_events import RedisEventHub, parse_event_id
-from digitact.service.core.samples import PhysicalRanges, check_channels, warm_up_checks
+from digitact.service.core.samples import PhysicalRanges, check_channels
 from digitact.service.core.session import REPLY_MODES, RobotSession
 from digitact.service.models import JOINT_NAMES, PAD_SURFACE_FRAME, RobotModel
-from digitact.service.recognition import quiet_run
 from digitact.service.recognition.default_model import default_model_dir
 from digitact.service.recognition.model import DigitModel
 from digitact.service.recognition.online import CHANNEL_NAMES
@@ -80,8 +80,7 @@ class DigiTactCore:
         self.ranges = PhysicalRanges.from_model(self.robot_model)
         CommandedMotion(self.config.motion_hint)  # a bad commanded_step_rad is refused here, not at a robot's start
         self.warm_up()
-        quiet_run.warm_up()  # once per process: the chain's compiled loops, before any robot streams
-        warm_up_checks()  # and the edge's
+        compiled.warm_up()  # once per process: the chain's and the edge's loops, before any robot streams
         # Digits are classified ahead in a thread of their own, so a robot's next messages (one sample
         # a millisecond after the flush hint) are fed meanwhile rather than queued behind 2–4 ms of it.
         self._ahead_pool = ThreadPoolExecutor(1, thread_name_prefix="digitact-ahead", initializer=self.warm_up)

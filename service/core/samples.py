@@ -11,7 +11,7 @@ from dataclasses import field as dataclass_field
 
 import numpy as np
 
-from digitact.service.compiled import compiled
+from digitact.service.compiled import compiled, warms_up
 from digitact.service.core.errors import InvalidArgumentError
 from digitact.service.models import NUM_JOINTS, RobotModel
 from digitact.service.samples import SampleBatch
@@ -301,8 +301,8 @@ def block_within(t: np.ndarray, last_t: float, joined: np.ndarray, lower: np.nda
     return True
 
 
-def warm_up_checks() -> None:
-    """Compiles ``block_within`` (or loads it from numba's cache) now, not on a robot's first message."""
+@warms_up
+def _warm_up_block_within() -> None:
     block_within(
         np.zeros(1), math.nan, np.zeros((1, 1, NUM_JOINTS)), np.zeros((1, 1, NUM_JOINTS)), np.ones((1, 1, NUM_JOINTS))
     )

@@ -27,7 +27,7 @@ import math
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 
-from digitact.service.compiled import COMPILED, compiled, fma
+from digitact.service.compiled import COMPILED, compiled, fma, warms_up
 
 __all__ = [
     "ChainFilter",
@@ -249,6 +249,7 @@ def chain_run(
 _run_matches: dict[tuple[int, int], bool] = {}
 
 
+@warms_up  # compiles the run and checks it at the split observer's shape
 def compiled_run_matches(order: int = 4, channels: int = 14) -> bool:
     """Whether ``chain_run`` gives ``ChainFilter.step``'s numbers bit for bit here for a chain of ``order``
     on ``channels``: checked once per process and shape on jittery steps of random inputs. BLAS picks its

@@ -14,7 +14,7 @@ there on the iiwa), the filtered joint speeds within it for the split estimator.
 
 import numpy as np
 
-from digitact.service.compiled import compiled
+from digitact.service.compiled import compiled, warms_up
 
 __all__ = ["Keyframe", "clearly_near_rows"]
 
@@ -144,3 +144,8 @@ def clearly_near_rows(
         if not distance2 <= distance_bound:
             return i
     return q.shape[0]
+
+
+@warms_up
+def _warm_up_clearly_near_rows() -> None:
+    clearly_near_rows(np.zeros((1, 7)), np.zeros(7), np.zeros((1, 7)), True, 1.0, 1.0)

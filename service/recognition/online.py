@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from digitact.service import compiled
 from digitact.service.estimation.estimator import ContactEstimator, EstimateBlock, EstimatorConfig
 from digitact.service.estimation.isolation import NO_CONTACT, PAD_CONTACT, isolate_contact
 from digitact.service.logs import RobotLog
@@ -185,7 +186,7 @@ class OnlinePipeline:
         self._joint_threshold = np.asarray(self.config.estimator.isolation.joint_threshold_nm, float)
         self._joint_threshold2 = self._joint_threshold**2
         self._quiet_params = _quiet_params(self.config)
-        quiet_run.warm_up()  # compiled (or loaded) here, not on the stream's first block
+        compiled.warm_up()  # the chain's loops compiled (or loaded) here, not on the stream's first block
         self.reset()
 
     def reset(self) -> None:

@@ -16,20 +16,17 @@ fused multiply-adds, no reassociation: ``service.compiled``); tests/test_quiet_r
 the chain with and without quiet runs, and the compiled loop against the plain one.
 
 numba compiles the loop on its first use in a process (about 12 s on this machine) and caches it
-beside this file (``__pycache__``); a later process loads it in about 0.4 s. ``warm_up`` does that at
-a server's startup.
+beside this file (``__pycache__``); a later process loads it in about 0.4 s. ``compiled.warm_up`` does
+that at a server's startup.
 """
 
 import math
 
 import numpy as np
 
-from digitact.service.compiled import COMPILED, compiled
-from digitact.service.estimation.chain_filter import compiled_run_matches
-from digitact.service.estimation.keyframes import clearly_near_rows
-from digitact.service.filters import lag_run
+from digitact.service.compiled import COMPILED, compiled, warms_up
 
-__all__ = ["COMPILED", "advance_quiet", "warm_up"]
+__all__ = ["COMPILED", "advance_quiet"]
 
 # Indices into the state vectors the caller packs (see OnlinePipeline._advance_quiet).
 B_HEAD, B_SPLIT, B_TAIL, B_READY = 0, 1, 2, 3
@@ -253,17 +250,9 @@ advance_quiet = compiled(
 )(_advance_quiet)
 
 
-def warm_up() -> None:
-    """Compiles the chain's loops (or loads them from numba's cache) now: ``advance_quiet`` with a run of
-    one idle sample, ``filters.lag_run`` with one step, ``chain_filter.chain_run`` (with its check) and
-    ``keyframes.clearly_near_rows``. A server does it at startup, not on a robot's first block (the first
-    compile takes seconds)."""
-    global _warm
-    if _warm or not COMPILED:
-        return
-    lag_run(np.zeros(NUM_JOINTS), np.zeros((1, NUM_JOINTS)), np.full(1, 1e-3), 1.0, np.zeros((1, NUM_JOINTS)))
-    compiled_run_matches()  # compiles the chain filter's run, and checks it against numpy's BLAS here
-    clearly_near_rows(np.zeros((1, NUM_JOINTS)), np.zeros(NUM_JOINTS), np.zeros((1, NUM_JOINTS)), True, 1.0, 1.0)
+@warms_up
+def _warm_up_advance_quiet() -> None:
+    """``advance_quiet`` with a run of one idle sample."""
     channels = 13
     state, params = np.zeros(STATE_SIZE), np.zeros(PARAMS_SIZE)
     state[S_UNTIL_RESUM] = 2.0
@@ -276,7 +265,3 @@ def warm_up() -> None:
         np.zeros(NUM_JOINTS), np.ones(NUM_JOINTS), np.ones(NUM_JOINTS),
         np.zeros(1), np.zeros((1, channels)), np.zeros((1, NUM_JOINTS)), state, params,
     )  # fmt: skip
-    _warm = True
-
-
-_warm = False
