@@ -303,7 +303,7 @@ def test_an_estimate_is_finite_only_when_every_number_is(field, bad):
         return ContactEstimate(1.0, **numbers, contact_point=(0.0, 0.0), contact_link=-1)
 
     assert estimate().is_finite()
-    # Finite numbers whose sum overflows (the one-sum shortcut's blind spot: beyond any arm's) are finite.
+    # Finite numbers whose sum would overflow (beyond any arm's) are finite too.
     with np.errstate(over="ignore"):
         assert estimate(tau_ext=np.full(7, 1e308), wrench=np.full(6, 1e308)).is_finite()
     value = getattr(estimate(), field)

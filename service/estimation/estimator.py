@@ -91,9 +91,6 @@ class ContactEstimate:
 
     def is_finite(self) -> bool:
         """Whether τ_ext, the wrench and the residual are all finite numbers."""
-        # One sum first (finite numbers of a robot's size never add up to inf or NaN), the exact test if not.
-        if math.isfinite(float(self.tau_ext.sum() + self.wrench.sum() + self.residual)):
-            return True
         return bool(np.isfinite(self.tau_ext).all() and np.isfinite(self.wrench).all() and np.isfinite(self.residual))
 
     @property

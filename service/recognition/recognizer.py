@@ -126,11 +126,14 @@ class DigitRecognizer:
         touching = self.touching
         links = np.full(len(touching), NO_CONTACT)
         if touching.any():
-            if self.pipeline.segmenter.in_contact:
-                links[touching] = UNKNOWN_CONTACT if self._place is None else self._place
-            else:
-                links[touching] = _known(self.last_touch_link)
+            links[touching] = self._touched_link()
         return links
+
+    def _touched_link(self) -> int:
+        """The place the events give the touched samples of the last call (``contact_links``)."""
+        if self.pipeline.segmenter.in_contact:
+            return UNKNOWN_CONTACT if self._place is None else int(self._place)
+        return int(_known(self.last_touch_link))
 
     @property
     def settled_place(self) -> int | None:
@@ -191,11 +194,7 @@ class DigitRecognizer:
     def last_contact_link(self) -> int:
         """``contact_links()[-1]`` without the array: the chain's word on the last call's last sample."""
         touching = self.touching
-        if not (len(touching) and touching[-1]):
-            return NO_CONTACT
-        if self.pipeline.segmenter.in_contact:
-            return UNKNOWN_CONTACT if self._place is None else int(self._place)
-        return int(_known(self.last_touch_link))
+        return self._touched_link() if len(touching) and touching[-1] else NO_CONTACT
 
     @property
     def last_estimate(self) -> ContactEstimate | None:
