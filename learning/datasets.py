@@ -11,11 +11,13 @@ The dataset records how its segments were made (``FEATURES``). When that changes
 ``cached_dataset`` runs the chain again over the stored session logs instead of simulating again.
 """
 
+import hashlib
 import json
 import multiprocessing
 import os
 import threading
 import time
+import zipfile
 from collections import Counter
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -233,8 +235,57 @@ class _SessionJob:
     perturbation: ModelPerturbation | None
 
 
+def _job_labels(job: _SessionJob) -> dict[str, np.ndarray]:
+    """What ``job``'s session file labels it with: the plan's labels, the kind of stream and its rate,
+    the model error, and ``job_key``, which says what the file was simulated from (``_job_key``)."""
+    labels = session_labels(job.plan) | {
+        "stream_kind": np.array(job.stream),
+        "stream_rate_hz": np.array(job.sensor.rate_hz),
+    }
+    if job.perturbation is not None:
+        labels["model_error_true"] = job.perturbation.as_array()
+    return labels | {"job_key": np.array(_job_key(job, labels))}
+
+
+def _job_key(job: _SessionJob, labels: dict[str, np.ndarray]) -> str:
+    """SHA-256 over everything a session is simulated from that is known before simulating it: the
+    dataset's spec, the session's index, sensors and sensor seed, and its labels (the plan drawn)."""
+    digest = hashlib.sha256()
+    header = {
+        "spec": _jsonable(asdict(job.spec)),
+        "index": job.index,
+        "sensor": _jsonable(asdict(job.sensor)),
+        "sensor_seed": job.sensor_seed,
+    }
+    digest.update(json.dumps(header, sort_keys=True).encode())
+    for key in sorted(labels):
+        value = np.ascontiguousarray(labels[key])
+        digest.update(f"{key}:{value.dtype.str}:{value.shape}".encode())
+        digest.update(value.tobytes() if value.dtype != object else repr(value.tolist()).encode())
+    return digest.hexdigest()
+
+
+def _stored_session(path: Path, key: str) -> tuple[dict, dict] | None:
+    """(log, labels) of the session file at ``path`` when it was simulated from the job whose key is
+    ``key``; None when there is none, it is unreadable or it was made from something else."""
+    if not path.is_file():
+        return None
+    try:
+        log, labels = load_session(path)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+        return None  # a file cut short before atomic writes, or not ours: simulated again
+    return (log, labels) if str(labels.get("job_key", "")) == key else None
+
+
 def _run_session(job: _SessionJob, meshcat=None) -> tuple[dict[str, list], dict[str, int]]:
-    """Simulates ``job``, writes its log and segments it: (cases, counts by SESSION_COUNTS)."""
+    """Simulates ``job``, writes its log and segments it: (cases, counts by SESSION_COUNTS). A session
+    file already written from the same job (an interrupted run's) is segmented instead of simulated
+    again; with ``meshcat`` the session is always simulated (to be watched)."""
+    path = job.out / "sessions" / f"session_{job.index:04d}.npz"
+    labels = _job_labels(job)
+    stored = None if meshcat is not None else _stored_session(path, str(labels["job_key"]))
+    if stored is not None:
+        return _segment_session(*stored, job.index)
     spec = job.spec
     clean = simulate_session(
         job.plan,
@@ -251,13 +302,7 @@ def _run_session(job: _SessionJob, meshcat=None) -> tuple[dict[str, list], dict[
     sensor = SensorModel(job.sensor, seed=job.sensor_seed)
     log = sensor.apply(clean, touches_s=touches_s.reshape(-1, 2), tau_ext_true=clean["tau_ext_true"])
     log.pop("tau_drive", None)  # what the drives applied: not a sensor reading, and 1/5 of the file
-    labels = session_labels(plan) | {
-        "stream_kind": np.array(job.stream),
-        "stream_rate_hz": np.array(job.sensor.rate_hz),
-    }
-    if job.perturbation is not None:
-        labels["model_error_true"] = job.perturbation.as_array()
-    save_npz_atomic(job.out / "sessions" / f"session_{job.index:04d}.npz", {**log, **labels})
+    save_npz_atomic(path, {**log, **labels})
     return _segment_session(log, labels, job.index)
 
 
@@ -320,7 +365,7 @@ def _segment_session(log: dict, labels: dict, index: int) -> tuple[dict[str, lis
     return cases, counts
 
 
-LABEL_KEYS = ("label_", "touch_", "motion_", "pose_", "stream_", "model_error_")
+LABEL_KEYS = ("label_", "touch_", "motion_", "pose_", "stream_", "model_error_", "job_")
 
 
 def load_session(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
@@ -370,6 +415,8 @@ def generate_dataset(
     workers: int = 1,
 ) -> dict:
     """Writes ``out_dir/sessions/session_NNNN.npz`` and ``out_dir/dataset.npz``; returns a summary.
+    Session files already there from the same spec (a run interrupted part way) are read, not
+    simulated again (each file's ``job_key`` says what it was simulated from).
 
     ``progress(done, total)`` is called after each session (digits done / total). With a
     ``meshcat``, the full simulation is shown there in real time. ``workers`` > 1 simulates sessions
@@ -378,6 +425,14 @@ def generate_dataset(
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
     out = Path(out_dir)
+    jobs, pose_names = _session_jobs(spec, out)
+    total = sum(len(job.plan.digits) for job in jobs)
+    summary = {"sessions": len(jobs), "poses": pose_names, "spec": _jsonable(asdict(spec))}
+    return _collect(_run_session, jobs, total, out, summary, progress=progress, meshcat=meshcat, workers=workers)
+
+
+def _session_jobs(spec: DatasetSpec, out: Path) -> tuple[list[_SessionJob], list[str]]:
+    """(every session of ``spec`` to simulate into ``out``, the poses' names): all drawn here, in order."""
     rng = np.random.default_rng(spec.seed)
     poses = pose_set(_robot_model(), spec.poses, rng)
     sessions = list(_sessions(spec, poses, rng))  # all of it first: it draws from rng too
@@ -392,9 +447,7 @@ def generate_dataset(
         perturbation = None if spec.model_error is None else draw_perturbation(spec.model_error, rng)
         sensor = stream_sensor(spec.sensor, stream, rate)
         jobs.append(_SessionJob(index, plan, sensor_seed, spec, out, sensor, stream, perturbation))
-    total = sum(len(job.plan.digits) for job in jobs)
-    summary = {"sessions": len(jobs), "poses": [name for name, _ in poses], "spec": _jsonable(asdict(spec))}
-    return _collect(_run_session, jobs, total, out, summary, progress=progress, meshcat=meshcat, workers=workers)
+    return jobs, [name for name, _ in poses]
 
 
 def extract_dataset(

@@ -153,6 +153,63 @@ def test_a_dataset_made_with_other_features_is_segmented_again_not_simulated(tmp
         extract_dataset(tmp_path)
 
 
+def _counting_simulations(monkeypatch) -> list[int]:
+    """Counts the sessions simulated (in this process) from here on: one entry per call."""
+    calls: list[int] = []
+    simulate = dataset_module.simulate_session
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return simulate(*args, **kwargs)
+
+    monkeypatch.setattr(dataset_module, "simulate_session", counted)
+    return calls
+
+
+def _arrays(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path) as data:
+        return {key: data[key] for key in data.files}
+
+
+def test_an_interrupted_dataset_resumes_from_its_session_files(tmp_path, monkeypatch):
+    # As a run killed part way leaves it: some sessions written, no dataset.npz, one file cut short.
+    spec = DatasetSpec(users=2, per_digit=1, physics="fast", poses="random:2", seed=5)
+    first = generate_dataset(spec, tmp_path)
+    whole = _arrays(tmp_path / "dataset.npz")
+    sessions = sorted((tmp_path / "sessions").iterdir())
+    assert first["sessions"] == len(sessions) >= 3
+    (tmp_path / "dataset.npz").unlink()
+    sessions[0].unlink()
+    sessions[1].write_bytes(sessions[1].read_bytes()[:1000])
+    calls = _counting_simulations(monkeypatch)
+    again = generate_dataset(spec, tmp_path)
+    assert len(calls) == 2  # the missing and the truncated session; the others segmented from their files
+    assert again == first
+    resumed = _arrays(tmp_path / "dataset.npz")
+    assert resumed.keys() == whole.keys()
+    for key in whole:
+        np.testing.assert_array_equal(resumed[key], whole[key], err_msg=key)
+
+
+def test_session_files_of_another_spec_are_simulated_again(tmp_path, monkeypatch):
+    # Same seed, so the same plans and labels: only the spec's sensors differ, and the key says so.
+    spec = DatasetSpec(users=1, per_digit=1, physics="fast", seed=9)
+    generate_dataset(spec, tmp_path)
+    count = len(list((tmp_path / "sessions").iterdir()))
+    calls = _counting_simulations(monkeypatch)
+    noisier = replace(spec, sensor=replace(spec.sensor, torque_noise_nm=2 * spec.sensor.torque_noise_nm))
+    generate_dataset(noisier, tmp_path)
+    assert len(calls) == count
+    # Files without a key (written before keys were) are simulated again too.
+    for path in (tmp_path / "sessions").iterdir():
+        arrays = _arrays(path)
+        del arrays["job_key"]
+        np.savez(path, **arrays)
+    calls.clear()
+    generate_dataset(noisier, tmp_path)
+    assert len(calls) == count
+
+
 def _children(pid: int) -> list[int]:
     """Processes whose parent is ``pid`` and that run a multiprocessing worker."""
     found = []
