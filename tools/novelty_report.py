@@ -13,6 +13,7 @@ import numpy as np
 import torch
 from scipy.special import logsumexp
 
+from digitact.learning.evaluation.join_visibility import JoinVisibility, join_visibility
 from digitact.learning.evaluation.non_digits import non_digits
 from digitact.service.recognition.augmentation import reverse_physical, rotate_physical
 from digitact.service.recognition.model import WRENCH_NAMES, DigitModel
@@ -198,17 +199,33 @@ def rejection_lines(
 
 
 PARTS = ("a third of a digit", "half a digit")
-JOINED_NOTE = (
-    "Two half digits are the first half of one digit joined to the second half of another. No finger draws "
-    "one: the touch point jumps where the halves meet. But the touch path recovered from joint torques is "
-    "too noisy to show a jump (within a real digit its largest step between resampled samples is several "
-    "centimetres at the median, about the size of a join's jump), so no check on it is made; and the no-digit "
-    "class, trained on such joins too, finds a digit in about half of them."
-)
 
 
-def shortfall_lines(summary: dict[str, float], no_digit_class: bool) -> list[str]:
-    """A paragraph naming the kinds of touch below the target and why (a line saying so if none is)."""
+def held_out_joins(group: dict) -> JoinVisibility:
+    """``join_visibility`` of the two half digits the rejection table makes from ``group``'s digits (its seed)."""
+    joins = non_digits(group["X"], np.random.default_rng(2), labels=group["digit"])["two half digits"]
+    return join_visibility(group["X"], joins)
+
+
+def joined_note(visibility: JoinVisibility) -> str:
+    """Why two half digits pass: their join does not show in the touch path (``join_visibility``'s figures)."""
+    return (
+        "Two half digits are the first half of one digit joined to the second half of another. No finger draws "
+        "one: the touch point jumps where the halves meet. But the touch path recovered from joint torques "
+        "wanders as far within a real digit (`learning/evaluation/join_visibility.py`, on the held-out "
+        f"writers' digits: the touch point's shift between the {visibility.window} resampled samples before "
+        f"and after an index, at its largest in each real digit, is {visibility.real_largest_median_m * 1000:.0f} "
+        f"mm at the median and {visibility.real_largest_p99_m * 1000:.0f} mm at the 99th percentile; at the "
+        f"joins it is {visibility.join_median_m * 1000:.0f} mm at the median, and a threshold that turns away "
+        f"1 % of the real digits would catch {visibility.joins_above_real_p99 * 100:.1f} % of the joins), so no "
+        "check on it is made; and the no-digit class, trained on such joins too, finds a digit in about half "
+        "of them."
+    )
+
+
+def shortfall_lines(summary: dict[str, float], no_digit_class: bool, visibility: JoinVisibility) -> list[str]:
+    """A paragraph naming the kinds of touch below the target and why (a line saying so if none is);
+    ``visibility``: the held-out writers' joins against their digits (``join_visibility``)."""
     short = sorted(
         {key.split("/")[1] for key, value in summary.items() if "real digits" not in key and value < TARGET_REJECTED}
     )
@@ -231,7 +248,7 @@ def shortfall_lines(summary: dict[str, float], no_digit_class: bool) -> list[str
             )
         )
     if "two half digits" in short:
-        why.append(JOINED_NOTE)
+        why.append(joined_note(visibility))
     return [
         f"Where it falls short of the target (≥ {TARGET_REJECTED * 100:.0f} % of each kind): "
         + ", ".join(short)
@@ -286,7 +303,7 @@ def novelty_section(
         f"Cost: {with_ms:.3f} ms per digit with the scorer, {without_ms:.3f} ms without "
         f"(+{with_ms - without_ms:.3f} ms; `predict` on one digit, one thread, median of interleaved runs).",
         "",
-        *shortfall_lines(summary, model.config.no_digit_class),
+        *shortfall_lines(summary, model.config.no_digit_class, held_out_joins(groups["held-out writers"])),
         *([] if scorer.uses_features else [UNSEEN_STYLE_NOTE, ""]),
         "How the method was chosen: each candidate's threshold at 1 % of the validation digits, what it turns "
         "away of touches made from the style-validation writers' digits (a training family; no scored set read):",
