@@ -22,6 +22,10 @@ other machines would leave it. Last, the headline run's messages go at the same 
 server that only reads and answers them (``grpc_floor.py``): its CPU per sample is gRPC's floor
 (``transport_floor_us_per_sample``, and ``transport_floor_ratio`` to bare Drake), and they are fed to as
 many sessions in this process, without gRPC (``in_process_feed_us_per_sample``; ``--no-floor`` skips both).
+And what 32 robots would leave: the machine's CPU per robot-sample at 32 × 1 kHz (for the server and
+this process together; one core's worth for a server in one process, whose Python holds one
+interpreter lock) beside the headline run's server + load generator (``cpu_budget_us_per_sample``,
+``server_budget_us_per_sample``, ``cpu_needed_us_per_sample``).
 ``--profile`` records the server with py-spy in one more run at 8 robots (or the largest run below), so
 the profiler's cost stays out of the figures; the flame graph goes to ``out/profiles/``.
 
@@ -430,6 +434,27 @@ def cpu_figures(rows: list[dict]) -> dict:
     }
 
 
+TARGET_ROBOTS = 32
+"""Issue 19's target: robots at 1 kHz on this machine, the load generator on the same cores."""
+
+
+def cpu_budget(figures: dict, cores: int, robots: int = TARGET_ROBOTS, rate_hz: float = 1000.0) -> dict:
+    """What ``robots`` at ``rate_hz`` leave per robot-sample of the machine's CPU, for the server and the
+    load generator together (``cores`` cores) and for a server in one process (one core: its Python
+    holds one interpreter lock), beside what the headline run measured (server + load generator)."""
+    if "server_cpu_us_per_sample" not in figures:
+        return {}
+    samples_per_s = robots * rate_hz
+    return {
+        "target_robots": robots,
+        "cpu_budget_us_per_sample": round(cores * 1e6 / samples_per_s, 1),
+        "server_budget_us_per_sample": round(1e6 / samples_per_s, 1),
+        "cpu_needed_us_per_sample": round(
+            figures["server_cpu_us_per_sample"] + figures["loadgen_cpu_us_per_sample"], 1
+        ),
+    }
+
+
 def headline_streams(logs, robots: int, args) -> list[list[bytes]]:
     """The serialized messages of ``robots`` streams as ``run_load`` builds them (the same logs, offsets
     and batch), without their send times."""
@@ -629,6 +654,15 @@ def main() -> None:
             "the same messages fed to as many sessions in one process (no gRPC): "
             f"{beside['in_process_feed_us_per_sample']:.1f} µs per sample"
         )
+    figures = cpu_figures(rows)
+    budget = cpu_budget(figures, os.cpu_count() or 1)
+    if budget:
+        print(
+            f"{budget['target_robots']} robots × 1 kHz on {os.cpu_count()} cores leave "
+            f"{budget['cpu_budget_us_per_sample']:g} µs of CPU per robot-sample for the server and the load "
+            f"generator together ({budget['server_budget_us_per_sample']:g} µs for a server in one process); "
+            f"measured at {figures['cpu_figures_robots']} robots: {budget['cpu_needed_us_per_sample']:g} µs"
+        )
     result = {
         "benchmark": "service_throughput",
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
@@ -641,7 +675,8 @@ def main() -> None:
         "pinned": bool(args.pin),
         "stream": args.stream,
         "largest_n": best,
-        **cpu_figures(rows),
+        **figures,
+        **budget,
         **beside,
         "runs": rows,
         "batch_comparison": batch_rows,
