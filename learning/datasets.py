@@ -66,7 +66,10 @@ __all__ = [
 
 FEATURES = {
     "resampling": RESAMPLING,
-    "chain": "split observer, learnt noise floor, motion-aware, 4-sample window, mean isolation, baseline restart",
+    "chain": (
+        "split observer, learnt noise floor, motion-aware, 4-sample window, mean isolation, baseline restart, "
+        "model-error envelope"
+    ),
 }
 """How the segments in a dataset were made from the logs (the resampling, and the online chain's version:
 change it when the chain finds or cuts touches differently); datasets older than this record said nothing."""
