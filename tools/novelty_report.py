@@ -160,15 +160,19 @@ def per_digit_cost_ms(model: DigitModel, repeats: int = 300) -> tuple[float, flo
     return float(np.median(times[True][10:])), float(np.median(times[False][10:]))
 
 
-def rejection_lines(
-    model: DigitModel, groups: dict[str, dict], validation_X: np.ndarray
-) -> tuple[list[str], dict[str, float]]:
-    """The table of touches turned away, by kind (rows) and the writers whose digits made them (columns,
-    ``groups``: {name: {"X", "digit"}}): the share rejected in all (either rule) and as no digit; then the
-    real digits rejected as no digit."""
-    made = {
+def made_non_digits(groups: dict[str, dict]) -> dict[str, dict[str, np.ndarray]]:
+    """{writers' name: {kind: touches}}: the touches that are no digit made from each of ``groups``' digits."""
+    return {
         name: non_digits(group["X"], np.random.default_rng(2), labels=group["digit"]) for name, group in groups.items()
     }
+
+
+def rejection_lines(
+    model: DigitModel, groups: dict[str, dict], made: dict[str, dict[str, np.ndarray]], validation_X: np.ndarray
+) -> tuple[list[str], dict[str, float]]:
+    """The table of touches turned away, by kind (rows) and the writers whose digits made them (columns,
+    ``groups``: {name: {"X", "digit"}}; ``made``: their touches, ``made_non_digits``): the share rejected in
+    all (either rule) and as no digit; then the real digits rejected as no digit."""
     lines = [
         "| touch | " + " | ".join(f"{name}: rejected (not a digit / unsure only)" for name in groups) + " |",
         "|---|" + "---|" * len(groups),
@@ -201,12 +205,6 @@ def rejection_lines(
 PARTS = ("a third of a digit", "half a digit")
 
 
-def held_out_joins(group: dict) -> JoinVisibility:
-    """``join_visibility`` of the two half digits the rejection table makes from ``group``'s digits (its seed)."""
-    joins = non_digits(group["X"], np.random.default_rng(2), labels=group["digit"])["two half digits"]
-    return join_visibility(group["X"], joins)
-
-
 def joined_note(visibility: JoinVisibility) -> str:
     """Why two half digits pass: their join does not show in the touch path (``join_visibility``'s figures)."""
     return (
@@ -223,9 +221,12 @@ def joined_note(visibility: JoinVisibility) -> str:
     )
 
 
-def shortfall_lines(summary: dict[str, float], no_digit_class: bool, visibility: JoinVisibility) -> list[str]:
+def shortfall_lines(
+    summary: dict[str, float], no_digit_class: bool, digits: np.ndarray, joins: np.ndarray
+) -> list[str]:
     """A paragraph naming the kinds of touch below the target and why (a line saying so if none is);
-    ``visibility``: the held-out writers' joins against their digits (``join_visibility``)."""
+    ``digits`` and ``joins``: the held-out writers' digits and the two half digits made from them, whose
+    touch paths say why joins pass (``join_visibility``)."""
     short = sorted(
         {key.split("/")[1] for key, value in summary.items() if "real digits" not in key and value < TARGET_REJECTED}
     )
@@ -248,7 +249,7 @@ def shortfall_lines(summary: dict[str, float], no_digit_class: bool, visibility:
             )
         )
     if "two half digits" in short:
-        why.append(joined_note(visibility))
+        why.append(joined_note(join_visibility(digits, joins)))
     return [
         f"Where it falls short of the target (≥ {TARGET_REJECTED * 100:.0f} % of each kind): "
         + ", ".join(short)
@@ -262,7 +263,8 @@ def novelty_section(
     model: DigitModel, train: dict, validation_X: np.ndarray, style: dict, groups: dict[str, dict]
 ) -> tuple[list[str], dict[str, float]]:
     """The report's section "Touches that are no digit" and the figures for model.json's summary."""
-    table, summary = rejection_lines(model, groups, validation_X)
+    made = made_non_digits(groups)
+    table, summary = rejection_lines(model, groups, made, validation_X)
     with_ms, without_ms = per_digit_cost_ms(model)
     scorer = model.novelty
     rough = (
@@ -303,7 +305,12 @@ def novelty_section(
         f"Cost: {with_ms:.3f} ms per digit with the scorer, {without_ms:.3f} ms without "
         f"(+{with_ms - without_ms:.3f} ms; `predict` on one digit, one thread, median of interleaved runs).",
         "",
-        *shortfall_lines(summary, model.config.no_digit_class, held_out_joins(groups["held-out writers"])),
+        *shortfall_lines(
+            summary,
+            model.config.no_digit_class,
+            groups["held-out writers"]["X"],
+            made["held-out writers"]["two half digits"],
+        ),
         *([] if scorer.uses_features else [UNSEEN_STYLE_NOTE, ""]),
         "How the method was chosen: each candidate's threshold at 1 % of the validation digits, what it turns "
         "away of touches made from the style-validation writers' digits (a training family; no scored set read):",

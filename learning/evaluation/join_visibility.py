@@ -14,11 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from digitact.learning.evaluation.non_digits import WRENCH
 from digitact.service.recognition.augmentation import centre_of_pressure
 
 __all__ = ["JoinVisibility", "join_visibility", "touch_point_shifts"]
 
-WRENCH = slice(7, 13)  # Fx..Mz in the datasets' 13 channels
 MIN_PRESS_SHARE = 0.2
 """A window counts as pressed when its press adds up to at least this share of its samples times 1 N
 (the centre of pressure's own floor, ``centre_of_pressure``'s min_press, is 0.2 N)."""
