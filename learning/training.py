@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from digitact.learning.no_digit_cases import no_digit_cases
+from digitact.learning.shape_warp import warp_shapes, warp_time
 from digitact.service.recognition.augmentation import reverse_paper, reverse_physical, rotate_paper, rotate_physical
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network
 from digitact.service.recognition.model import (
@@ -71,6 +72,14 @@ class TrainingConfig:
     from their end, stretched back to the series' length: writers begin and end a stroke differently
     (a 9 with or without its hook, a 1 with a short or long flick), and the network should not hang a
     digit on its ends. 0: none."""
+    shape_log_scale: float = 0.0
+    """Each epoch, every case's shape through a random affine map (``learning.shape_warp``): width and
+    height scaled by e^u, u uniform within ±this, before any rotation. 0 (with ``shape_shear`` 0): none."""
+    shape_shear: float = 0.0
+    """The affine map's shear (slant), uniform within ±this."""
+    time_warp: float = 0.0
+    """Each epoch, every case's timing through a random smooth warp: the speed along the stroke varies
+    by up to ±this share (a writer slowing at a corner, hurrying a straight). 0: none."""
     reject_threshold: float = 0.6
     """Below this softmax confidence a digit is reported as rejected ("please draw it again")."""
     no_digit_share: float = 0.0
@@ -95,6 +104,11 @@ class TrainingConfig:
             raise ValueError("epochs and batch_size must be ≥ 1 and test_fraction within [0, 1)")
         if not 0 <= self.crop_fraction < 0.5:
             raise ValueError(f"crop_fraction must be within [0, 0.5), got {self.crop_fraction!r}")
+        if not (0 <= self.shape_log_scale <= 0.5 and 0 <= self.shape_shear <= 0.5 and 0 <= self.time_warp < 1):
+            raise ValueError(
+                "shape_log_scale and shape_shear must be within [0, 0.5] and time_warp within [0, 1), got "
+                f"{self.shape_log_scale!r}, {self.shape_shear!r}, {self.time_warp!r}"
+            )
         if not 0 <= self.no_digit_share <= 2:
             raise ValueError(f"no_digit_share must be within [0, 2], got {self.no_digit_share!r}")
         if not 0 < self.no_digit_threshold <= 1:
@@ -113,6 +127,11 @@ def random_crop(X: np.ndarray, fraction: float, rng: np.random.Generator) -> np.
     weight = (positions - low)[..., None]
     rows = np.arange(n)[:, None]
     return ((1.0 - weight) * X[rows, low] + weight * X[rows, low + 1]).astype(X.dtype)
+
+
+def _warps(training: TrainingConfig) -> bool:
+    """Whether the training warps shapes or timing each epoch."""
+    return bool(training.shape_log_scale or training.shape_shear or training.time_warp)
 
 
 def split_cases(y: np.ndarray, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -200,7 +219,7 @@ def fit_model(
     y = np.asarray(y, np.int64)
     train, test = split_cases(y, training.test_fraction, training.seed)
     source = tuple(source_channels)
-    if training.augment != "none" or training.random_rotation or training.crop_fraction:
+    if training.augment != "none" or training.random_rotation or training.crop_fraction or _warps(training):
         # Augment on the wrench, then select the model's channels.
         W = X[..., wrench_view(source)]
         Xa, ya = augment_dataset(W[train], y[train], WRENCH_NAMES, training)
@@ -226,8 +245,11 @@ def fit_model(
     loss_value = math.nan
     for epoch in range(training.epochs):
         network.train()
-        if training.random_rotation or training.crop_fraction:
+        if training.random_rotation or training.crop_fraction or _warps(training):
             W_epoch = Xa.copy()
+            if training.shape_log_scale or training.shape_shear:
+                # Before the rotation: the shear slants the digit as drawn upright.
+                W_epoch = warp_shapes(W_epoch, rng, log_scale=training.shape_log_scale, shear=training.shape_shear)
             if training.random_rotation:
                 # A fresh angle per case and epoch, and reversal for half of them.
                 if training.reversed_copies:
@@ -237,6 +259,8 @@ def fit_model(
                 W_epoch = rotate(W_epoch, rng.uniform(-limit, limit, size=len(W_epoch)))
             if training.crop_fraction:
                 W_epoch = random_crop(W_epoch, training.crop_fraction, rng)
+            if training.time_warp:
+                W_epoch = warp_time(W_epoch, rng, amount=training.time_warp)
             epoch_inputs = model_inputs(W_epoch, classifier, WRENCH_NAMES)
         else:
             epoch_inputs = inputs

@@ -3,6 +3,7 @@ model.json without training, the paper's against `digitact train`'s defaults, er
 field, and a tiny recipe trained twice to the same weights bit for bit."""
 
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ import pytest
 from digitact.cli import build_parser, main
 from digitact.commands.train import recipe_from_arguments
 from digitact.learning.recipes import load_recipe, recipe_summary, weights_digest
+from digitact.learning.training import TrainingConfig
 from digitact.service.config_files import ConfigFileError
 from digitact.service.recognition.default_model import default_model_dir
 
@@ -24,7 +26,11 @@ def test_the_default_model_recipe_gives_the_shipped_model_json():
     ours = recipe_summary(load_recipe(RECIPES / "default_model.yaml"))
     assert ours["classifier"] == shipped["classifier"]
     for key, value in ours["summary"].items():
-        assert value == shipped["summary"][key], key
+        recorded = shipped["summary"][key]
+        if key == "training":
+            # A training field added after the model was trained left its training as it was: at its default.
+            recorded = asdict(TrainingConfig()) | recorded
+        assert value == recorded, key
     # The headline settings, spelt out (the issue's description of the shipped model).
     assert (shipped["classifier"]["hidden"], shipped["classifier"]["channels"]) == (64, "wrench+touch")
     training = ours["summary"]["training"]

@@ -43,6 +43,10 @@ torque until the filtered kinematics reveal it (~15 ms; 0.6 N·m on a
 vigorous swing), a trajectory whose acceleration jumps more so. A faster
 motion test would fire on writing: a finger's stroke on the compliant arm
 drives the filtered acceleration to 0.27–0.49 rad/s², the threshold's 0.3.
+Weighting it by the inertia does not separate them either: |M â| reaches
+0.7 N·m on a stroke (the proximal joints' deflection under the finger) and
+0.2 N·m 12 ms into the swing (noisy joints, 500 Hz). A robot that streams
+its commanded position tells the motion before it shows (``motion_hint``).
 """
 
 import bisect

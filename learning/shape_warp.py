@@ -1,0 +1,72 @@
+"""Training augmentation for writers we never modelled: each digit's shape through a random affine map
+and its timing through a random smooth warp, the wrench kept physically consistent.
+
+Rotation and reversal (``service.recognition.augmentation``) cover how a digit is turned; a writer's own
+hand also stretches it (wider, taller), slants it and speeds up or slows down within the stroke. The
+writer model draws such variation from its knobs, but only within the ranges it was given; a random
+affine map of every case, drawn afresh each epoch, teaches the network that proportions and slant vary
+beyond them.
+
+The affine map A acts on the touch path about the digit's centre of pressure c, p̃ = c + A(p − c), with
+A = diag(e^{a}, e^{b}) · [[1, h], [0, 1]] (a, b the log-scales of width and height, h the shear). The
+press Fz is kept; friction follows the finger, so the tangential force turns with the path's tangent
+(A F_t, scaled back to |F_t|: the friction's size is the press's, not the path's); the moments are those
+of the new path (Mx = ỹ·Fz, My = −x̃·Fz, Mz = x̃·F̃y − ỹ·F̃x + torsion) where the finger presses, and
+unchanged elsewhere (ramps and noise carry no path).
+
+The time warp resamples the series at w(u) = u + α(cos φ − cos(2πu + φ))/(2π), u ∈ [0, 1]: the
+speed w'(u) = 1 + α sin(2πu + φ) varies by ±α along the stroke and the ends stay where they are.
+"""
+
+import numpy as np
+
+from digitact.service.recognition.augmentation import centre_of_pressure
+
+__all__ = ["warp_shapes", "warp_time"]
+
+
+def warp_shapes(W: np.ndarray, rng: np.random.Generator, *, log_scale: float, shear: float) -> np.ndarray:
+    """Each wrench series of W (n, T, 6) through its own random affine map (module docstring): log-scales
+    of width and height uniform within ±``log_scale``, shear uniform within ±``shear``. A new array."""
+    n = len(W)
+    a, b = rng.uniform(-log_scale, log_scale, (2, n))
+    h = rng.uniform(-shear, shear, n)
+    # A = diag(e^a, e^b) @ [[1, h], [0, 1]], one per case.
+    A = np.zeros((n, 2, 2))
+    A[:, 0, 0] = np.exp(a)
+    A[:, 0, 1] = np.exp(a) * h
+    A[:, 1, 1] = np.exp(b)
+    p, weights = centre_of_pressure(W)
+    total = weights.sum(axis=-1, keepdims=True)
+    centre = (p * weights[..., None]).sum(axis=-2) / np.maximum(total, 1e-12)  # (n, 2)
+    p_new = centre[:, None, :] + np.einsum("nij,ntj->nti", A, p - centre[:, None, :])
+    f_t = W[..., 0:2].astype(np.float64)
+    turned = np.einsum("nij,ntj->nti", A, f_t)
+    size, new_size = np.linalg.norm(f_t, axis=-1), np.linalg.norm(turned, axis=-1)
+    f_new = turned * (size / np.maximum(new_size, 1e-12))[..., None]
+    fz = W[..., 2]
+    torsion = W[..., 5] - (p[..., 0] * W[..., 1] - p[..., 1] * W[..., 0])
+    touched = weights > 0
+    out = np.array(W, dtype=np.result_type(W.dtype, np.float64))
+    out[..., 0:2] = np.where(touched[..., None], f_new, W[..., 0:2])
+    out[..., 3] = np.where(touched, p_new[..., 1] * fz, W[..., 3])
+    out[..., 4] = np.where(touched, -p_new[..., 0] * fz, W[..., 4])
+    out[..., 5] = np.where(touched, p_new[..., 0] * out[..., 1] - p_new[..., 1] * out[..., 0] + torsion, W[..., 5])
+    return out.astype(W.dtype)
+
+
+def warp_time(X: np.ndarray, rng: np.random.Generator, *, amount: float) -> np.ndarray:
+    """Each series of X (n, T, c) resampled along its own random smooth time warp (module docstring),
+    the speed varying by up to ±``amount`` (< 1, so time never runs backwards). A new array."""
+    if not 0.0 <= amount < 1.0:
+        raise ValueError(f"amount must be within [0, 1), got {amount!r}")
+    n, length = X.shape[:2]
+    alpha = rng.uniform(-amount, amount, n)[:, None]
+    phase = rng.uniform(0.0, 2.0 * np.pi, n)[:, None]
+    u = np.linspace(0.0, 1.0, length)[None, :]
+    warped = u + alpha * (np.cos(phase) - np.cos(2.0 * np.pi * u + phase)) / (2.0 * np.pi)
+    positions = np.clip(warped, 0.0, 1.0) * (length - 1)
+    low = np.clip(np.floor(positions).astype(int), 0, length - 2)
+    weight = (positions - low)[..., None]
+    rows = np.arange(n)[:, None]
+    return ((1.0 - weight) * X[rows, low] + weight * X[rows, low + 1]).astype(X.dtype)

@@ -1,0 +1,98 @@
+"""The shape and timing warps of training: a warped finger's wrench is the wrench of the warped finger."""
+
+import numpy as np
+import pytest
+
+from digitact.learning.shape_warp import warp_shapes, warp_time
+from digitact.learning.training import TrainingConfig, fit_model
+from digitact.service.recognition.augmentation import centre_of_pressure
+from digitact.service.recognition.classifiers import ClassifierConfig
+
+
+def finger(path: np.ndarray, press: np.ndarray, friction: float = 0.3, torsion: float = 0.002) -> np.ndarray:
+    """(T, 6) the wrench of a finger along ``path`` (T, 2), built from physics alone: Fz = −press,
+    friction of ``friction`` × press along the path's tangent, M = p × F + torsion ẑ."""
+    tangent = np.gradient(path, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    f_t = friction * press[:, None] * tangent
+    fz = -press
+    x, y = path[:, 0], path[:, 1]
+    return np.stack([f_t[:, 0], f_t[:, 1], fz, y * fz, -x * fz, x * f_t[:, 1] - y * f_t[:, 0] + torsion], axis=1)
+
+
+def stroke(T: int = 100) -> tuple[np.ndarray, np.ndarray]:
+    """An S-shaped stroke off the pad's centre and a press that rises and falls (all above 0.2 N)."""
+    s = np.linspace(0.0, 1.0, T)
+    path = np.stack([0.01 + 0.02 * np.sin(3.0 * s), -0.015 + 0.03 * s + 0.005 * np.sin(6.0 * s)], axis=1)
+    return path, 1.0 + 2.0 * np.sin(np.pi * s) ** 2
+
+
+class FixedDraws:
+    """A generator whose ``uniform`` hands out given values: the warp's a, b and h for one case."""
+
+    def __init__(self, a: float, b: float, h: float) -> None:
+        self._draws = [np.array([[a], [b]]), np.array([h])]
+
+    def uniform(self, low, high, size):  # the signature of Generator.uniform
+        return self._draws.pop(0)
+
+
+@pytest.mark.parametrize(("a", "b", "h"), [(0.1, -0.12, 0.0), (0.0, 0.0, 0.15), (-0.14, 0.08, -0.1)])
+def test_a_warped_finger_is_the_finger_along_the_warped_path(a, b, h):
+    path, press = stroke()
+    W = finger(path, press)[None]
+    p, weights = centre_of_pressure(W)
+    centre = (p[0] * weights[0, :, None]).sum(0) / weights[0].sum()
+    A = np.diag([np.exp(a), np.exp(b)]) @ np.array([[1.0, h], [0.0, 1.0]])
+    expected = finger(centre + (path - centre) @ A.T, press)
+    got = warp_shapes(W, FixedDraws(a, b, h), log_scale=0.15, shear=0.15)[0]
+    np.testing.assert_allclose(got, expected, atol=1e-9)
+
+
+def test_no_warp_leaves_the_series_and_the_press_is_never_touched():
+    path, press = stroke()
+    W = np.stack([finger(path, press), finger(path[::-1], press)])
+    np.testing.assert_allclose(warp_shapes(W, np.random.default_rng(0), log_scale=0.0, shear=0.0), W, atol=1e-15)
+    warped = warp_shapes(W, np.random.default_rng(1), log_scale=0.15, shear=0.15)
+    np.testing.assert_array_equal(warped[..., 2], W[..., 2])
+    assert not np.allclose(warped[..., 3:5], W[..., 3:5])  # the path moved
+
+
+def test_samples_without_a_press_keep_their_wrench():
+    path, press = stroke()
+    W = finger(path, press)[None].copy()
+    W[0, :10] = np.array([0.01, -0.02, -0.05, 0.001, 0.002, 0.0005])  # a ramp's noise, below 0.2 N
+    warped = warp_shapes(W, np.random.default_rng(2), log_scale=0.15, shear=0.15)
+    np.testing.assert_array_equal(warped[0, :10], W[0, :10])
+
+
+def test_time_warp_keeps_the_ends_and_the_order_and_bounds_the_speed():
+    T = 100
+    ramp = np.tile(np.linspace(0.0, 1.0, T)[None, :, None], (200, 1, 2))
+    warped = warp_time(ramp, np.random.default_rng(3), amount=0.3)
+    np.testing.assert_allclose(warped[:, [0, -1]], ramp[:, [0, -1]], atol=1e-12)
+    speed = np.diff(warped[..., 0], axis=1) * (T - 1)  # the warp's w'(u), sampled
+    assert speed.min() > 0.7 - 0.02 and speed.max() < 1.3 + 0.02
+    assert speed.max() > 1.2 and speed.min() < 0.8  # it does warp, somewhere
+    np.testing.assert_allclose(warp_time(ramp, np.random.default_rng(3), amount=0.0), ramp, atol=1e-12)
+
+
+@pytest.mark.parametrize("field", [{"shape_log_scale": 0.6}, {"shape_shear": -0.1}, {"time_warp": 1.0}])
+def test_training_config_rejects_warps_out_of_range(field):
+    with pytest.raises(ValueError, match="shape_log_scale and shape_shear"):
+        TrainingConfig(**field)
+
+
+def test_training_with_warps_is_deterministic_and_warps_the_cases():
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(40, 100, 13)).astype(np.float32)
+    X[..., 2] -= 2.0  # a press, so that the shapes have a path to warp
+    y = np.repeat(np.arange(10), 4)
+    config = ClassifierConfig(hidden=4)
+    warped = TrainingConfig(epochs=2, seed=7, shape_log_scale=0.15, shape_shear=0.15, time_warp=0.3)
+    a = fit_model(X, y, classifier=config, training=warped)
+    b = fit_model(X, y, classifier=config, training=warped)
+    plain = fit_model(X, y, classifier=config, training=TrainingConfig(epochs=2, seed=7))
+    np.testing.assert_array_equal(a.predict_proba(X), b.predict_proba(X))
+    assert not np.array_equal(a.predict_proba(X), plain.predict_proba(X))
+    assert a.summary["training"]["time_warp"] == 0.3
