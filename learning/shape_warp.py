@@ -1,5 +1,5 @@
-"""Training augmentation for writers we never modelled: each digit's shape through a random affine map
-and its timing through a random smooth warp, the wrench kept physically consistent.
+"""Training augmentation for writers we never modelled: each digit's shape through a random affine map,
+its timing through a random smooth warp and its press scaled, the wrench kept physically consistent.
 
 Rotation and reversal (``service.recognition.augmentation``) cover how a digit is turned; a writer's own
 hand also stretches it (wider, taller), slants it and speeds up or slows down within the stroke. The
@@ -16,13 +16,17 @@ unchanged elsewhere (ramps and noise carry no path).
 
 The time warp resamples the series at w(u) = u + α(cos φ − cos(2πu + φ))/(2π), u ∈ [0, 1]: the
 speed w'(u) = 1 + α sin(2πu + φ) varies by ±α along the stroke and the ends stay where they are.
+
+A firmer or lighter press scales every force and moment by the same k (the path p = (−My, Mx)/Fz is
+kept): people press harder than our writer model's 1–4 N on a rigid pad, and another simulator's
+finger may too.
 """
 
 import numpy as np
 
 from digitact.service.recognition.augmentation import centre_of_pressure
 
-__all__ = ["warp_shapes", "warp_time"]
+__all__ = ["scale_press", "warp_shapes", "warp_time"]
 
 
 def warp_shapes(W: np.ndarray, rng: np.random.Generator, *, log_scale: float, shear: float) -> np.ndarray:
@@ -70,3 +74,10 @@ def warp_time(X: np.ndarray, rng: np.random.Generator, *, amount: float) -> np.n
     weight = (positions - low)[..., None]
     rows = np.arange(n)[:, None]
     return ((1.0 - weight) * X[rows, low] + weight * X[rows, low + 1]).astype(X.dtype)
+
+
+def scale_press(W: np.ndarray, rng: np.random.Generator, *, log_scale: float) -> np.ndarray:
+    """Each wrench series of W (n, T, 6) with its forces and moments times its own e^u, u uniform within
+    ±``log_scale`` (module docstring). A new array."""
+    k = np.exp(rng.uniform(-log_scale, log_scale, len(W)))
+    return (W * k[:, None, None]).astype(W.dtype)

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from digitact.learning.no_digit_cases import no_digit_cases
-from digitact.learning.shape_warp import warp_shapes, warp_time
+from digitact.learning.shape_warp import scale_press, warp_shapes, warp_time
 from digitact.service.recognition.augmentation import reverse_paper, reverse_physical, rotate_paper, rotate_physical
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network
 from digitact.service.recognition.model import (
@@ -77,6 +77,9 @@ class TrainingConfig:
     height scaled by e^u, u uniform within ±this, before any rotation. 0 (with ``shape_shear`` 0): none."""
     shape_shear: float = 0.0
     """The affine map's shear (slant), uniform within ±this."""
+    press_log_scale: float = 0.0
+    """Each epoch, every case's forces and moments times e^u, u uniform within ±this: a firmer or
+    lighter press along the same path. 0: none."""
     time_warp: float = 0.0
     """Each epoch, every case's timing through a random smooth warp: the speed along the stroke varies
     by up to ±this share (a writer slowing at a corner, hurrying a straight). 0: none."""
@@ -109,6 +112,8 @@ class TrainingConfig:
                 "shape_log_scale and shape_shear must be within [0, 0.5] and time_warp within [0, 1), got "
                 f"{self.shape_log_scale!r}, {self.shape_shear!r}, {self.time_warp!r}"
             )
+        if not 0 <= self.press_log_scale <= 1.5:
+            raise ValueError(f"press_log_scale must be within [0, 1.5], got {self.press_log_scale!r}")
         if not 0 <= self.no_digit_share <= 2:
             raise ValueError(f"no_digit_share must be within [0, 2], got {self.no_digit_share!r}")
         if not 0 < self.no_digit_threshold <= 1:
@@ -130,8 +135,8 @@ def random_crop(X: np.ndarray, fraction: float, rng: np.random.Generator) -> np.
 
 
 def _warps(training: TrainingConfig) -> bool:
-    """Whether the training warps shapes or timing each epoch."""
-    return bool(training.shape_log_scale or training.shape_shear or training.time_warp)
+    """Whether the training warps shapes, timing or the press each epoch."""
+    return bool(training.shape_log_scale or training.shape_shear or training.time_warp or training.press_log_scale)
 
 
 def split_cases(y: np.ndarray, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -261,6 +266,8 @@ def fit_model(
                 W_epoch = random_crop(W_epoch, training.crop_fraction, rng)
             if training.time_warp:
                 W_epoch = warp_time(W_epoch, rng, amount=training.time_warp)
+            if training.press_log_scale:
+                W_epoch = scale_press(W_epoch, rng, log_scale=training.press_log_scale)
             epoch_inputs = model_inputs(W_epoch, classifier, WRENCH_NAMES)
         else:
             epoch_inputs = inputs

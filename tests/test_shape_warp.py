@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from digitact.learning.shape_warp import warp_shapes, warp_time
+from digitact.learning.shape_warp import scale_press, warp_shapes, warp_time
 from digitact.learning.training import TrainingConfig, fit_model
 from digitact.service.recognition.augmentation import centre_of_pressure
 from digitact.service.recognition.classifiers import ClassifierConfig
@@ -77,9 +77,28 @@ def test_time_warp_keeps_the_ends_and_the_order_and_bounds_the_speed():
     np.testing.assert_allclose(warp_time(ramp, np.random.default_rng(3), amount=0.0), ramp, atol=1e-12)
 
 
-@pytest.mark.parametrize("field", [{"shape_log_scale": 0.6}, {"shape_shear": -0.1}, {"time_warp": 1.0}])
-def test_training_config_rejects_warps_out_of_range(field):
-    with pytest.raises(ValueError, match="shape_log_scale and shape_shear"):
+def test_a_firmer_press_along_the_same_path_is_the_finger_pressing_firmer():
+    path, press = stroke()
+    W = np.stack([finger(path, press)] * 300)
+    scaled = scale_press(W, np.random.default_rng(4), log_scale=1.0)
+    k = scaled[:, 0, 2] / W[:, 0, 2]
+    for i in (0, 1, 2):
+        np.testing.assert_allclose(scaled[i], finger(path, k[i] * press, torsion=k[i] * 0.002), atol=1e-12)
+    np.testing.assert_allclose(centre_of_pressure(scaled)[0], centre_of_pressure(W)[0], atol=1e-12)
+    assert np.exp(-1.0) <= k.min() < 0.45 and 2.2 < k.max() <= np.exp(1.0)
+
+
+@pytest.mark.parametrize(
+    ("field", "named"),
+    [
+        ({"shape_log_scale": 0.6}, "shape_log_scale and shape_shear"),
+        ({"shape_shear": -0.1}, "shape_log_scale and shape_shear"),
+        ({"time_warp": 1.0}, "time_warp"),
+        ({"press_log_scale": 2.0}, "press_log_scale"),
+    ],
+)
+def test_training_config_rejects_warps_out_of_range(field, named):
+    with pytest.raises(ValueError, match=named):
         TrainingConfig(**field)
 
 
@@ -89,7 +108,9 @@ def test_training_with_warps_is_deterministic_and_warps_the_cases():
     X[..., 2] -= 2.0  # a press, so that the shapes have a path to warp
     y = np.repeat(np.arange(10), 4)
     config = ClassifierConfig(hidden=4)
-    warped = TrainingConfig(epochs=2, seed=7, shape_log_scale=0.15, shape_shear=0.15, time_warp=0.3)
+    warped = TrainingConfig(
+        epochs=2, seed=7, shape_log_scale=0.15, shape_shear=0.15, time_warp=0.3, press_log_scale=0.5
+    )
     a = fit_model(X, y, classifier=config, training=warped)
     b = fit_model(X, y, classifier=config, training=warped)
     plain = fit_model(X, y, classifier=config, training=TrainingConfig(epochs=2, seed=7))
