@@ -33,6 +33,7 @@ __all__ = [
     "TrainingConfig",
     "augment_dataset",
     "fit_model",
+    "random_angles",
     "random_crop",
     "split_cases",
 ]
@@ -67,6 +68,15 @@ class TrainingConfig:
     reverse half of them if ``reversed_copies``: robustness to any angle."""
     rotation_range_deg: float = 180.0
     """Random rotations are drawn uniformly within ±this [deg]."""
+    rotation_step_deg: float = 0.0
+    """Random rotations on a grid instead: multiples of this [deg] within ±``rotation_range_deg`` (every
+    multiple alike), each plus a uniform jitter within ±``rotation_jitter_deg``. People write upright or
+    turned as they stand at a side or a corner of the pad (multiples of 45°), not at any angle; a network
+    that knows the orientation up to the grid tells a 1 from a 7 (the same stroke turned by ~20°), which
+    one blind to every angle cannot. Inference rotations must then keep to the grid (360°/K a multiple
+    of this). 0: uniform."""
+    rotation_jitter_deg: float = 0.0
+    """The grid's jitter [deg]: how far off the pad's axes a writer's digit may be turned."""
     crop_fraction: float = 0.0
     """Each epoch, half the cases lose a random share of up to this from their start and, apart, half
     from their end, stretched back to the series' length: writers begin and end a stroke differently
@@ -112,6 +122,7 @@ class TrainingConfig:
                 "shape_log_scale and shape_shear must be within [0, 0.5] and time_warp within [0, 1), got "
                 f"{self.shape_log_scale!r}, {self.shape_shear!r}, {self.time_warp!r}"
             )
+        _check_rotation_grid(self)
         if not 0 <= self.press_log_scale <= 1.5:
             raise ValueError(f"press_log_scale must be within [0, 1.5], got {self.press_log_scale!r}")
         if not 0 <= self.no_digit_share <= 2:
@@ -132,6 +143,40 @@ def random_crop(X: np.ndarray, fraction: float, rng: np.random.Generator) -> np.
     weight = (positions - low)[..., None]
     rows = np.arange(n)[:, None]
     return ((1.0 - weight) * X[rows, low] + weight * X[rows, low + 1]).astype(X.dtype)
+
+
+def _check_rotation_grid(config: TrainingConfig) -> None:
+    """ValueError naming the field when the rotation grid is not one (see ``rotation_step_deg``)."""
+    step, jitter = config.rotation_step_deg, config.rotation_jitter_deg
+    if step == 0:
+        if jitter:
+            raise ValueError("rotation_jitter_deg needs rotation_step_deg > 0")
+        return
+    steps = 360.0 / step if step > 0 else math.nan
+    if not (steps >= 2 and abs(steps - round(steps)) < 1e-9):
+        raise ValueError(f"rotation_step_deg must divide 360° into 2 or more steps, got {step!r}")
+    if not 0 <= jitter < step / 2:
+        raise ValueError(f"rotation_jitter_deg must be within [0, rotation_step_deg / 2), got {jitter!r}")
+    if round(steps) % config.inference_rotations:
+        raise ValueError(
+            f"inference_rotations ({config.inference_rotations}) must keep to the rotation grid: 360° / "
+            f"{config.inference_rotations} is no multiple of rotation_step_deg ({step}°)"
+        )
+
+
+def random_angles(training: TrainingConfig, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n,) random rotations [deg] as ``training`` draws them each epoch: uniform within
+    ±``rotation_range_deg``, or on its grid (``rotation_step_deg``) with the jitter."""
+    limit, step = training.rotation_range_deg, training.rotation_step_deg
+    if not step:
+        return rng.uniform(-limit, limit, size=n)
+    if limit >= 180.0:
+        multiples = rng.integers(0, round(360.0 / step), size=n)  # the whole circle, each once
+    else:
+        top = math.floor(limit / step + 1e-9)
+        multiples = rng.integers(-top, top + 1, size=n)
+    jitter = training.rotation_jitter_deg
+    return step * multiples + (rng.uniform(-jitter, jitter, size=n) if jitter else 0.0)
 
 
 def _warps(training: TrainingConfig) -> bool:
@@ -260,8 +305,7 @@ def fit_model(
                 if training.reversed_copies:
                     flip = rng.random(len(W_epoch)) < 0.5
                     W_epoch[flip] = reverse(W_epoch[flip])
-                limit = training.rotation_range_deg
-                W_epoch = rotate(W_epoch, rng.uniform(-limit, limit, size=len(W_epoch)))
+                W_epoch = rotate(W_epoch, random_angles(training, len(W_epoch), rng))
             if training.crop_fraction:
                 W_epoch = random_crop(W_epoch, training.crop_fraction, rng)
             if training.time_warp:

@@ -1,10 +1,11 @@
-"""The shape and timing warps of training: a warped finger's wrench is the wrench of the warped finger."""
+"""Training's augmentation each epoch: a warped finger's wrench is the wrench of the warped finger (shape,
+timing, press), and rotations on a grid keep to it."""
 
 import numpy as np
 import pytest
 
 from digitact.learning.shape_warp import scale_press, warp_shapes, warp_time
-from digitact.learning.training import TrainingConfig, fit_model
+from digitact.learning.training import TrainingConfig, fit_model, random_angles
 from digitact.service.recognition.augmentation import centre_of_pressure
 from digitact.service.recognition.classifiers import ClassifierConfig
 
@@ -117,3 +118,33 @@ def test_training_with_warps_is_deterministic_and_warps_the_cases():
     np.testing.assert_array_equal(a.predict_proba(X), b.predict_proba(X))
     assert not np.array_equal(a.predict_proba(X), plain.predict_proba(X))
     assert a.summary["training"]["time_warp"] == 0.3
+
+
+def test_grid_rotations_keep_to_multiples_of_the_step_within_the_jitter():
+    training = TrainingConfig(random_rotation=True, rotation_step_deg=45.0, rotation_jitter_deg=10.0)
+    angles = random_angles(training, 4000, np.random.default_rng(5))
+    nearest = np.round(angles / 45.0)
+    assert np.abs(angles - 45.0 * nearest).max() <= 10.0
+    counts = np.bincount(nearest.astype(int) % 8, minlength=8)
+    assert counts.min() > 400  # all 8 orientations, alike (500 each expected)
+    narrow = TrainingConfig(random_rotation=True, rotation_range_deg=90.0, rotation_step_deg=90.0)
+    assert set(random_angles(narrow, 200, np.random.default_rng(6)).tolist()) == {-90.0, 0.0, 90.0}
+    uniform = random_angles(TrainingConfig(), 5, np.random.default_rng(7))
+    np.testing.assert_array_equal(uniform, np.random.default_rng(7).uniform(-180.0, 180.0, size=5))
+
+
+@pytest.mark.parametrize(
+    ("fields", "named"),
+    [
+        ({"rotation_step_deg": 50.0}, "rotation_step_deg must divide"),
+        ({"rotation_step_deg": 45.0, "rotation_jitter_deg": 30.0}, "rotation_jitter_deg must be within"),
+        ({"rotation_jitter_deg": 5.0}, "rotation_jitter_deg needs rotation_step_deg"),
+        (
+            {"rotation_step_deg": 45.0, "inference_rotations": 3},
+            "inference_rotations \\(3\\) must keep to the rotation grid",
+        ),
+    ],
+)
+def test_a_rotation_grid_that_is_none_is_refused(fields, named):
+    with pytest.raises(ValueError, match=named):
+        TrainingConfig(**fields)
