@@ -1,10 +1,10 @@
 # The shipped digit model (service/recognition/default_model/): Bi-LSTM, 64 hidden per direction, on the
 # wrench and the touch path recovered from it, Adam from 0.002 decaying to 0 along a cosine over 200
-# epochs, the paper's 70/30 split, physical augmentation (a reversed copy of half the cases and a fresh
-# random rotation within ±180° of every case each epoch), a random crop of up to 15 % of half the cases'
-# starts and half their ends each epoch; a "no digit" class trained on parts and joins of the training
-# digits, taps and garbage (half as many as the digits); read at 3 rotations 120° apart, probabilities
-# averaged.
+# epochs, the paper's 70/30 split, physical augmentation (half the cases reversed and every case turned
+# by a fresh multiple of 45° plus up to ±10° each epoch: people write upright or turned as they stand at
+# a side or a corner of the pad), a random crop of up to 15 % of half the cases' starts and half their
+# ends each epoch; a "no digit" class trained on parts and joins of the training digits, taps and
+# garbage (half as many as the digits); read at 4 rotations 90° apart, probabilities averaged.
 # How these settings were chosen: service/recognition/default_model/REPORT.md and tools/make_default_model.py.
 #
 #   digitact train --recipe recipes/default_model.yaml -o out/rebuilt           # train (datasets cached)
@@ -29,13 +29,19 @@ training:
   reversed_copies: true
   random_rotation: true
   rotation_range_deg: 180.0
+  # On a grid: a 1 and a 7 are nearly the same stroke turned by 20–30°, which a network blind to every
+  # angle cannot tell apart (most of the errors of the model trained on uniform angles).
+  rotation_step_deg: 45.0
+  rotation_jitter_deg: 10.0
   crop_fraction: 0.15
   reject_threshold: 0.6
   no_digit_share: 0.5
   # The class's threshold: the largest at which every kind of no-digit touch made from the validation
-  # writers' digits is still rejected at >= 95 % (python tools/no_digit_threshold.py; 0.5 until then).
-  no_digit_threshold: 0.6
-  inference_rotations: 3
+  # writers' digits is still rejected at >= 95 % (python tools/no_digit_threshold.py).
+  no_digit_threshold: 0.5
+  # Multiples of 90°, on the training's grid (by the validation rule K = 1, 2, 4, 8 read 97.08, 97.60,
+  # 97.50, 97.66 %; 4 loses less than 2 to a writer 10° off the pad's axes: 97.08 against 96.72 %).
+  inference_rotations: 4
 threads: 2
 # The cache tools/make_default_model.py has always used: its validation and scored sets sit beside these.
 cache_dir: out/default_model_work

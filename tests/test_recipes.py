@@ -37,7 +37,8 @@ def test_the_default_model_recipe_gives_the_shipped_model_json():
     assert (training["epochs"], training["lr_schedule"], training["seed"]) == (200, "cosine", 0)
     seeds = [entry["spec"]["seed"] for entry in ours["summary"]["training_sets"].values()]
     assert seeds == [1000, 5000, 5100]
-    assert shipped["inference_rotations"] == training["inference_rotations"] == 3
+    assert shipped["inference_rotations"] == training["inference_rotations"] == 4
+    assert (training["rotation_step_deg"], training["rotation_jitter_deg"]) == (45.0, 10.0)
 
 
 def test_the_paper_recipe_is_what_digitact_train_does_without_one():

@@ -34,7 +34,14 @@ random rotations drawn near multiples of 45° scored 96.35 % (99.01 %) and was n
 case's shape through a random affine map (scales e^±0.15, shear ±0.15) and its timing warped (±30 %)
 scored 97.14 % (98.80 %) but its no-digit class took 86 % of half digits made from the loopy writers'
 digits (the kept model: 97 %; the target ≥ 95 %), so it was not kept either; nor was a fourth training
-set of 60 more fast-physics writers (96.51 %, 99.17 %).
+set of 60 more fast-physics writers (96.51 %, 99.17 %). The rotation grid (each case turned by a multiple
+of 45° plus up to ±10° instead of any angle, read at 4 rotations 90° apart; ``rotation_step_deg``) came
+when 43 of the 47 validation digits the uniform-angle model read wrong were 1s and 7s, which a network
+blind to every angle cannot tell apart (the variant above drew only half its angles near the grid and
+read at 3 rotations 120° apart, off it): it scored 97.50 % (99.32 %) against the model before's 96.98 %
+(98.54 %) and the same recipe with uniform angles on the same segments' 96.61 % (98.23 %); its "no
+digit" threshold by the rule, 0.5. On uniform angles, the shape and timing warps (``shape_log_scale``
+0.15, ``shape_shear`` 0.15, ``time_warp`` 0.3) scored 96.88 % (98.85 %) and were not kept.
 
 Datasets are cached in out/default_model_work/ (the recipe's cache too; delete it to simulate again:
 about an hour on two cores).
@@ -61,8 +68,9 @@ from digitact.learning.datasets import DatasetSpec, cached_dataset
 from digitact.learning.evaluation.figures import confusion_matrix_png
 from digitact.learning.recipes import build_datasets, load_recipe, weights_digest
 from digitact.service.atomic_files import write_atomically
+from digitact.service.recognition.augmentation import rotate_physical
 from digitact.service.recognition.default_model import default_model_dir
-from digitact.service.recognition.model import DigitModel
+from digitact.service.recognition.model import DigitModel, wrench_view
 
 REPO = Path(__file__).resolve().parents[1]
 WORK = REPO / "out" / "default_model_work"
@@ -155,14 +163,32 @@ def variant_accuracies(truth, predicted, variants) -> dict[str, float]:
     return out
 
 
-def compare_on_validation(folders: list[Path], rotations: int, exclude_styles: list[str]) -> None:
+def compare_on_validation(
+    folders: list[Path], rotations: int | None, exclude_styles: list[str], off_axis_deg: list[float] = ()
+) -> None:
     """Prints each model's accuracy on the validation sets, by variant, and the mean of those cells:
     the rule that chooses the shipped model's settings (the writers of ``exclude_styles`` left out of
-    the validation sets, as of the training); then the mean on the style-validation sets. No scored set
-    is read."""
+    the validation sets, as of the training); then the mean on the style-validation sets; then, for each
+    angle of ``off_axis_deg``, the rule's mean with every validation digit turned a further that much (a
+    writer off the pad's axes: what a model trained on a rotation grid pays). No scored set is read.
+    ``rotations``: the inference rotations (None: each model's own)."""
     for folder in folders:
         model = DigitModel.load(folder)
-        model.inference_rotations = rotations
+        if rotations is not None:
+            model.inference_rotations = rotations
+        for delta in off_axis_deg:
+            cells = []
+            for name in VALIDATION_SETS:
+                data = dataset(name)[0]
+                if exclude_styles:
+                    data = only(data, ~np.isin(data["style"], exclude_styles))
+                X, source = np.array(data["X"], np.float32), tuple(data["channels"])
+                view = wrench_view(source)
+                X[..., view] = rotate_physical(X[..., view].astype(np.float64), delta)
+                predicted = model.predict(X, source)[0]
+                cells += variant_accuracies(data["digit"], predicted, data["variant"]).values()
+            print(f"{folder}: validation, every digit turned {delta:+g}°: mean of the {len(cells)} cells "
+                  f"{np.mean(cells) * 100:.2f} %")  # fmt: skip
         for group in (VALIDATION_SETS, STYLE_VALIDATION_SETS):
             cells = []
             for name in group:
@@ -332,6 +358,9 @@ def main() -> None:
     parser.add_argument(
         "--exclude-styles", default="", help="with --compare: comma-separated style families left out of validation"
     )
+    parser.add_argument(
+        "--off-axis", default="", help="with --compare: comma-separated angles [deg] to turn every validation digit by"
+    )
     parser.add_argument("--fit-novelty", action="store_true", help="fit the novelty scorer (novelty.pt) again")
     parser.add_argument(
         "--feature-check", action="store_true", help="the novelty scorer also checks the network's features"
@@ -347,7 +376,8 @@ def main() -> None:
         return
     exclude = [name for name in args.exclude_styles.split(",") if name]
     if args.compare:
-        compare_on_validation(args.compare, args.inference_rotations or 3, exclude)
+        off_axis = [float(angle) for angle in args.off_axis.split(",") if angle]
+        compare_on_validation(args.compare, args.inference_rotations, exclude, off_axis)
         return
     source = args.model or default_model_dir()
     out = args.out or source

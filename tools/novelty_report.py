@@ -15,6 +15,7 @@ from scipy.special import logsumexp
 
 from digitact.learning.evaluation.join_visibility import JoinVisibility, join_visibility
 from digitact.learning.evaluation.non_digits import non_digits
+from digitact.learning.training import TrainingConfig, random_angles
 from digitact.service.recognition.augmentation import reverse_physical, rotate_physical
 from digitact.service.recognition.model import WRENCH_NAMES, DigitModel
 from digitact.service.recognition.novelty import NoveltyScorer, roughness
@@ -42,15 +43,22 @@ def features(model: DigitModel, X: np.ndarray, source=CHANNEL_NAMES, *, rotation
 
 def training_features(model: DigitModel, X: np.ndarray, seed: int = 0, copies: int = 3) -> np.ndarray:
     """(copies·n, d): the features of the training digits ``X`` (n, T, 13), each copy at fresh random
-    rotations within ±180° with half the cases reversed (the network's training augmentation)."""
+    rotations drawn as the network's training drew them (uniform within ±180°, or on its rotation grid)
+    with half the cases reversed (the network's training augmentation)."""
     rng = np.random.default_rng(seed)
+    recorded = model.summary.get("training", {})
+    grid = TrainingConfig(
+        random_rotation=True,
+        rotation_step_deg=recorded.get("rotation_step_deg", 0.0),
+        rotation_jitter_deg=recorded.get("rotation_jitter_deg", 0.0),
+    )
     W = X[..., WRENCH]
     out = []
     for _ in range(copies):
         turned = W.copy()
         flip = rng.random(len(turned)) < 0.5
         turned[flip] = reverse_physical(turned[flip])
-        turned = rotate_physical(turned, rng.uniform(-180.0, 180.0, len(turned))).astype(np.float32)
+        turned = rotate_physical(turned, random_angles(grid, len(turned), rng)).astype(np.float32)
         out.append(features(model, turned, WRENCH_NAMES, rotations=False)[0])
     return np.concatenate(out)
 
