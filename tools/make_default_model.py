@@ -176,6 +176,18 @@ def compare_on_validation(
         model = DigitModel.load(folder)
         if rotations is not None:
             model.inference_rotations = rotations
+        for group in (VALIDATION_SETS, STYLE_VALIDATION_SETS):
+            cells = []
+            for name in group:
+                data = dataset(name)[0]
+                if group is VALIDATION_SETS and exclude_styles:
+                    data = only(data, ~np.isin(data["style"], exclude_styles))
+                predicted = model.predict(data["X"], tuple(data["channels"]))[0]
+                accuracies = variant_accuracies(data["digit"], predicted, data["variant"])
+                cells += accuracies.values()
+                print(f"{folder}: {name}: " + " | ".join(f"{v} {a * 100:.1f} %" for v, a in accuracies.items()))
+            label = "validation" if group is VALIDATION_SETS else "style validation"
+            print(f"{folder}: {label}: mean of the {len(cells)} cells {np.mean(cells) * 100:.2f} %")
         for delta in off_axis_deg:
             cells = []
             for name in VALIDATION_SETS:
@@ -189,18 +201,6 @@ def compare_on_validation(
                 cells += variant_accuracies(data["digit"], predicted, data["variant"]).values()
             print(f"{folder}: validation, every digit turned {delta:+g}°: mean of the {len(cells)} cells "
                   f"{np.mean(cells) * 100:.2f} %")  # fmt: skip
-        for group in (VALIDATION_SETS, STYLE_VALIDATION_SETS):
-            cells = []
-            for name in group:
-                data = dataset(name)[0]
-                if group is VALIDATION_SETS and exclude_styles:
-                    data = only(data, ~np.isin(data["style"], exclude_styles))
-                predicted = model.predict(data["X"], tuple(data["channels"]))[0]
-                accuracies = variant_accuracies(data["digit"], predicted, data["variant"])
-                cells += accuracies.values()
-                print(f"{folder}: {name}: " + " | ".join(f"{v} {a * 100:.1f} %" for v, a in accuracies.items()))
-            label = "validation" if group is VALIDATION_SETS else "style validation"
-            print(f"{folder}: {label}: mean of the {len(cells)} cells {np.mean(cells) * 100:.2f} %")
 
 
 def only(data: dict, keep: np.ndarray) -> dict:
