@@ -9,7 +9,7 @@ import logging
 import queue
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -76,7 +76,14 @@ class SimRobot:
         self.result = SimRobotResult()
         self._commands: queue.Queue[Command] = queue.Queue()
         self._rng = np.random.default_rng(scenario.seed)
-        self._writer = Writer.random(f"scenario-{scenario.seed}", self._rng)
+        writer = Writer.random(f"scenario-{scenario.seed}", self._rng)
+        # The same hand (size, slant, speed, press, ...) in the scenario's style family, if it names one.
+        self._writer = writer if scenario.style is None else replace(writer, style_family=scenario.style)
+
+    @property
+    def writer(self) -> Writer:
+        """The scripted user's hand: its style family is the scenario's ``style`` (if it names one)."""
+        return self._writer
 
     # --- the run -----------------------------------------------------------------------------
 

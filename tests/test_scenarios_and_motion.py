@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from digitact.clients.scenarios import builtin_scenarios, resolve_scenario
+from digitact.clients.sim_robot import SimRobot
 from digitact.clients.simulation.motion import MotionPlanner
 from digitact.clients.simulation.scenario_files import ScenarioError, load_scenario, parse_scenario
 
@@ -27,6 +28,7 @@ BAD = [
     ({"steps": [{"wait": 1, "colour": "red"}]}, r"steps\[0\]: unknown field\(s\) colour"),
     ({"steps": [{"wait": 1}], "robot": "x"}, r"unknown field\(s\) robot"),
     ({"steps": [{"tap": 2, "variant": "reversed"}]}, r"steps\[0\].variant: only a draw step"),
+    ({"steps": [{"wait": 1}], "style": "cursive"}, r"style: expected one of school, round"),
 ]
 
 
@@ -34,6 +36,15 @@ BAD = [
 def test_bad_scenarios_name_the_field(document, message):
     with pytest.raises(ScenarioError, match=message):
         parse_scenario(document)
+
+
+def test_a_scenarios_style_picks_the_writers_family_and_nothing_else():
+    plain = parse_scenario({"seed": 2, "steps": [{"draw": 1}]})
+    school = parse_scenario({"seed": 2, "style": "school", "steps": [{"draw": 1}]})
+    assert plain.style is None and school.style == "school"
+    a, b = SimRobot(plain, None).writer, SimRobot(school, None).writer
+    assert b.style_family == "school"
+    assert {**vars(a), "style_family": "school"} == vars(b)  # the same random writer otherwise
 
 
 def test_a_scenario_that_is_not_yaml(tmp_path):

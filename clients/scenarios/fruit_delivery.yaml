@@ -3,6 +3,10 @@
 robot_id: sim-robot
 pose: home
 seed: 2
+# The same hand in the protocol as taught (the demo shows the task, not a hard hand): in its own
+# family (loopy) seed 2's 1 leans its stem down-right, where a 1 meets a 7 turned by some 30°, and was
+# read 1 at 66-76 % by the model before; by this one 1 at 83 %, over LCM 7 at 55 % (REPORT.md: how often).
+style: school
 steps:
   - wait: 1.5
   - draw: 1          # Idle -> Digit detection (1); the robot says the digit and asks to confirm

@@ -5,6 +5,7 @@
     robot_id: sim-robot        # optional (the command line may set it)
     pose: home                 # or 7 joint angles [rad]
     seed: 1                    # the writer and everything random
+    style: school              # optional: the writer's style family (default: one of the training families)
     steps:
       - wait: 1.5              # seconds
       - draw: 4                # a digit, drawn in one stroke
@@ -24,6 +25,7 @@ from pathlib import Path
 
 import yaml
 
+from digitact.clients.simulation.digits import STYLE_FAMILIES
 from digitact.clients.simulation.writers import Variant, parse_variant
 from digitact.service.models import NUM_JOINTS
 
@@ -55,6 +57,8 @@ class Scenario:
     robot_id: str = "sim-robot"
     pose: str | list[float] = "home"
     seed: int = 0
+    style: str | None = None
+    """The scripted writer's style family (``digits.STYLE_FAMILIES``); None: drawn from the training ones."""
 
 
 def _number(where: str, value, *, low: float | None = None, high: float | None = None) -> float:
@@ -113,7 +117,7 @@ def parse_scenario(document: dict, *, source: str = "scenario") -> Scenario:
     """A Scenario from a parsed YAML mapping; ScenarioError names the bad field."""
     if not isinstance(document, dict):
         raise ScenarioError(f"{source}: expected a mapping with 'steps', got {type(document).__name__}")
-    unknown = set(document) - {"robot_id", "pose", "seed", "steps"}
+    unknown = set(document) - {"robot_id", "pose", "seed", "style", "steps"}
     if unknown:
         raise ScenarioError(f"{source}: unknown field(s) {', '.join(sorted(unknown))}")
     steps = document.get("steps")
@@ -125,8 +129,11 @@ def parse_scenario(document: dict, *, source: str = "scenario") -> Scenario:
     seed = document.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ScenarioError(f"{source}: seed: expected an integer, got {seed!r}")
+    style = document.get("style")
+    if style is not None and style not in STYLE_FAMILIES:
+        raise ScenarioError(f"{source}: style: expected one of {', '.join(STYLE_FAMILIES)}, got {style!r}")
     robot_id = str(document.get("robot_id", "sim-robot"))
-    return Scenario([_step(i, raw) for i, raw in enumerate(steps)], robot_id, pose, seed)
+    return Scenario([_step(i, raw) for i, raw in enumerate(steps)], robot_id, pose, seed, style)
 
 
 def load_scenario(path: str | Path) -> Scenario:
