@@ -152,6 +152,8 @@ def _check_rotation_grid(config: TrainingConfig) -> None:
         if jitter:
             raise ValueError("rotation_jitter_deg needs rotation_step_deg > 0")
         return
+    if not config.random_rotation:
+        raise ValueError("rotation_step_deg needs random_rotation: the grid is where random rotations are drawn")
     steps = 360.0 / step if step > 0 else math.nan
     if not (steps >= 2 and abs(steps - round(steps)) < 1e-9):
         raise ValueError(f"rotation_step_deg must divide 360° into 2 or more steps, got {step!r}")

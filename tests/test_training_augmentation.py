@@ -143,8 +143,9 @@ def test_grid_rotations_keep_to_multiples_of_the_step_within_the_jitter():
             {"rotation_step_deg": 45.0, "inference_rotations": 3},
             "inference_rotations \\(3\\) must keep to the rotation grid",
         ),
+        ({"rotation_step_deg": 45.0, "random_rotation": False}, "rotation_step_deg needs random_rotation"),
     ],
 )
 def test_a_rotation_grid_that_is_none_is_refused(fields, named):
     with pytest.raises(ValueError, match=named):
-        TrainingConfig(**fields)
+        TrainingConfig(**({"random_rotation": True} | fields))
