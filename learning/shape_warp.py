@@ -24,7 +24,7 @@ finger may too.
 
 import numpy as np
 
-from digitact.service.recognition.augmentation import centre_of_pressure
+from digitact.service.recognition.augmentation import centre_of_pressure, finger_torsion, pressure_centre
 
 __all__ = ["scale_press", "warp_shapes", "warp_time"]
 
@@ -41,15 +41,14 @@ def warp_shapes(W: np.ndarray, rng: np.random.Generator, *, log_scale: float, sh
     A[:, 0, 1] = np.exp(a) * h
     A[:, 1, 1] = np.exp(b)
     p, weights = centre_of_pressure(W)
-    total = weights.sum(axis=-1, keepdims=True)
-    centre = (p * weights[..., None]).sum(axis=-2) / np.maximum(total, 1e-12)  # (n, 2)
+    centre = pressure_centre(p, weights)  # (n, 2)
     p_new = centre[:, None, :] + np.einsum("nij,ntj->nti", A, p - centre[:, None, :])
     f_t = W[..., 0:2].astype(np.float64)
     turned = np.einsum("nij,ntj->nti", A, f_t)
     size, new_size = np.linalg.norm(f_t, axis=-1), np.linalg.norm(turned, axis=-1)
     f_new = turned * (size / np.maximum(new_size, 1e-12))[..., None]
     fz = W[..., 2]
-    torsion = W[..., 5] - (p[..., 0] * W[..., 1] - p[..., 1] * W[..., 0])
+    torsion = finger_torsion(W, p)
     touched = weights > 0
     out = np.array(W, dtype=np.result_type(W.dtype, np.float64))
     out[..., 0:2] = np.where(touched[..., None], f_new, W[..., 0:2])

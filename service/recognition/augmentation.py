@@ -33,6 +33,8 @@ __all__ = [
     "PAPER_REVERSAL_SIGNS",
     "PHYSICAL_REVERSAL_SIGNS",
     "centre_of_pressure",
+    "finger_torsion",
+    "pressure_centre",
     "reverse_paper",
     "reverse_physical",
     "rotate_paper",
@@ -87,16 +89,28 @@ def centre_of_pressure(W: np.ndarray, *, min_press: float = 0.2) -> tuple[np.nda
     return np.where(weights[..., None] > 0, p, 0.0), weights
 
 
+def pressure_centre(p: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(..., 2) the press-weighted centre of each touch path ``p`` (..., T, 2) with ``weights`` (..., T), as
+    ``centre_of_pressure`` gives them: where the writer wrote the digit."""
+    total = weights.sum(axis=-1, keepdims=True)
+    return (p * weights[..., None]).sum(axis=-2) / np.maximum(total, 1e-12)
+
+
+def finger_torsion(W: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(..., T) the torsion τ_n of wrench series ``W`` about the touch point ``p`` (..., T, 2): what of Mz the
+    force's moment p × F does not explain (kept when the path moves)."""
+    return W[..., 5] - (p[..., 0] * W[..., 1] - p[..., 1] * W[..., 0])
+
+
 def rotate_physical(W: np.ndarray, theta_deg) -> np.ndarray:
     """Rotation by θ (a scalar or one per case) about the digit's own centre of pressure (module docstring)."""
     p, weights = centre_of_pressure(W)
-    total = weights.sum(axis=-1, keepdims=True)
-    centre = (p * weights[..., None]).sum(axis=-2) / np.maximum(total, 1e-12)  # (..., 2)
+    centre = pressure_centre(p, weights)  # (..., 2)
     R = rotation_z(theta_deg)
     p3 = np.concatenate([p - centre[..., None, :], np.zeros((*p.shape[:-1], 1))], axis=-1)
     p_new = centre[..., None, :] + _apply(R, p3)[..., :2]
     f = _apply(R, W[..., :3])
-    torsion = W[..., 5] - (p[..., 0] * W[..., 1] - p[..., 1] * W[..., 0])
+    torsion = finger_torsion(W, p)
     touched = weights > 0
     out = np.empty_like(W)
     out[..., :3] = f
@@ -114,8 +128,7 @@ def rotations_physical(W: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
     The same numbers as K calls, with the centre of pressure found once (the classifier's hot path
     when it averages over rotations)."""
     p, weights = centre_of_pressure(W)
-    total = weights.sum(axis=-1, keepdims=True)
-    centre = (p * weights[..., None]).sum(axis=-2) / np.maximum(total, 1e-12)  # (n, 2)
+    centre = pressure_centre(p, weights)  # (n, 2)
     a = np.deg2rad(np.asarray(angles_deg, float))[:, None, None]  # (K, 1, 1) against (n, T)
     c, s = np.cos(a), np.sin(a)
     dx, dy = p[..., 0] - centre[:, None, 0], p[..., 1] - centre[:, None, 1]
@@ -126,7 +139,7 @@ def rotations_physical(W: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
     out[..., 0] = c * fx - s * fy
     out[..., 1] = s * fx + c * fy
     out[..., 2] = fz
-    torsion = mz - (p[..., 0] * fy - p[..., 1] * fx)
+    torsion = finger_torsion(W, p)
     touched = weights > 0
     # Where the finger presses, moments from the rotated path; elsewhere (ramps, noise) rotate as the paper.
     out[..., 3] = np.where(touched, py * fz, c * mx - s * my)
