@@ -172,35 +172,36 @@ def compare_on_validation(
     angle of ``off_axis_deg``, the rule's mean with every validation digit turned a further that much (a
     writer off the pad's axes: what a model trained on a rotation grid pays). No scored set is read.
     ``rotations``: the inference rotations (None: each model's own)."""
+    validation = {name: dataset(name)[0] for name in VALIDATION_SETS}
+    if exclude_styles:
+        validation = {name: only(data, ~np.isin(data["style"], exclude_styles)) for name, data in validation.items()}
+    style = {name: dataset(name)[0] for name in STYLE_VALIDATION_SETS}
     for folder in folders:
         model = DigitModel.load(folder)
         if rotations is not None:
             model.inference_rotations = rotations
-        for group in (VALIDATION_SETS, STYLE_VALIDATION_SETS):
+        for label, sets in (("validation", validation), ("style validation", style)):
             cells = []
-            for name in group:
-                data = dataset(name)[0]
-                if group is VALIDATION_SETS and exclude_styles:
-                    data = only(data, ~np.isin(data["style"], exclude_styles))
-                predicted = model.predict(data["X"], tuple(data["channels"]))[0]
-                accuracies = variant_accuracies(data["digit"], predicted, data["variant"])
+            for name, data in sets.items():
+                accuracies = validation_accuracies(model, data)
                 cells += accuracies.values()
                 print(f"{folder}: {name}: " + " | ".join(f"{v} {a * 100:.1f} %" for v, a in accuracies.items()))
-            label = "validation" if group is VALIDATION_SETS else "style validation"
             print(f"{folder}: {label}: mean of the {len(cells)} cells {np.mean(cells) * 100:.2f} %")
         for delta in off_axis_deg:
-            cells = []
-            for name in VALIDATION_SETS:
-                data = dataset(name)[0]
-                if exclude_styles:
-                    data = only(data, ~np.isin(data["style"], exclude_styles))
-                X, source = np.array(data["X"], np.float32), tuple(data["channels"])
-                view = wrench_view(source)
-                X[..., view] = rotate_physical(X[..., view].astype(np.float64), delta)
-                predicted = model.predict(X, source)[0]
-                cells += variant_accuracies(data["digit"], predicted, data["variant"]).values()
+            cells = [a for data in validation.values() for a in validation_accuracies(model, data, delta).values()]
             print(f"{folder}: validation, every digit turned {delta:+g}°: mean of the {len(cells)} cells "
                   f"{np.mean(cells) * 100:.2f} %")  # fmt: skip
+
+
+def validation_accuracies(model: DigitModel, data: dict, turned_deg: float = 0.0) -> dict[str, float]:
+    """``variant_accuracies`` of ``model`` on a dataset's digits, each turned a further ``turned_deg``
+    (physical rotation of the wrench channels; 0: as drawn)."""
+    X, source = data["X"], tuple(data["channels"])
+    if turned_deg:
+        X, view = np.array(X, np.float32), wrench_view(source)
+        X[..., view] = rotate_physical(X[..., view].astype(np.float64), turned_deg)
+    predicted = model.predict(X, source)[0]
+    return variant_accuracies(data["digit"], predicted, data["variant"])
 
 
 def only(data: dict, keep: np.ndarray) -> dict:
