@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from digitact.learning.no_digit_cases import no_digit_cases
-from digitact.learning.shape_warp import scale_press, warp_shapes, warp_time
+from digitact.learning.shape_warp import scale_press, warp_elastic, warp_shapes, warp_time
 from digitact.service.recognition.augmentation import reverse_paper, reverse_physical, rotate_paper, rotate_physical
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network
 from digitact.service.recognition.model import (
@@ -87,6 +87,10 @@ class TrainingConfig:
     height scaled by e^u, u uniform within ±this, before any rotation. 0 (with ``shape_shear`` 0): none."""
     shape_shear: float = 0.0
     """The affine map's shear (slant), uniform within ±this."""
+    elastic_warp: float = 0.0
+    """Each epoch, every case's touch path through a smooth random distortion (``shape_warp.warp_elastic``)
+    that bends parts of the digit on their own: displacement waves of up to this times the digit's RMS
+    radius, before any rotation. 0: none."""
     press_log_scale: float = 0.0
     """Each epoch, every case's forces and moments times e^u, u uniform within ±this: a firmer or
     lighter press along the same path. 0: none."""
@@ -122,6 +126,8 @@ class TrainingConfig:
                 "shape_log_scale and shape_shear must be within [0, 0.5] and time_warp within [0, 1), got "
                 f"{self.shape_log_scale!r}, {self.shape_shear!r}, {self.time_warp!r}"
             )
+        if not 0 <= self.elastic_warp <= 0.5:
+            raise ValueError(f"elastic_warp must be within [0, 0.5], got {self.elastic_warp!r}")
         _check_rotation_grid(self)
         if not 0 <= self.press_log_scale <= 1.5:
             raise ValueError(f"press_log_scale must be within [0, 1.5], got {self.press_log_scale!r}")
@@ -183,7 +189,13 @@ def random_angles(training: TrainingConfig, n: int, rng: np.random.Generator) ->
 
 def _warps(training: TrainingConfig) -> bool:
     """Whether the training warps shapes, timing or the press each epoch."""
-    return bool(training.shape_log_scale or training.shape_shear or training.time_warp or training.press_log_scale)
+    return bool(
+        training.shape_log_scale
+        or training.shape_shear
+        or training.elastic_warp
+        or training.time_warp
+        or training.press_log_scale
+    )
 
 
 def split_cases(y: np.ndarray, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -302,6 +314,8 @@ def fit_model(
             if training.shape_log_scale or training.shape_shear:
                 # Before the rotation: the shear slants the digit as drawn upright.
                 W_epoch = warp_shapes(W_epoch, rng, log_scale=training.shape_log_scale, shear=training.shape_shear)
+            if training.elastic_warp:
+                W_epoch = warp_elastic(W_epoch, rng, amount=training.elastic_warp)
             if training.random_rotation:
                 # A fresh angle per case and epoch, and reversal for half of them.
                 if training.reversed_copies:

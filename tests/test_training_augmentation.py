@@ -1,10 +1,10 @@
 """Training's augmentation each epoch: a warped finger's wrench is the wrench of the warped finger (shape,
-timing, press), and rotations on a grid keep to it."""
+local bends, timing, press), and rotations on a grid keep to it."""
 
 import numpy as np
 import pytest
 
-from digitact.learning.shape_warp import scale_press, warp_shapes, warp_time
+from digitact.learning.shape_warp import ELASTIC_WAVES, scale_press, stroke_shape, warp_elastic, warp_shapes, warp_time
 from digitact.learning.training import TrainingConfig, fit_model, random_angles
 from digitact.service.recognition.augmentation import centre_of_pressure
 from digitact.service.recognition.classifiers import ClassifierConfig
@@ -67,6 +67,72 @@ def test_samples_without_a_press_keep_their_wrench():
     np.testing.assert_array_equal(warped[0, :10], W[0, :10])
 
 
+def test_the_stroke_shape_is_the_path_a_steady_finger_draws():
+    s = np.linspace(0.0, 1.0, 400)
+    path = np.stack([0.02 * np.cos(5.0 * s), 0.03 * np.sin(3.0 * s)], axis=1)
+    # Resampled to a steady speed (equal arc length per sample), as the shape assumes.
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    even = np.linspace(0.0, arc[-1], 100)
+    path = np.stack([np.interp(even, arc, path[:, 0]), np.interp(even, arc, path[:, 1])], axis=1)
+    shape = stroke_shape(finger(path, np.full(100, 2.0))[None])[0]
+    expected = (path - path.mean(axis=0)) / np.sqrt(((path - path.mean(axis=0)) ** 2).sum(axis=1).mean())
+    # The friction drags the pad along the travel: its sum draws the path, up to the first step.
+    assert np.abs(shape - expected).max() < 0.08
+
+
+class FixedWaves:
+    """A generator whose ``uniform`` hands out one case's waves: directions, wave numbers, sizes, phases."""
+
+    def __init__(self, angles, numbers, sizes, phases) -> None:
+        self._draws = [np.array(angles)[None], np.array(numbers)[None], np.array(sizes)[None], np.array(phases)[None]]
+
+    def uniform(self, low, high, size):  # the signature of Generator.uniform
+        draw = self._draws.pop(0)
+        assert draw.shape == size
+        return draw
+
+
+def test_an_elastic_warp_turns_the_friction_along_the_displaced_stroke():
+    s = np.linspace(0.0, 1.0, 400)  # fine steps: the differences below are close to the derivative
+    path = np.stack([0.02 * np.cos(4.0 * s), 0.03 * np.sin(3.0 * s)], axis=1)  # no cusp: the travel never stops
+    press = 1.0 + 2.0 * np.sin(np.pi * s) ** 2
+    W = finger(path, press)[None]
+    # Σ |aₖ||ωₖ| = 0.57, within the strain limit: the waves are not scaled down.
+    waves = FixedWaves([[0.3, 2.0], [1.7, 4.0], [4.0, 0.5]], [1.5, 2.5, 1.2], [0.15, 0.08, 0.12], [0.4, 2.2, 5.0])
+    warped = warp_elastic(W, waves, amount=0.2)[0]
+    # The displaced shape u + D(u), differenced: the direction the finger travels after the warp.
+    u = stroke_shape(W)[0]
+    angle, number = np.array([[0.3, 2.0], [1.7, 4.0], [4.0, 0.5]]), np.array([1.5, 2.5, 1.2])
+    omega = number[:, None] * np.stack([np.cos(angle[:, 0]), np.sin(angle[:, 0])], axis=1)
+    a = np.array([0.15, 0.08, 0.12])[:, None] * np.stack([np.cos(angle[:, 1]), np.sin(angle[:, 1])], axis=1)
+    moved = u + np.sin(u @ omega.T + np.array([0.4, 2.2, 5.0])) @ a
+    travel = np.diff(moved, axis=0)
+    travel /= np.linalg.norm(travel, axis=1, keepdims=True)
+    friction = warped[:, 0:2] / np.linalg.norm(warped[:, 0:2], axis=1, keepdims=True)
+    # The shape's step into sample k is the friction's direction there: after the warp, the displaced
+    # step's (within the differencing's error).
+    assert np.degrees(np.arccos(np.clip((friction[1:] * travel).sum(axis=1), -1, 1))).max() < 1.0
+    turned = np.degrees(
+        np.arccos(np.clip((friction * W[0, :, 0:2]).sum(1) / np.linalg.norm(W[0, :, 0:2], axis=1), -1, 1))
+    )
+    assert turned.max() > 10.0  # it does bend the stroke
+    # The press, the friction's size and the touch points are kept; Mz is the new friction's moment.
+    np.testing.assert_allclose(warped[:, 2:5], W[0, :, 2:5], atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(warped[:, 0:2], axis=1), np.linalg.norm(W[0, :, 0:2], axis=1))
+    np.testing.assert_allclose(warped[:, 5], path[:, 0] * warped[:, 1] - path[:, 1] * warped[:, 0] + 0.002, atol=1e-9)
+
+
+def test_an_elastic_warp_of_nothing_is_nothing_and_its_strain_is_bounded():
+    path, press = stroke()
+    W = np.stack([finger(path, press)] * 200)
+    np.testing.assert_allclose(warp_elastic(W, np.random.default_rng(5), amount=0.0), W, atol=1e-15)
+    warped = warp_elastic(W, np.random.default_rng(5), amount=0.5)
+    cosine = (warped[..., 0:2] * W[..., 0:2]).sum(-1) / np.linalg.norm(W[..., 0:2], axis=-1) ** 2
+    # |∇D| ≤ 0.6 turns a direction by at most asin(0.6) ≈ 37°.
+    assert np.degrees(np.arccos(np.clip(cosine, -1, 1))).max() < 37.0 + 0.5
+    assert ELASTIC_WAVES >= 1
+
+
 def test_time_warp_keeps_the_ends_and_the_order_and_bounds_the_speed():
     T = 100
     ramp = np.tile(np.linspace(0.0, 1.0, T)[None, :, None], (200, 1, 2))
@@ -96,6 +162,7 @@ def test_a_firmer_press_along_the_same_path_is_the_finger_pressing_firmer():
         ({"shape_shear": -0.1}, "shape_log_scale and shape_shear"),
         ({"time_warp": 1.0}, "time_warp"),
         ({"press_log_scale": 2.0}, "press_log_scale"),
+        ({"elastic_warp": 0.6}, "elastic_warp"),
     ],
 )
 def test_training_config_rejects_warps_out_of_range(field, named):
@@ -110,7 +177,13 @@ def test_training_with_warps_is_deterministic_and_warps_the_cases():
     y = np.repeat(np.arange(10), 4)
     config = ClassifierConfig(hidden=4)
     warped = TrainingConfig(
-        epochs=2, seed=7, shape_log_scale=0.15, shape_shear=0.15, time_warp=0.3, press_log_scale=0.5
+        epochs=2,
+        seed=7,
+        shape_log_scale=0.15,
+        shape_shear=0.15,
+        elastic_warp=0.2,
+        time_warp=0.3,
+        press_log_scale=0.5,
     )
     a = fit_model(X, y, classifier=config, training=warped)
     b = fit_model(X, y, classifier=config, training=warped)
@@ -118,6 +191,7 @@ def test_training_with_warps_is_deterministic_and_warps_the_cases():
     np.testing.assert_array_equal(a.predict_proba(X), b.predict_proba(X))
     assert not np.array_equal(a.predict_proba(X), plain.predict_proba(X))
     assert a.summary["training"]["time_warp"] == 0.3
+    assert a.summary["training"]["elastic_warp"] == 0.2
 
 
 def test_grid_rotations_keep_to_multiples_of_the_step_within_the_jitter():
