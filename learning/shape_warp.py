@@ -24,6 +24,11 @@ comes from joint torques; the touch points stay, and Mz follows the turned frict
 The time warp resamples the series at w(u) = u + α(cos φ − cos(2πu + φ))/(2π), u ∈ [0, 1]: the
 speed w'(u) = 1 + α sin(2πu + φ) varies by ±α along the stroke and the ends stay where they are.
 
+A grippier or slicker finger scales the friction alone: Fx, Fy and Mz (the friction's moment about the
+pad's origin and the torsion, both friction) by the same k where the finger presses, the press and the
+touch points kept. The writer model's finger has one coefficient (0.45); a real finger's runs from about
+0.2 (dry, on smooth plastic) to 1 and beyond (moist skin), and another simulator's may be its default of 1.
+
 A firmer or lighter press scales every force and moment by the same k (the path p = (−My, Mx)/Fz is
 kept): people press harder than our writer model's 1–4 N on a rigid pad, and another simulator's
 finger may too.
@@ -33,7 +38,7 @@ import numpy as np
 
 from digitact.service.recognition.augmentation import centre_of_pressure, finger_torsion, pressure_centre
 
-__all__ = ["scale_press", "stroke_shape", "warp_elastic", "warp_shapes", "warp_time"]
+__all__ = ["scale_friction", "scale_press", "stroke_shape", "warp_elastic", "warp_shapes", "warp_time"]
 
 
 def warp_shapes(W: np.ndarray, rng: np.random.Generator, *, log_scale: float, shear: float) -> np.ndarray:
@@ -150,3 +155,14 @@ def scale_press(W: np.ndarray, rng: np.random.Generator, *, log_scale: float) ->
     ±``log_scale`` (module docstring). A new array."""
     k = np.exp(rng.uniform(-log_scale, log_scale, len(W)))
     return (W * k[:, None, None]).astype(W.dtype)
+
+
+def scale_friction(W: np.ndarray, rng: np.random.Generator, *, log_scale: float) -> np.ndarray:
+    """Each wrench series of W (n, T, 6) with its friction (Fx, Fy, Mz where the finger presses) times its
+    own e^u, u uniform within ±``log_scale`` (module docstring). A new array."""
+    k = np.exp(rng.uniform(-log_scale, log_scale, len(W)))[:, None]
+    _, weights = centre_of_pressure(W)
+    factor = np.where(weights > 0, k, 1.0)[..., None]  # (n, T, 1)
+    out = np.array(W, copy=True)
+    out[..., [0, 1, 5]] = (W[..., [0, 1, 5]] * factor).astype(W.dtype)
+    return out

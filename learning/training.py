@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from digitact.learning.no_digit_cases import no_digit_cases
-from digitact.learning.shape_warp import scale_press, warp_elastic, warp_shapes, warp_time
+from digitact.learning.shape_warp import scale_friction, scale_press, warp_elastic, warp_shapes, warp_time
 from digitact.service.recognition.augmentation import reverse_paper, reverse_physical, rotate_paper, rotate_physical
 from digitact.service.recognition.classifiers import ClassifierConfig, build_network
 from digitact.service.recognition.model import (
@@ -91,6 +91,9 @@ class TrainingConfig:
     """Each epoch, every case's touch path through a smooth random distortion (``shape_warp.warp_elastic``)
     that bends parts of the digit on their own: displacement waves of up to this times the digit's RMS
     radius, before any rotation. 0: none."""
+    friction_log_scale: float = 0.0
+    """Each epoch, every case's friction (Fx, Fy, Mz while pressed) times e^u, u uniform within ±this: a
+    finger grippier or slicker than the writer model's (μ 0.45; ``shape_warp.scale_friction``). 0: none."""
     press_log_scale: float = 0.0
     """Each epoch, every case's forces and moments times e^u, u uniform within ±this: a firmer or
     lighter press along the same path. 0: none."""
@@ -129,6 +132,8 @@ class TrainingConfig:
         if not 0 <= self.elastic_warp <= 0.5:
             raise ValueError(f"elastic_warp must be within [0, 0.5], got {self.elastic_warp!r}")
         _check_rotation_grid(self)
+        if not 0 <= self.friction_log_scale <= 1.5:
+            raise ValueError(f"friction_log_scale must be within [0, 1.5], got {self.friction_log_scale!r}")
         if not 0 <= self.press_log_scale <= 1.5:
             raise ValueError(f"press_log_scale must be within [0, 1.5], got {self.press_log_scale!r}")
         if not 0 <= self.no_digit_share <= 2:
@@ -194,6 +199,7 @@ def _warps(training: TrainingConfig) -> bool:
         or training.shape_shear
         or training.elastic_warp
         or training.time_warp
+        or training.friction_log_scale
         or training.press_log_scale
     )
 
@@ -326,6 +332,8 @@ def fit_model(
                 W_epoch = random_crop(W_epoch, training.crop_fraction, rng)
             if training.time_warp:
                 W_epoch = warp_time(W_epoch, rng, amount=training.time_warp)
+            if training.friction_log_scale:
+                W_epoch = scale_friction(W_epoch, rng, log_scale=training.friction_log_scale)
             if training.press_log_scale:
                 W_epoch = scale_press(W_epoch, rng, log_scale=training.press_log_scale)
             epoch_inputs = model_inputs(W_epoch, classifier, WRENCH_NAMES)

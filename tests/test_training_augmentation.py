@@ -1,10 +1,18 @@
 """Training's augmentation each epoch: a warped finger's wrench is the wrench of the warped finger (shape,
-local bends, timing, press), and rotations on a grid keep to it."""
+local bends, timing, friction, press), and rotations on a grid keep to it."""
 
 import numpy as np
 import pytest
 
-from digitact.learning.shape_warp import ELASTIC_WAVES, scale_press, stroke_shape, warp_elastic, warp_shapes, warp_time
+from digitact.learning.shape_warp import (
+    ELASTIC_WAVES,
+    scale_friction,
+    scale_press,
+    stroke_shape,
+    warp_elastic,
+    warp_shapes,
+    warp_time,
+)
 from digitact.learning.training import TrainingConfig, fit_model, random_angles
 from digitact.service.recognition.augmentation import centre_of_pressure
 from digitact.service.recognition.classifiers import ClassifierConfig
@@ -155,6 +163,19 @@ def test_a_firmer_press_along_the_same_path_is_the_finger_pressing_firmer():
     assert np.exp(-1.0) <= k.min() < 0.45 and 2.2 < k.max() <= np.exp(1.0)
 
 
+def test_a_grippier_finger_along_the_same_path_is_the_finger_with_more_friction():
+    path, press = stroke()
+    W = np.stack([finger(path, press)] * 300)
+    W[:, :10] = np.array([0.01, -0.02, -0.05, 0.001, 0.002, 0.0005])  # a ramp's noise, below 0.2 N: no finger
+    scaled = scale_friction(W, np.random.default_rng(6), log_scale=0.8)
+    k = scaled[:, 50, 0] / W[:, 50, 0]
+    for i in (0, 1, 2):
+        expected = finger(path, press, friction=0.3 * k[i], torsion=0.002 * k[i])
+        np.testing.assert_allclose(scaled[i, 10:], expected[10:], atol=1e-12)
+        np.testing.assert_array_equal(scaled[i, :10], W[i, :10])
+    assert np.exp(-0.8) <= k.min() < 0.5 and 2.0 < k.max() <= np.exp(0.8)
+
+
 @pytest.mark.parametrize(
     ("field", "named"),
     [
@@ -163,6 +184,7 @@ def test_a_firmer_press_along_the_same_path_is_the_finger_pressing_firmer():
         ({"time_warp": 1.0}, "time_warp"),
         ({"press_log_scale": 2.0}, "press_log_scale"),
         ({"elastic_warp": 0.6}, "elastic_warp"),
+        ({"friction_log_scale": -0.1}, "friction_log_scale"),
     ],
 )
 def test_training_config_rejects_warps_out_of_range(field, named):
@@ -183,6 +205,7 @@ def test_training_with_warps_is_deterministic_and_warps_the_cases():
         shape_shear=0.15,
         elastic_warp=0.2,
         time_warp=0.3,
+        friction_log_scale=0.5,
         press_log_scale=0.5,
     )
     a = fit_model(X, y, classifier=config, training=warped)
