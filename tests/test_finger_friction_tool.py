@@ -1,0 +1,54 @@
+"""`tools/finger_friction.py` draws fresh writers with another finger: its sets change the friction alone
+and share no writer with any other set."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+from digitact.learning.recipes import load_recipe
+
+ROOT = Path(__file__).resolve().parents[1]
+TOOLS = ROOT / "tools"
+
+
+@pytest.fixture(scope="module")
+def tool():
+    sys.path.insert(0, str(TOOLS))  # the tool imports its sibling scripts
+    try:
+        spec = importlib.util.spec_from_file_location("finger_friction", TOOLS / "finger_friction.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        sys.path.remove(str(TOOLS))
+
+
+def test_a_set_with_another_friction_differs_in_the_friction_alone(tool):
+    spec = tool.with_friction(tool.FAST, 1.0)
+    assert spec.finger.friction == 1.0
+    assert tool.FAST.finger.friction == 0.45  # the writer model's, untouched
+    assert spec.finger.__class__(**{**spec.finger.__dict__, "friction": 0.45}) == tool.FAST.finger
+    assert {**spec.__dict__, "finger": None} == {**tool.FAST.__dict__, "finger": None}
+    assert 0.45 in tool.FRICTIONS and 0.45 in tool.FULL_FRICTIONS  # the baseline is read beside the others
+
+
+def writers(spec) -> set[int]:
+    return set(range(spec.first_user, spec.first_user + spec.users))
+
+
+def test_the_friction_sets_share_no_writer_or_seed_with_any_other_set(tool):
+    sys.path.insert(0, str(TOOLS))
+    try:
+        import make_default_model
+        import no_digit_threshold
+    finally:
+        sys.path.remove(str(TOOLS))
+    others = list(make_default_model.DATASETS.values()) + list(no_digit_threshold.FRESH_SETS.values())
+    others += [dataset.spec for dataset in load_recipe(ROOT / "recipes" / "default_model.yaml").datasets]
+    mine = [tool.FAST, tool.FAST_UNSEEN, tool.FULL]
+    for spec in mine:
+        for other in others + [s for s in mine if s is not spec]:
+            assert not writers(spec) & writers(other), (spec, other)
+            assert spec.seed != other.seed
