@@ -47,6 +47,10 @@ Figures:
   and the lightest tap on links 2, 4 and 6 the chain finds on the swinging arm,
   with the exact model and off it, with the envelope and without (its price).
 
+The noise budget's trade: the split estimator's ``dynamic_noise_nm`` sets H's bandwidth, so a wider
+budget shows a swing's onset sooner (a smaller |τ_ext| peak) and passes more joint noise into the stroke's
+moment and the idle estimate; the worst of three noise seeds at each budget of ``BUDGETS_NM``.
+
 Also checked: the stroke on the still arm with a constant ``q_commanded`` gives
 bit-identical estimates to the same stroke without it (``stroke_commanded_identical``).
 
@@ -277,6 +281,62 @@ def _segmented(model, log: dict, config: PipelineConfig) -> tuple[np.ndarray, np
     return robot_log.t, np.array(touching), segments
 
 
+def stroke_and_idle_figures(model, clean: dict, profile, kind: str, observer, seed: int) -> dict:
+    """The stroke's wrench errors (1 kHz, exact torques) and the idle noise (500 Hz, 0.05 N·m torque
+    noise) through one estimator and kind of joint stream."""
+    log = stream(clean["stroke"], kind, 1000.0, seed, torque_noise_nm=0.0, ripple=False)
+    estimate = estimate_log(ContactEstimator(model, EstimatorConfig(observer=observer)), validate_robot_log(log))
+    window = contact_window(log["t"], profile)
+    n = round(SMOOTH_S * 1000.0)
+    raw = wrench_accuracy(estimate["wrench"], estimate["contact_point"], log["wrench_true"],
+                          log["contact_point_true"], window)  # fmt: skip
+    smooth = wrench_accuracy(_smooth(estimate["wrench"], n), estimate["contact_point"],
+                             _smooth(log["wrench_true"], n), log["contact_point_true"], window)  # fmt: skip
+    row = {
+        "stroke_force_pct": 100 * raw.force_relative,
+        "stroke_moment_pct": 100 * raw.moment_relative,
+        "stroke_force_20ms_pct": 100 * smooth.force_relative,
+        "stroke_moment_20ms_pct": 100 * smooth.moment_relative,
+        "stroke_fz_delay_ms": _delay_ms(log["t"], estimate["wrench"][:, 2], log["wrench_true"][:, 2], window),
+    }
+    log = stream(clean["idle"], kind, 500.0, seed, torque_noise_nm=0.05, ripple=False)
+    estimate = estimate_log(ContactEstimator(model, EstimatorConfig(observer=observer)), validate_robot_log(log))
+    settled = log["t"] > 1.0
+    return row | {
+        "idle_tau_std_nm": float(estimate["tau_ext"][settled, :4].std(axis=0).max()),
+        "idle_fz_std_n": float(estimate["wrench"][settled, 2].std()),
+    }
+
+
+BUDGETS_NM = (0.03, 0.05, 0.06)
+"""The split estimator's ``dynamic_noise_nm`` tried in the budget trade (0.03 the default)."""
+
+
+def budget_trade(model, clean: dict, profile, seeds: range) -> list[dict]:
+    """Per noise budget of the dynamic part (BUDGETS_NM), the worst over ``seeds`` of the sensor noise:
+    stroke force and moment after 20 ms, idle τ_ext noise against exact joints', the swing's largest
+    |τ_ext|. Noisy joints without v (with a noisy v the split estimator's figures are the same: it
+    does not use v). A wider H shows the swing's onset sooner and passes more noise."""
+    rows = []
+    for budget in BUDGETS_NM:
+        observer = MomentumObserverConfig(dynamic_noise_nm=budget)
+        worst: dict[str, float] = {"budget_nm": budget}
+        for seed in seeds:
+            exact = stroke_and_idle_figures(model, clean, profile, "exact", MomentumObserverConfig(), seed)
+            noisy = stroke_and_idle_figures(model, clean, profile, "no_v", observer, seed)
+            log = stream(clean["free"], "no_v", 500.0, seed, torque_noise_nm=0.05, ripple=True)
+            free = free_motion_figures(model, log, observer)
+            cell = {
+                "force_20ms_pct": noisy["stroke_force_20ms_pct"],
+                "moment_20ms_pct": noisy["stroke_moment_20ms_pct"],
+                "idle_ratio": noisy["idle_tau_std_nm"] / exact["idle_tau_std_nm"],
+                "free_tau_max_nm": free["free_tau_max_nm"],
+            }
+            worst = worst | {k: max(v, worst.get(k, -np.inf)) for k, v in cell.items()}
+        rows.append(worst)
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
@@ -311,35 +371,7 @@ def main() -> None:
     hands: dict[str, dict] = {}
     for estimator_name, observer in ESTIMATORS.items():
         for kind in STREAM_KINDS:
-            row: dict[str, float] = {}
-            # Stroke at 1 kHz with exact torques: only the joints' noise and the estimator's own errors.
-            log = stream(clean["stroke"], kind, 1000.0, args.seed, torque_noise_nm=0.0, ripple=False)
-            estimate = estimate_log(
-                ContactEstimator(model, EstimatorConfig(observer=observer)), validate_robot_log(log)
-            )
-            window = contact_window(log["t"], profile)
-            n = round(SMOOTH_S * 1000.0)
-            raw = wrench_accuracy(estimate["wrench"], estimate["contact_point"], log["wrench_true"],
-                                  log["contact_point_true"], window)  # fmt: skip
-            smooth = wrench_accuracy(_smooth(estimate["wrench"], n), estimate["contact_point"],
-                                     _smooth(log["wrench_true"], n), log["contact_point_true"], window)  # fmt: skip
-            row |= {
-                "stroke_force_pct": 100 * raw.force_relative,
-                "stroke_moment_pct": 100 * raw.moment_relative,
-                "stroke_force_20ms_pct": 100 * smooth.force_relative,
-                "stroke_moment_20ms_pct": 100 * smooth.moment_relative,
-                "stroke_fz_delay_ms": _delay_ms(log["t"], estimate["wrench"][:, 2], log["wrench_true"][:, 2], window),
-            }
-            # Idle at 500 Hz with the torque sensors' noise.
-            log = stream(clean["idle"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=False)
-            estimate = estimate_log(
-                ContactEstimator(model, EstimatorConfig(observer=observer)), validate_robot_log(log)
-            )
-            settled = log["t"] > 1.0
-            row |= {
-                "idle_tau_std_nm": float(estimate["tau_ext"][settled, :4].std(axis=0).max()),
-                "idle_fz_std_n": float(estimate["wrench"][settled, 2].std()),
-            }
+            row = stroke_and_idle_figures(model, clean, profile, kind, observer, args.seed)
             # Free motion at 500 Hz: torque noise and the transmission ripple.
             log = stream(clean["free"], kind, 500.0, args.seed, torque_noise_nm=0.05, ripple=True)
             row |= free_motion_figures(model, log, observer)
@@ -363,6 +395,7 @@ def main() -> None:
         no_fit = MomentumObserverConfig(ripple_harmonics=[])
         free[f"auto, fit off | {kind}"] = free_motion_figures(model, log, no_fit)
 
+    trade = budget_trade(model, clean, profile, range(args.seed, args.seed + 3))
     random_error = random_model_error_figures(model, args.seed, args.random_poses, args.model_error_scale)
     lightest_taps = moving_tap_figures(model, args.seed)
 
@@ -414,12 +447,19 @@ def main() -> None:
     )
     for name, peak in lightest_taps.items():
         print(f"lightest tap found on the swinging arm, {name}: {'none' if peak is None else f'{peak:g} N'}")
+    print("the dynamic part's noise budget (no v; worst of 3 noise seeds): F 20ms %, M 20ms %, idle ratio, swing max")
+    for r in trade:
+        print(
+            f"  dynamic_noise_nm {r['budget_nm']:.2f}: {r['force_20ms_pct']:.2f} / {r['moment_20ms_pct']:.2f} % "
+            f"(target 3 / 5), {r['idle_ratio']:.2f}× (target 2×), {r['free_tau_max_nm']:.3f} N·m (target 0.5)"
+        )
     print(f"stroke with a constant q_commanded bit-identical to one without: {identical}")
     print(f"({time.perf_counter() - started:.0f} s)")
     figures = {name: {k: round(v, 4) for k, v in r.items()} for name, r in results.items()}
     figures |= {f"model error, hands on the swinging arm | {kind}": r for kind, r in hands.items()}
     figures["random poses and model errors"] = {k: v for k, v in random_error.items() if k != "cases"}
     figures["lightest tap on the swinging arm [N]"] = lightest_taps
+    figures["noise budget trade"] = [{k: round(v, 4) for k, v in r.items()} for r in trade]
     print(json.dumps(figures | {"stroke_commanded_identical": identical}))
 
 

@@ -81,7 +81,9 @@ class MomentumObserverConfig:
     torque-sensor noise leaves after the 2 ms lag at 500 Hz (0.034 N·m), so the total grows by
     ~30 %. Chosen on the stroke benchmark (``benchmarks/estimator_noise.py``): 0.02 leaves a
     compliant arm's response to the press less well followed (force 3.0 % against 2.8 % after 20 ms
-    averaging, no v), 0.05 adds noise for no gain (2.6 %, idle noise 1.6× instead of 1.3×)."""
+    averaging, no v), 0.05 adds noise for little gain (2.6 %, idle noise 1.6× instead of 1.3×; a swing's
+    onset shows sooner, 0.50 against 0.63 N·m, but the stroke's moment error reaches 5.1 % on the worst
+    of three noise seeds: the benchmark's budget rows)."""
     noise_learning_s: float = 0.25
     """``split``, ``auto``: how much of a stream's start the joints' noise is learnt from [s] (and
     at least 32 samples): long enough for a robust statistic (250 samples at 1 kHz), short enough to
