@@ -39,6 +39,8 @@ def writers(spec) -> set[int]:
 
 
 def test_the_friction_sets_share_no_writer_or_seed_with_any_other_set(tool):
+    # Writers are drawn from the set's seed (``writer_seed`` unset) and named from ``first_user``: a
+    # fresh seed makes fresh writers, fresh numbers keep their names apart.
     sys.path.insert(0, str(TOOLS))
     try:
         import make_default_model
@@ -52,3 +54,4 @@ def test_the_friction_sets_share_no_writer_or_seed_with_any_other_set(tool):
         for other in others + [s for s in mine if s is not spec]:
             assert not writers(spec) & writers(other), (spec, other)
             assert spec.seed != other.seed
+        assert spec.writer_seed is None
