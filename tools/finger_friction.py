@@ -52,27 +52,42 @@ def accuracy(model: DigitModel, spec: DatasetSpec, name: str) -> tuple[float, in
     return float(right.mean()), int(right.size)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--model", type=Path, default=default_model_dir(), help="the model folder to read with")
-    args = parser.parse_args()
-    model = DigitModel.load(args.model)
+SETS = (
+    ("training families, fast physics", FAST, FRICTIONS),
+    ("unseen style, fast physics", FAST_UNSEEN, FRICTIONS),
+    ("training families, full physics", FULL, FULL_FRICTIONS),
+)
+"""(label, spec, coefficients) of the sets read."""
+
+
+def friction_accuracies(model: DigitModel) -> dict[str, dict[str, list]]:
+    """{set label: {coefficient: [share read right, digits]}} over ``SETS``."""
     rows: dict[str, dict[str, list]] = {}
-    for label, spec, frictions in (
-        ("training families, fast physics", FAST, FRICTIONS),
-        ("unseen style, fast physics", FAST_UNSEEN, FRICTIONS),
-        ("training families, full physics", FULL, FULL_FRICTIONS),
-    ):
+    for label, spec, frictions in SETS:
         rows[label] = {}
         for friction in frictions:
             name = f"{label.replace(' ', '_').replace(',', '')}_{friction:g}"
             rows[label][f"{friction:g}"] = list(accuracy(model, with_friction(spec, friction), name))
+    return rows
+
+
+def friction_table(rows: dict[str, dict[str, list]]) -> list[str]:
+    """The accuracies as a Markdown table, a column per coefficient."""
     columns = [f"{f:g}" for f in sorted(set(FRICTIONS) | set(FULL_FRICTIONS))]
-    print(f"digits read right by {args.model}, by the finger's friction coefficient (the writer model's: 0.45)")
-    print(f"{'set':34s} " + " ".join(f"{'μ ' + c:>14s}" for c in columns))
+    lines = ["| set | " + " | ".join(f"μ {c}" for c in columns) + " |", "|---|" + "---|" * len(columns)]
     for label, cells in rows.items():
-        text = [f"{cells[c][0] * 100:6.1f} % ({cells[c][1]:3d})" if c in cells else f"{'–':>14s}" for c in columns]
-        print(f"{label:34s} " + " ".join(text))
+        text = [f"{cells[c][0] * 100:.1f} % ({cells[c][1]})" if c in cells else "–" for c in columns]
+        lines.append(f"| {label} | " + " | ".join(text) + " |")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--model", type=Path, default=default_model_dir(), help="the model folder to read with")
+    args = parser.parse_args()
+    rows = friction_accuracies(DigitModel.load(args.model))
+    print(f"digits read right by {args.model}, by the finger's friction coefficient (the writer model's: 0.45)")
+    print("\n".join(friction_table(rows)))
     print(json.dumps({"model": str(args.model), "accuracy": rows}))
 
 

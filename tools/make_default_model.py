@@ -348,6 +348,22 @@ def last_check(report: Path, digest: str) -> list[str]:
     return [*section.split("\n"), ""] if digest in section else []
 
 
+def friction_lines(model: DigitModel) -> list[str]:
+    """The report's section on fingers of other friction (``tools/finger_friction.py``'s fresh writers)."""
+    from finger_friction import friction_accuracies, friction_table  # it imports this module's sets
+
+    return [
+        "## Another finger: friction",
+        "",
+        "The writer model's finger has one friction coefficient on the pad, 0.45; a real one's runs from about",
+        "0.2 to 1 and beyond, and another simulator's may be its default. Fresh writers (seeds no other set",
+        "uses) drawn at other coefficients, standard digits, every kind of stream (`python tools/finger_friction.py`):",
+        "",
+        *friction_table(friction_accuracies(model)),
+        "",
+    ]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", type=Path, help="the model to score (default: the shipped one)")
@@ -445,6 +461,7 @@ def main() -> None:
     ]
     lines += ["## Segmentation", "", *segmentation, ""]
     lines += ["## Errors, every variant together (true → read)", "", *errors, ""]
+    lines += friction_lines(model)
     data, predicted = readings["held-out writers, fast physics"]
     standard = data["variant"] == "standard"
     confusion_matrix_png(
