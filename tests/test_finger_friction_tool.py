@@ -1,28 +1,19 @@
 """`tools/finger_friction.py` draws fresh writers with another finger: its sets change the friction alone
 and share no writer with any other set."""
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
+from tool_scripts import load_tool
 
 from digitact.learning.recipes import load_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
-TOOLS = ROOT / "tools"
 
 
 @pytest.fixture(scope="module")
 def tool():
-    sys.path.insert(0, str(TOOLS))  # the tool imports its sibling scripts
-    try:
-        spec = importlib.util.spec_from_file_location("finger_friction", TOOLS / "finger_friction.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        yield module
-    finally:
-        sys.path.remove(str(TOOLS))
+    return load_tool("finger_friction")
 
 
 def test_a_set_with_another_friction_differs_in_the_friction_alone(tool):
@@ -41,13 +32,8 @@ def writers(spec) -> set[int]:
 def test_the_friction_sets_share_no_writer_or_seed_with_any_other_set(tool):
     # Writers are drawn from the set's seed (``writer_seed`` unset) and named from ``first_user``: a
     # fresh seed makes fresh writers, fresh numbers keep their names apart.
-    sys.path.insert(0, str(TOOLS))
-    try:
-        import make_default_model
-        import no_digit_threshold
-    finally:
-        sys.path.remove(str(TOOLS))
-    others = list(make_default_model.DATASETS.values()) + list(no_digit_threshold.FRESH_SETS.values())
+    scored, fresh = load_tool("make_default_model").DATASETS, load_tool("no_digit_threshold").FRESH_SETS
+    others = list(scored.values()) + list(fresh.values())
     others += [dataset.spec for dataset in load_recipe(ROOT / "recipes" / "default_model.yaml").datasets]
     mine = [tool.FAST, tool.FAST_UNSEEN, tool.FULL]
     for spec in mine:

@@ -1,25 +1,13 @@
 """The rule `tools/no_digit_threshold.py` chooses the "no digit" threshold by, on made-up tables."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-TOOLS = Path(__file__).resolve().parents[1] / "tools"
+from tool_scripts import load_tool
 
 
 @pytest.fixture(scope="module")
 def tool():
-    sys.path.insert(0, str(TOOLS))  # the tool imports its sibling scripts
-    try:
-        spec = importlib.util.spec_from_file_location("no_digit_threshold", TOOLS / "no_digit_threshold.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        yield module
-    finally:
-        sys.path.remove(str(TOOLS))
+    return load_tool("no_digit_threshold")
 
 
 def table(tool, half: list[float], others: float = 1.0) -> dict:
