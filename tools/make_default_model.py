@@ -41,7 +41,13 @@ blind to every angle cannot tell apart (the variant above drew only half its ang
 read at 3 rotations 120° apart, off it): it scored 97.50 % (99.32 %) against the model before's 96.98 %
 (98.54 %) and the same recipe with uniform angles on the same segments' 96.61 % (98.23 %); its "no
 digit" threshold by the rule, 0.5. On uniform angles, the shape and timing warps (``shape_log_scale``
-0.15, ``shape_shear`` 0.15, ``time_warp`` 0.3) scored 96.88 % (98.85 %) and were not kept.
+0.15, ``shape_shear`` 0.15, ``time_warp`` 0.3) scored 96.88 % (98.85 %) and were not kept. The elastic
+bend and the friction scaling (``elastic_warp`` 0.25, ``friction_log_scale`` 0.8) came when fresh writers
+drawing with a finger of friction 1 (the writer model's: 0.45) read 95.0 % against 98.8 % at 0.45, and
+98.8 % once their friction was scaled back (``tools/finger_friction.py``): with them 97.55 % (99.01 %)
+against the grid model's 97.50 % (99.32 %), and 93.3-98.8 % at every friction tried against 91.2-98.8 %;
+kept by the rule and that table, before the scored sets were read. Its "no digit" threshold by the
+rule: 0.8.
 
 Datasets are cached in out/default_model_work/ (the recipe's cache too; delete it to simulate again:
 about an hour on two cores).
