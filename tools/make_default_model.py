@@ -47,7 +47,9 @@ drawing with a finger of friction 1 (the writer model's: 0.45) read 95.0 % again
 98.8 % once their friction was scaled back (``tools/finger_friction.py``): with them 97.55 % (99.01 %)
 against the grid model's 97.50 % (99.32 %), and 93.3-98.8 % at every friction tried against 91.2-98.8 %;
 kept by the rule and that table, before the scored sets were read. Its "no digit" threshold by the
-rule: 0.8.
+rule: 0.8. Checked afterwards by the declared style rule (both recipes trained without the loopy
+writers, ``--exclude-styles loopy``): validation 97.15 % and loopy 98.70 % (mean 97.93) against the grid
+recipe's 96.18 % and 98.91 % (97.55).
 
 Datasets are cached in out/default_model_work/ (the recipe's cache too; delete it to simulate again:
 about an hour on two cores).
