@@ -49,7 +49,8 @@ against the grid model's 97.50 % (99.32 %), and 93.3-98.8 % at every friction tr
 kept by the rule and that table, before the scored sets were read. Its "no digit" threshold by the
 rule: 0.8. Checked afterwards by the declared style rule (both recipes trained without the loopy
 writers, ``--exclude-styles loopy``): validation 97.15 % and loopy 98.70 % (mean 97.93) against the grid
-recipe's 96.18 % and 98.91 % (97.55).
+recipe's 96.18 % and 98.91 % (97.55); the same with the affine and timing warps on top (the values
+above) 96.07 % and 98.18 % (97.13), not kept.
 
 Datasets are cached in out/default_model_work/ (the recipe's cache too; delete it to simulate again:
 about an hour on two cores).
