@@ -317,19 +317,23 @@ def budget_trade(model, clean: dict, profile, seeds: range) -> list[dict]:
     stroke force and moment after 20 ms, idle τ_ext noise against exact joints', the swing's largest
     |τ_ext|. Noisy joints without v (with a noisy v the split estimator's figures are the same: it
     does not use v). A wider H shows the swing's onset sooner and passes more noise."""
+    # The exact joints' idle noise, the ratio's reference, does not depend on the budget.
+    exact = {
+        seed: stroke_and_idle_figures(model, clean, profile, "exact", MomentumObserverConfig(), seed)["idle_tau_std_nm"]
+        for seed in seeds
+    }
     rows = []
     for budget in BUDGETS_NM:
         observer = MomentumObserverConfig(dynamic_noise_nm=budget)
         worst: dict[str, float] = {"budget_nm": budget}
         for seed in seeds:
-            exact = stroke_and_idle_figures(model, clean, profile, "exact", MomentumObserverConfig(), seed)
             noisy = stroke_and_idle_figures(model, clean, profile, "no_v", observer, seed)
             log = stream(clean["free"], "no_v", 500.0, seed, torque_noise_nm=0.05, ripple=True)
             free = free_motion_figures(model, log, observer)
             cell = {
                 "force_20ms_pct": noisy["stroke_force_20ms_pct"],
                 "moment_20ms_pct": noisy["stroke_moment_20ms_pct"],
-                "idle_ratio": noisy["idle_tau_std_nm"] / exact["idle_tau_std_nm"],
+                "idle_ratio": noisy["idle_tau_std_nm"] / exact[seed],
                 "free_tau_max_nm": free["free_tau_max_nm"],
             }
             worst = worst | {k: max(v, worst.get(k, -np.inf)) for k, v in cell.items()}

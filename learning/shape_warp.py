@@ -72,9 +72,13 @@ def stroke_shape(W: np.ndarray) -> np.ndarray:
     scaled to an RMS radius of 1. The touch path from the moments wanders by tens of millimetres when
     the wrench comes from joint torques; the friction's direction keeps the digit's shape (at a steady
     speed: the sum is over samples, not over distance)."""
+    return _stroke_shape(W, centre_of_pressure(W)[1])
+
+
+def _stroke_shape(W: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``stroke_shape`` with the press ``weights`` (n, T) that ``centre_of_pressure`` gave for W."""
     f_t = W[..., 0:2].astype(np.float64)
     size = np.linalg.norm(f_t, axis=-1)
-    _, weights = centre_of_pressure(W)
     moving = (weights > 0) & (size > 1e-9)
     steps = np.where(moving[..., None], f_t / np.maximum(size, 1e-9)[..., None], 0.0)
     shape = np.cumsum(steps, axis=-2)
@@ -98,7 +102,8 @@ def warp_elastic(W: np.ndarray, rng: np.random.Generator, *, amount: float) -> n
     if not 0.0 <= amount <= 0.5:
         raise ValueError(f"amount must be within [0, 0.5], got {amount!r}")
     n = len(W)
-    u = stroke_shape(W)
+    p, weights = centre_of_pressure(W)
+    u = _stroke_shape(W, weights)
     angle = rng.uniform(0.0, 2.0 * np.pi, (n, ELASTIC_WAVES, 2))  # the wave's and the displacement's direction
     number = rng.uniform(*ELASTIC_WAVE_NUMBERS, (n, ELASTIC_WAVES))
     size = rng.uniform(0.0, amount, (n, ELASTIC_WAVES))
@@ -110,7 +115,6 @@ def warp_elastic(W: np.ndarray, rng: np.random.Generator, *, amount: float) -> n
     a = size[..., None] * np.stack([np.cos(angle[..., 1]), np.sin(angle[..., 1])], axis=-1)  # (n, K, 2)
     argument = np.einsum("ntj,nkj->ntk", u, omega) + phase[:, None, :]  # (n, T, K)
     jacobian = np.eye(2) + np.einsum("ntk,nki,nkj->ntij", np.cos(argument), a, omega)
-    p, weights = centre_of_pressure(W)
     return _moved_path(W, p, weights, p, jacobian)
 
 

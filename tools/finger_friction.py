@@ -24,7 +24,6 @@ from pathlib import Path
 
 from make_default_model import UNSEEN_STYLE, WORK
 
-from digitact.clients.simulation.finger import FingerConfig
 from digitact.learning.datasets import DatasetSpec, cached_dataset
 from digitact.service.recognition.default_model import default_model_dir
 from digitact.service.recognition.model import DigitModel
@@ -40,7 +39,7 @@ FULL = DatasetSpec(users=6, per_digit=1, poses="random:2", physics="full", seed=
 
 def with_friction(spec: DatasetSpec, friction: float) -> DatasetSpec:
     """``spec`` drawn by a finger of this pad–finger friction coefficient."""
-    return replace(spec, finger=replace(FingerConfig(), friction=friction))
+    return replace(spec, finger=replace(spec.finger, friction=friction))
 
 
 def accuracy(model: DigitModel, spec: DatasetSpec, name: str) -> tuple[float, int]:
