@@ -50,7 +50,12 @@ kept by the rule and that table, before the scored sets were read. Its "no digit
 rule: 0.8. Checked afterwards by the declared style rule (both recipes trained without the loopy
 writers, ``--exclude-styles loopy``): validation 97.15 % and loopy 98.70 % (mean 97.93) against the grid
 recipe's 96.18 % and 98.91 % (97.55); the same with the affine and timing warps on top (the values
-above) 96.07 % and 98.18 % (97.13), not kept.
+above) 96.07 % and 98.18 % (97.13), not kept. A training run's seed moves the declared rule by about 0.3
+points (the shipped recipe's, without loopy, seed 1: 96.39 % and 98.85 %, mean 97.62, against seed 0's
+97.93), so smaller differences choose nothing; a stronger bend (``elastic_warp`` 0.4) read 98.06 and
+97.44 with seeds 0 and 1 (0.25: 97.93 and 97.62), not kept; two seeds' models averaged (``--compare
+A+B``) read 96.99 % and 98.91 % (97.95), no better than the better seed at twice the classifier's cost,
+not kept.
 
 Datasets are cached in out/default_model_work/ (the recipe's cache too; delete it to simulate again:
 about an hour on two cores).
@@ -58,6 +63,7 @@ about an hour on two cores).
     digitact train --recipe recipes/default_model.yaml -o out/cand/A          # a model (or a candidate's recipe)
     python tools/make_default_model.py --model out/cand/A --fit-novelty       # its novelty scorer and REPORT.md
     python tools/make_default_model.py --compare service/recognition/default_model out/cand/A
+    python tools/make_default_model.py --compare out/cand/A+out/cand/B        # two training runs averaged
     python tools/make_default_model.py --fit-novelty                          # the shipped model's report
 """
 
@@ -186,7 +192,7 @@ def compare_on_validation(
         validation = {name: only(data, ~np.isin(data["style"], exclude_styles)) for name, data in validation.items()}
     style = {name: dataset(name)[0] for name in STYLE_VALIDATION_SETS}
     for folder in folders:
-        model = DigitModel.load(folder)
+        model = load_compared(folder)
         if rotations is not None:
             model.inference_rotations = rotations
         for label, sets in (("validation", validation), ("style validation", style)):
@@ -200,6 +206,36 @@ def compare_on_validation(
             cells = [a for data in validation.values() for a in validation_accuracies(model, data, delta).values()]
             print(f"{folder}: validation, every digit turned {delta:+g}°: mean of the {len(cells)} cells "
                   f"{np.mean(cells) * 100:.2f} %")  # fmt: skip
+
+
+class AveragedModels:
+    """Several models read as one (``--compare A+B``): their digit probabilities averaged, each model's at
+    its own inference rotations. What an ensemble of training runs would read, for the comparison only."""
+
+    def __init__(self, models: list[DigitModel]) -> None:
+        self.models = models
+
+    @property
+    def inference_rotations(self) -> int:
+        return self.models[0].inference_rotations
+
+    @inference_rotations.setter
+    def inference_rotations(self, value: int) -> None:
+        for model in self.models:
+            model.inference_rotations = value
+
+    def predict(self, X: np.ndarray, source_channels: tuple[str, ...]) -> tuple[np.ndarray, ...]:
+        """(digits, confidence, None, probabilities): the argmax of the members' mean probabilities."""
+        p = np.mean([model.predict_proba(X, source_channels) for model in self.models], axis=0)
+        return p.argmax(axis=1), p.max(axis=1), None, p
+
+
+def load_compared(folder: Path) -> "DigitModel | AveragedModels":
+    """The model in ``folder``, or the members' average for folders joined by "+" (``A+B``)."""
+    parts = str(folder).split("+")
+    if len(parts) == 1:
+        return DigitModel.load(folder)
+    return AveragedModels([DigitModel.load(Path(part)) for part in parts])
 
 
 def validation_accuracies(model: DigitModel, data: dict, turned_deg: float = 0.0) -> dict[str, float]:
@@ -393,7 +429,13 @@ def main() -> None:
     )
     parser.add_argument("--simulate-only", action="store_true", help="simulate (cache) every dataset, then stop")
     parser.add_argument("--only-sets", default="", help="with --simulate-only: ';'-separated dataset names")
-    parser.add_argument("--compare", type=Path, nargs="+", metavar="MODEL_DIR", help="score on validation only")
+    parser.add_argument(
+        "--compare",
+        type=Path,
+        nargs="+",
+        metavar="MODEL_DIR",
+        help="score on validation only (A+B: the models' probabilities averaged)",
+    )
     args = parser.parse_args()
     if args.simulate_only:
         for name in DATASETS if not args.only_sets else [n for n in DATASETS if n in args.only_sets.split(";")]:
