@@ -49,3 +49,8 @@ def test_the_rotation_override_reaches_every_member(tool, tmp_path):
 def test_a_single_folder_is_the_model_itself(tool, tmp_path):
     saved_model(tmp_path / "a", 0)
     assert isinstance(tool.load_compared(tmp_path / "a"), DigitModel)
+
+
+def test_a_folder_whose_name_holds_a_plus_is_read_as_itself(tool, tmp_path):
+    saved_model(tmp_path / "a+b", 0)
+    assert isinstance(tool.load_compared(tmp_path / "a+b"), DigitModel)

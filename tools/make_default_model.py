@@ -231,9 +231,10 @@ class AveragedModels:
 
 
 def load_compared(folder: Path) -> "DigitModel | AveragedModels":
-    """The model in ``folder``, or the members' average for folders joined by "+" (``A+B``)."""
+    """The model in ``folder``, or the members' average for folders joined by "+" (``A+B``; a folder
+    that exists under the whole name is read as itself)."""
     parts = str(folder).split("+")
-    if len(parts) == 1:
+    if len(parts) == 1 or Path(folder).is_dir():
         return DigitModel.load(folder)
     return AveragedModels([DigitModel.load(Path(part)) for part in parts])
 
