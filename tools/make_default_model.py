@@ -53,9 +53,9 @@ recipe's 96.18 % and 98.91 % (97.55); the same with the affine and timing warps 
 above) 96.07 % and 98.18 % (97.13), not kept. A training run's seed moves the declared rule by about 0.3
 points (the shipped recipe's, without loopy, seed 1: 96.39 % and 98.85 %, mean 97.62, against seed 0's
 97.93), so smaller differences choose nothing; a stronger bend (``elastic_warp`` 0.4) read 98.06 and
-97.44 with seeds 0 and 1 (0.25: 97.93 and 97.62), not kept; two seeds' models averaged (``--compare
-A+B``) read 96.99 % and 98.91 % (97.95), no better than the better seed at twice the classifier's cost,
-not kept.
+97.44 with seeds 0 and 1 (0.25: 97.93 and 97.62), not kept; a longer crop (``crop_fraction`` 0.25) 97.75
+and 96.81, not kept; two seeds' models averaged (``--compare A+B``) read 96.99 % and 98.91 % (97.95), no
+better than the better seed at twice the classifier's cost, not kept.
 
 Datasets are cached in out/default_model_work/ (the recipe's cache too; delete it to simulate again:
 about an hour on two cores).
