@@ -53,6 +53,7 @@ from service_throughput import (
     split_cpus,
     start_probe,
     start_server,
+    wait_serving,
 )
 
 SUBSCRIBER = """
@@ -176,7 +177,7 @@ def main() -> None:
     subscriber = probe = None
     try:
         with DigiTactClient(target) as client:
-            client.wait_until_serving(120)
+            wait_serving(client, server)
             subscriber, received = start_subscriber(target)
             time.sleep(0.5)
             probe = start_probe(max(log.t[-1] for log, _, _ in sessions))
@@ -236,6 +237,7 @@ def main() -> None:
                 process.terminate()
                 process.wait(30)
         config.unlink(missing_ok=True)
+        server.output_path.unlink(missing_ok=True)
     hold = SegmenterConfig().merge_gap_s
     stages = {name: [] for name in STAGES}
     right = matched = 0

@@ -22,7 +22,13 @@ from pathlib import Path
 import grpc
 import numpy as np
 from grpc_health.v1 import health_pb2, health_pb2_grpc
-from service_throughput import free_port, messages_for, start_probe, start_server  # benchmarks/ is on sys.path
+from service_throughput import (  # benchmarks/ is on sys.path
+    free_port,
+    messages_for,
+    start_probe,
+    start_server,
+    wait_serving,
+)
 
 from digitact.clients.client import DigiTactClient
 from digitact.clients.simulation.scenarios import home_pose
@@ -83,7 +89,7 @@ def main() -> None:
     calls = []
     try:
         with DigiTactClient(target) as client:
-            client.wait_until_serving(180)
+            wait_serving(client, server, 180)
         log = fast_session_log(home_pose(RobotModel()), [1], seed=3)[0]
         first = messages_for(log, 10, 0.05, 0)[0]
         channel = grpc.insecure_channel(target)
@@ -115,6 +121,7 @@ def main() -> None:
             call.cancel()
         server.terminate()
         server.wait(30)
+        server.output_path.unlink(missing_ok=True)
         config.unlink(missing_ok=True)
 
     print(f"{'':34} {'health p50':>10} {'p99 ms':>7} {'GetInfo p50':>11} {'p99 ms':>7}")

@@ -49,6 +49,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import urllib.request
@@ -138,11 +139,27 @@ print(late[len(late) // 2] * 1e3, late[int(len(late) * 0.99)] * 1e3)
 
 
 def start_server(*arguments: str, cpus: set[int] | None = None) -> subprocess.Popen:
-    """``digitact serve`` with ``arguments`` in its own process, its output discarded; on ``cpus`` only
-    (its threads and session workers with it) when given."""
+    """``digitact serve`` with ``arguments`` in its own process, on ``cpus`` only (its threads and session
+    workers with it) when given. Its output goes to a temporary file (``output_path`` on the returned
+    process), which ``wait_serving`` shows if the server does not come up."""
     command = [sys.executable, "-m", "digitact.cli", "serve", *arguments]
     pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
-    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=pin)
+    with tempfile.NamedTemporaryFile("wb", prefix="digitact-bench-server-", suffix=".log", delete=False) as output:
+        server = subprocess.Popen(command, stdout=output, stderr=subprocess.STDOUT, preexec_fn=pin)
+    server.output_path = Path(output.name)
+    return server
+
+
+def wait_serving(client: DigiTactClient, server: subprocess.Popen, timeout_s: float = 120.0) -> None:
+    """Waits until the server started by ``start_server`` is SERVING; if it is not within ``timeout_s``,
+    RuntimeError with its exit status and the end of its output (a benchmark cannot say why otherwise)."""
+    try:
+        client.wait_until_serving(timeout_s)
+    except TimeoutError as error:
+        status = server.poll()
+        state = "still running" if status is None else f"exited with status {status}"
+        tail = server.output_path.read_text(errors="replace").splitlines()[-20:]
+        raise RuntimeError(f"{error}; the server {state}; its last output:\n" + "\n".join(tail)) from error
 
 
 def split_cpus() -> tuple[set[int], set[int]]:
@@ -611,7 +628,7 @@ def main() -> None:
     target = f"127.0.0.1:{port}"
     try:
         with DigiTactClient(target) as client:
-            client.wait_until_serving(120)
+            wait_serving(client, server)
         rows = []
         print(HEADER)
         best = 0
@@ -640,6 +657,7 @@ def main() -> None:
     finally:
         server.terminate()
         server.wait(30)
+        server.output_path.unlink(missing_ok=True)
         config.unlink(missing_ok=True)
     print(
         f"largest N passing (nothing missing, server p99 <= 5 ms, end-to-end p50 <= 5 ms), batch {args.batch}: {best}"

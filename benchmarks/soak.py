@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from service_throughput import free_port, rss_mb, start_server
+from service_throughput import free_port, rss_mb, start_server, wait_serving
 
 from digitact.clients.client import DigiTactClient, RobotSampleBatch
 from digitact.clients.simulation.scenarios import home_pose
@@ -65,7 +65,7 @@ def main() -> None:
     digits = []
     try:
         with DigiTactClient(target) as client:
-            client.wait_until_serving(120)
+            wait_serving(client, server)
             time.sleep(1.0)
             idle_rss = rss_mb(server.pid)
 
@@ -101,6 +101,7 @@ def main() -> None:
         stop.set()
         server.terminate()
         server.wait(30)
+        server.output_path.unlink(missing_ok=True)
     warmup = min(60.0, seconds / 10)
     after = [(t, m) for t, m in readings if t >= warmup]
     first, last = after[0][1], after[-1][1]
