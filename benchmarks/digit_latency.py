@@ -53,6 +53,7 @@ from service_throughput import (
     split_cpus,
     start_probe,
     start_server,
+    stop_server,
     wait_serving,
 )
 
@@ -232,12 +233,12 @@ def main() -> None:
             time.sleep(1.0)
         _, probe_p99 = (float(x) for x in probe.communicate(timeout=60)[0].split())
     finally:
-        for process in (subscriber, probe, server):
+        for process in (subscriber, probe):
             if process is not None and process.poll() is None:
                 process.terminate()
                 process.wait(30)
+        stop_server(server)
         config.unlink(missing_ok=True)
-        server.output_path.unlink(missing_ok=True)
     hold = SegmenterConfig().merge_gap_s
     stages = {name: [] for name in STAGES}
     right = matched = 0

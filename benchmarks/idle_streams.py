@@ -27,6 +27,7 @@ from service_throughput import (  # benchmarks/ is on sys.path
     messages_for,
     start_probe,
     start_server,
+    stop_server,
     wait_serving,
 )
 
@@ -119,9 +120,7 @@ def main() -> None:
         hold.set()
         for call in calls:
             call.cancel()
-        server.terminate()
-        server.wait(30)
-        server.output_path.unlink(missing_ok=True)
+        stop_server(server)
         config.unlink(missing_ok=True)
 
     print(f"{'':34} {'health p50':>10} {'p99 ms':>7} {'GetInfo p50':>11} {'p99 ms':>7}")

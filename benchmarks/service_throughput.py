@@ -162,6 +162,14 @@ def wait_serving(client: DigiTactClient, server: subprocess.Popen, timeout_s: fl
         raise RuntimeError(f"{error}; the server {state}; its last output:\n" + "\n".join(tail)) from error
 
 
+def stop_server(server: subprocess.Popen) -> None:
+    """Stops a server started by ``start_server`` (if it still runs) and removes its output file."""
+    if server.poll() is None:
+        server.terminate()
+        server.wait(30)
+    server.output_path.unlink(missing_ok=True)
+
+
 def split_cpus() -> tuple[set[int], set[int]]:
     """(the server's cores, the load generator's): the last core this process may use, and the rest."""
     cpus = sorted(os.sched_getaffinity(0))
@@ -655,9 +663,7 @@ def main() -> None:
         profile_row = profiled_run(args, target, logs, rows, server.pid, metrics_port, model) if args.profile else None
         beside = beside_the_server(logs, rows, args, server_cpus) if args.floor else {}
     finally:
-        server.terminate()
-        server.wait(30)
-        server.output_path.unlink(missing_ok=True)
+        stop_server(server)
         config.unlink(missing_ok=True)
     print(
         f"largest N passing (nothing missing, server p99 <= 5 ms, end-to-end p50 <= 5 ms), batch {args.batch}: {best}"

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from service_throughput import free_port, rss_mb, start_server, wait_serving
+from service_throughput import free_port, rss_mb, start_server, stop_server, wait_serving
 
 from digitact.clients.client import DigiTactClient, RobotSampleBatch
 from digitact.clients.simulation.scenarios import home_pose
@@ -99,9 +99,7 @@ def main() -> None:
             stop.set()
     finally:
         stop.set()
-        server.terminate()
-        server.wait(30)
-        server.output_path.unlink(missing_ok=True)
+        stop_server(server)
     warmup = min(60.0, seconds / 10)
     after = [(t, m) for t, m in readings if t >= warmup]
     first, last = after[0][1], after[-1][1]

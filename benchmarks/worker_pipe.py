@@ -21,19 +21,16 @@ MESSAGE = b"m" * 1100  # a SampleBlock of 10 samples serialized, about
 REPLIES = [b"r" * 200] * 10  # ten WrenchEstimates
 
 
-def _cpu_seconds() -> float:
-    return time.process_time()  # the process's CPU clock: ns resolution where os.times() has 10 ms
-
-
 def echo(connection) -> None:
-    """The bare worker: answers every message as a session worker does, until "stop"; then its CPU."""
+    """The bare worker: answers every message as a session worker does; to "mark" and "stop" (then it
+    ends) with its CPU so far, so the parent can split its runs (``time.process_time``: ns resolution
+    where os.times() has 10 ms)."""
     while True:
         op, _ = connection.recv()
-        if op == "stop":
-            connection.send(_cpu_seconds())
-            return
-        if op == "mark":  # the CPU so far, so the parent can split its runs
-            connection.send(_cpu_seconds())
+        if op in ("mark", "stop"):
+            connection.send(time.process_time())
+            if op == "stop":
+                return
             continue
         connection.send(("ok", REPLIES, []))
 
@@ -43,7 +40,7 @@ def run(connection, messages: int, period_s: float) -> dict:
     time and CPU of both sides per round trip, in µs."""
     connection.send(("mark", None))
     child0 = connection.recv()
-    cpu0, wall0 = _cpu_seconds(), time.perf_counter()
+    cpu0, wall0 = time.process_time(), time.perf_counter()
     due = wall0
     for _ in range(messages):
         if period_s:
@@ -51,12 +48,12 @@ def run(connection, messages: int, period_s: float) -> dict:
             time.sleep(max(0.0, due - time.perf_counter()))
         connection.send(("feed", MESSAGE))
         connection.recv()
-    cpu1, wall1 = _cpu_seconds(), time.perf_counter()
+    cpu1, wall1 = time.process_time(), time.perf_counter()
     connection.send(("mark", None))
     child1 = connection.recv()
     return {
         "period_ms": period_s * 1e3,
-        "round_trip_wall_us": round((wall1 - wall0) / messages * 1e6 - period_s * 1e6, 1) if not period_s else None,
+        "round_trip_wall_us": None if period_s else round((wall1 - wall0) / messages * 1e6, 1),
         "server_side_cpu_us": round((cpu1 - cpu0) / messages * 1e6, 1),
         "worker_side_cpu_us": round((child1 - child0) / messages * 1e6, 1),
     }
